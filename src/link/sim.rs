@@ -1,0 +1,1 @@
+//! (placeholder: the in-process virtual Crazyflie link is being written)
