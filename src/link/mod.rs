@@ -1,6 +1,137 @@
 //! Links: every way of reaching a Crazyflie ends in a `crazyflie_lib::Crazyflie`.
-//! - `sim://` — an in-process virtual Crazyflie behind our own `ConnectionTrait` ([`sim`]);
-//! - `udp://host:port` — one CRTP packet per datagram, as cflib ≥ 0.1.32 and CrazySim use;
+//! - `sim://NAME` — an in-process virtual Crazyflie behind our own `ConnectionTrait` ([`sim`]);
+//! - `udp://HOST:PORT` — one CRTP packet per datagram, as cflib ≥ 0.1.32 and CrazySim use
+//!   ([`udp`]); [`server`] serves virtual Crazyflies that way (`cfswarm sim`);
 //! - `radio://…`, `usb://…` — real hardware through crazyflie-link's `LinkContext`.
+//!
+//! Every link is wrapped in an [`observe::ObservedConnection`] (packet counters, connect
+//! progress, close reason). `crazyflie_lib` waits forever for a missing reply at connect, so
+//! [`connect`] bounds it with a timeout and fails fast when the link itself ends.
 
+pub mod observe;
 pub mod sim;
+pub mod udp;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use crazyflie_lib::crazyflie_link::{Connection, LinkContext};
+use crazyflie_lib::{Crazyflie, NoTocCache};
+
+use crate::profile::LinkUri;
+pub use observe::{ConnectStage, LinkCounters, LinkProbe, ObservedConnection};
+
+/// Why a link could not be brought up.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("{uri}: cannot open link: {reason}")]
+    Open { uri: String, reason: String },
+    #[error("{uri}: no answer within {after_s:.1} s (stuck at: {stage})")]
+    Timeout {
+        uri: String,
+        stage: ConnectStage,
+        after_s: f64,
+    },
+    #[error("{uri}: link closed while connecting: {reason}")]
+    Closed { uri: String, reason: String },
+    #[error("{uri}: {reason}")]
+    Protocol { uri: String, reason: String },
+}
+
+/// Opens in-process virtual Crazyflies by name (`sim://NAME`), provided by the mission.
+pub type SimOpener = Arc<dyn Fn(&str) -> Result<Connection, String> + Send + Sync>;
+
+/// What opening links needs: the Crazyradio context (created on first use: it scans USB)
+/// and the opener for virtual Crazyflies.
+#[derive(Default, Clone)]
+pub struct LinkEnv {
+    radio: Arc<std::sync::OnceLock<LinkContext>>,
+    sim: Option<SimOpener>,
+}
+
+impl LinkEnv {
+    /// An environment that can open `sim://` links with `opener`.
+    pub fn with_sim(opener: SimOpener) -> Self {
+        Self {
+            radio: Default::default(),
+            sim: Some(opener),
+        }
+    }
+
+    fn radio(&self) -> &LinkContext {
+        self.radio.get_or_init(LinkContext::new)
+    }
+}
+
+/// Open the raw link for `uri` (no CRTP exchange yet), wrapped for observation.
+pub async fn open(uri: &LinkUri, env: &LinkEnv) -> Result<(Connection, LinkProbe), LinkError> {
+    let text = uri.to_string();
+    let open_err = |reason: String| LinkError::Open {
+        uri: text.clone(),
+        reason,
+    };
+    let raw = match uri {
+        LinkUri::Sim { name } => {
+            let opener = env.sim.as_ref().ok_or_else(|| {
+                open_err("virtual Crazyflies are not available in this command".into())
+            })?;
+            opener(name).map_err(open_err)?
+        }
+        LinkUri::Udp { host, port } => {
+            let conn = udp::UdpConnection::open(host, *port)
+                .await
+                .map_err(|e| open_err(e.to_string()))?;
+            Connection::new(Box::new(conn))
+        }
+        LinkUri::Radio(s) | LinkUri::Usb(s) => env.radio().open_link(s).await.map_err(|e| {
+            open_err(format!(
+                "{e} (is a Crazyradio plugged in, with udev rules?)"
+            ))
+        })?,
+    };
+    let (observed, probe) = ObservedConnection::new(raw);
+    Ok((Connection::new(Box::new(observed)), probe))
+}
+
+/// Open `uri` and run crazyflie-lib's connect sequence (protocol version, log/param TOC,
+/// memory) within `timeout`. Watch `probe.stage` of the returned probe for progress while
+/// it runs by using [`open`] + [`connect_link`] instead.
+pub async fn connect(
+    uri: &LinkUri,
+    env: &LinkEnv,
+    timeout: Duration,
+) -> Result<(Crazyflie, LinkProbe), LinkError> {
+    let (conn, probe) = open(uri, env).await?;
+    let cf = connect_link(uri, conn, &probe, timeout).await?;
+    Ok((cf, probe))
+}
+
+/// Run crazyflie-lib's connect sequence on an opened link, bounded by `timeout`, failing
+/// fast if the link ends first.
+pub async fn connect_link(
+    uri: &LinkUri,
+    conn: Connection,
+    probe: &LinkProbe,
+    timeout: Duration,
+) -> Result<Crazyflie, LinkError> {
+    let text = uri.to_string();
+    let connecting = Crazyflie::connect_from_link(conn, NoTocCache);
+    let result = tokio::select! {
+        r = tokio::time::timeout(timeout, connecting) => r,
+        reason = probe.wait_closed() => {
+            return Err(LinkError::Closed { uri: text, reason });
+        }
+    };
+    match result {
+        Ok(Ok(cf)) => Ok(cf),
+        Ok(Err(e)) => Err(LinkError::Protocol {
+            uri: text,
+            reason: e.to_string(),
+        }),
+        Err(_) => Err(LinkError::Timeout {
+            uri: text,
+            stage: probe.stage.borrow().clone(),
+            after_s: timeout.as_secs_f64(),
+        }),
+    }
+}

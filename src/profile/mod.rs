@@ -1,1 +1,395 @@
-//! (placeholder: this module is being written)
+//! Profiles: a swarm is data. A profile (`profiles/*.toml`) names the drones (name, link URI,
+//! start position — which becomes the drone's Kalman origin — and targets), the flight mode,
+//! the safety radius Δ, and the settings of every subsystem (MPC, LQR, vehicle, simulator,
+//! ladder test, recording).
+//!
+//! This module owns the raw TOML → validated [`Profile`] step: unknown keys are rejected,
+//! ranges and cross-field rules are checked, and every problem is reported with the file,
+//! the dotted key, the reason, and the line/column where TOML gives them ([`ProfileError`]).
+//!
+//! Frames and units: positions are metres in the shared world frame (x forward, y left,
+//! z up; the origin is the lab's chosen floor point); yaw in radians (0 = facing +x).
+
+mod load;
+mod uri;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::Deserialize;
+
+pub use load::{ProfileError, load_file, load_str};
+pub use uri::LinkUri;
+
+use crate::config::{ConfigProblem, check_range};
+use crate::vehicle::{FirmwareGains, VehicleParams};
+
+/// The profile `cargo run --release` and `cfswarm fly` use when none is given: three virtual
+/// Crazyflies in the seed's 3-agent setting. Embedded so the binary works from any directory.
+pub const DEFAULT_PROFILE_NAME: &str = "sim-3";
+/// Text of `profiles/sim-3.toml`, embedded at build time.
+pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/sim-3.toml");
+
+/// Who closes the outer loop.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlightMode {
+    /// The firmware's PID cascade stabilises the drone; the host streams velocity setpoints
+    /// (and height) from the MPC planner.
+    #[default]
+    Onboard,
+    /// The host closes the outer loop with an LQR over the hover model and streams body rates
+    /// and thrust (legacy RPYT in rate mode).
+    Offboard,
+}
+
+impl std::fmt::Display for FlightMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Onboard => "on-board",
+            Self::Offboard => "off-board",
+        })
+    }
+}
+
+/// The file as written (serde layer). Validated into [`Profile`] by [`load_str`].
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct ProfileFile {
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub mode: FlightMode,
+    #[serde(default)]
+    pub flight: FlightConfig,
+    #[serde(default)]
+    pub arena: Option<Arena>,
+    #[serde(default, rename = "drone")]
+    pub drones: Vec<DroneFile>,
+    #[serde(default, rename = "formation")]
+    pub formations: Vec<FormationFile>,
+    #[serde(default)]
+    pub vehicle: VehicleParams,
+    #[serde(default)]
+    pub firmware: FirmwareGains,
+    #[serde(default)]
+    pub ladder: LadderConfig,
+    #[serde(default)]
+    pub record: RecordConfig,
+    #[serde(default)]
+    pub mpc: Option<toml::Table>,
+    #[serde(default)]
+    pub lqr: Option<toml::Table>,
+    #[serde(default)]
+    pub sim: Option<toml::Table>,
+}
+
+/// One `[[drone]]` entry as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct DroneFile {
+    pub name: String,
+    pub uri: String,
+    /// `[x, y]` on the floor or `[x, y, z]`, metres.
+    pub start: Vec<f64>,
+    #[serde(default)]
+    pub start_yaw_rad: f64,
+    #[serde(default)]
+    pub faults: Option<toml::Table>,
+}
+
+/// One `[[formation]]` entry as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct FormationFile {
+    pub name: String,
+    /// How long the formation is held before the next one (headless script and `auto` mode), s.
+    #[serde(default = "default_hold_s")]
+    pub hold_s: f64,
+    /// Target `[x, y]` (metres) per drone name; drones not named keep their previous target.
+    pub targets: BTreeMap<String, Vec<f64>>,
+}
+
+fn default_hold_s() -> f64 {
+    10.0
+}
+
+/// `[flight]`: what every flight shares.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlightConfig {
+    /// Safety radius Δ, m: the minimum allowed distance between any two drones.
+    pub safety_radius_m: f64,
+    /// Alarm margin above Δ, m: separations below Δ + margin raise a warning.
+    pub alarm_margin_m: f64,
+    /// Flight height for take-off and formations, m.
+    pub height_m: f64,
+    /// Take-off duration (floor → height), s.
+    pub takeoff_s: f64,
+    /// Landing duration (height → floor), s.
+    pub land_s: f64,
+    /// Per-drone connect timeout (link open, TOC fetch, params), s.
+    pub connect_timeout_s: f64,
+    /// Per-drone Kalman origin timeout (reset → variances converged), s.
+    pub origin_timeout_s: f64,
+    /// State-estimate log period, ms (10 ms = 100 Hz, the firmware's fastest).
+    pub telemetry_period_ms: u32,
+    /// On-board setpoint stream rate, Hz (must stay well inside the 500 ms watchdog).
+    pub setpoint_rate_hz: f64,
+    /// A drone has reached its target when within this distance, m.
+    pub reach_tolerance_m: f64,
+}
+
+impl Default for FlightConfig {
+    fn default() -> Self {
+        Self {
+            safety_radius_m: 0.33,
+            alarm_margin_m: 0.05,
+            height_m: 0.5,
+            takeoff_s: 2.5,
+            land_s: 2.5,
+            connect_timeout_s: 10.0,
+            origin_timeout_s: 6.0,
+            telemetry_period_ms: 10,
+            setpoint_rate_hz: 20.0,
+            reach_tolerance_m: 0.05,
+        }
+    }
+}
+
+/// `[arena]`: the flyable box (geofence), metres, world frame.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Arena {
+    pub x_m: [f64; 2],
+    pub y_m: [f64; 2],
+    #[serde(default = "default_ceiling")]
+    pub z_max_m: f64,
+}
+
+fn default_ceiling() -> f64 {
+    2.0
+}
+
+impl Arena {
+    /// True if `(x, y)` lies inside the box.
+    pub fn contains_xy(&self, x: f64, y: f64) -> bool {
+        x >= self.x_m[0] && x <= self.x_m[1] && y >= self.y_m[0] && y <= self.y_m[1]
+    }
+}
+
+/// Which controller flies a ladder test.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LadderMode {
+    Offboard,
+    Onboard,
+    /// Off-board first, then on-board, for comparison.
+    Both,
+}
+
+/// `[ladder]`: the height step test of the off-board LQR.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LadderConfig {
+    /// Drone that flies the ladder (default: the first drone).
+    pub drone: Option<String>,
+    /// Height references stepped through after take-off, m.
+    pub heights_m: Vec<f64>,
+    /// Hold time of each step, s.
+    pub hold_s: f64,
+    pub mode: LadderMode,
+    /// Settling band for the metrics, m (the seed's figure: 2 cm).
+    pub settle_band_m: f64,
+}
+
+impl Default for LadderConfig {
+    fn default() -> Self {
+        Self {
+            drone: None,
+            heights_m: vec![0.3, 0.5, 0.7, 0.9, 0.5],
+            hold_s: 5.0,
+            mode: LadderMode::Offboard,
+            settle_band_m: 0.02,
+        }
+    }
+}
+
+/// `[record]`: flight recording.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    pub enabled: bool,
+    /// Directory for `<UTC time>-<profile>.mcap` files (relative to the working directory).
+    pub dir: PathBuf,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dir: PathBuf::from("logs"),
+        }
+    }
+}
+
+/// One drone, validated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DroneConfig {
+    pub name: String,
+    pub uri: LinkUri,
+    /// Start position on the floor, m (world frame): the drone's Kalman origin.
+    pub start_m: [f64; 3],
+    pub start_yaw_rad: f64,
+    /// Simulator faults for this drone (only used by virtual Crazyflies).
+    pub faults: Option<toml::Table>,
+}
+
+/// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Formation {
+    pub name: String,
+    pub hold_s: f64,
+    pub targets_m: Vec<[f64; 2]>,
+}
+
+/// A validated profile.
+#[derive(Clone, Debug)]
+pub struct Profile {
+    pub name: String,
+    /// Where it was loaded from (`None` for the embedded default).
+    pub path: Option<PathBuf>,
+    /// The TOML text, recorded with every flight.
+    pub source: String,
+    pub description: String,
+    pub mode: FlightMode,
+    pub flight: FlightConfig,
+    pub arena: Option<Arena>,
+    pub drones: Vec<DroneConfig>,
+    pub formations: Vec<Formation>,
+    pub vehicle: VehicleParams,
+    pub firmware: FirmwareGains,
+    pub ladder: LadderConfig,
+    pub record: RecordConfig,
+    pub mpc: Option<toml::Table>,
+    pub lqr: Option<toml::Table>,
+    pub sim: Option<toml::Table>,
+}
+
+impl Profile {
+    /// The embedded default profile (`profiles/sim-3.toml`).
+    pub fn embedded_default() -> Result<Self, ProfileError> {
+        load_str(DEFAULT_PROFILE_TOML, "profiles/sim-3.toml (embedded)", None)
+    }
+
+    /// Index of the drone called `name`.
+    pub fn drone_index(&self, name: &str) -> Option<usize> {
+        self.drones.iter().position(|d| d.name == name)
+    }
+}
+
+impl FlightConfig {
+    pub(crate) fn validate(&self, problems: &mut Vec<ConfigProblem>) {
+        let p = problems;
+        check_range(
+            p,
+            "flight.safety_radius_m",
+            self.safety_radius_m,
+            0.05,
+            3.0,
+            "m",
+        );
+        check_range(
+            p,
+            "flight.alarm_margin_m",
+            self.alarm_margin_m,
+            0.0,
+            1.0,
+            "m",
+        );
+        check_range(p, "flight.height_m", self.height_m, 0.2, 3.0, "m");
+        check_range(p, "flight.takeoff_s", self.takeoff_s, 0.5, 20.0, "s");
+        check_range(p, "flight.land_s", self.land_s, 0.5, 20.0, "s");
+        check_range(
+            p,
+            "flight.connect_timeout_s",
+            self.connect_timeout_s,
+            0.5,
+            120.0,
+            "s",
+        );
+        check_range(
+            p,
+            "flight.origin_timeout_s",
+            self.origin_timeout_s,
+            0.5,
+            60.0,
+            "s",
+        );
+        check_range(
+            p,
+            "flight.telemetry_period_ms",
+            self.telemetry_period_ms as f64,
+            10.0,
+            1000.0,
+            "ms",
+        );
+        if self.telemetry_period_ms % 10 != 0 {
+            p.push(ConfigProblem::new(
+                "flight.telemetry_period_ms",
+                format!(
+                    "{} ms is not a multiple of 10 ms (log blocks run in 10 ms units)",
+                    self.telemetry_period_ms
+                ),
+            ));
+        }
+        check_range(
+            p,
+            "flight.setpoint_rate_hz",
+            self.setpoint_rate_hz,
+            4.0,
+            200.0,
+            "Hz",
+        );
+        check_range(
+            p,
+            "flight.reach_tolerance_m",
+            self.reach_tolerance_m,
+            0.005,
+            1.0,
+            "m",
+        );
+    }
+}
+
+impl LadderConfig {
+    pub(crate) fn validate(&self, problems: &mut Vec<ConfigProblem>) {
+        if self.heights_m.is_empty() {
+            problems.push(ConfigProblem::new(
+                "ladder.heights_m",
+                "needs at least one height",
+            ));
+        }
+        for (i, h) in self.heights_m.iter().enumerate() {
+            check_range(
+                problems,
+                &format!("ladder.heights_m[{i}]"),
+                *h,
+                0.1,
+                3.0,
+                "m",
+            );
+        }
+        check_range(problems, "ladder.hold_s", self.hold_s, 1.0, 120.0, "s");
+        check_range(
+            problems,
+            "ladder.settle_band_m",
+            self.settle_band_m,
+            0.001,
+            0.5,
+            "m",
+        );
+    }
+}

@@ -1,0 +1,356 @@
+//! Loading: TOML text → [`ProfileFile`] (serde, unknown keys rejected) → validated
+//! [`Profile`]. Every failure becomes a [`ProfileError`] that names the file, the dotted key
+//! and the reason, with line and column where the TOML parser gives a position.
+
+use std::path::{Path, PathBuf};
+
+use super::{DroneConfig, Formation, LinkUri, Profile, ProfileFile};
+use crate::config::ConfigProblem;
+
+/// Why a profile could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileError {
+    /// The file could not be read.
+    #[error("{file}: cannot read profile: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// TOML syntax or type error.
+    #[error("{file}{}: {key}: {reason}", at(.line, .column))]
+    Parse {
+        file: String,
+        key: String,
+        reason: String,
+        line: Option<usize>,
+        column: Option<usize>,
+    },
+    /// Values that parse but are not acceptable (ranges, cross-field rules).
+    #[error("{file}: {} problem{} in the profile:\n{}", .problems.len(),
+        if .problems.len() == 1 { "" } else { "s" }, list(.problems))]
+    Invalid {
+        file: String,
+        problems: Vec<ConfigProblem>,
+    },
+}
+
+fn at(line: &Option<usize>, column: &Option<usize>) -> String {
+    match (line, column) {
+        (Some(l), Some(c)) => format!(":{l}:{c}"),
+        (Some(l), None) => format!(":{l}"),
+        _ => String::new(),
+    }
+}
+
+fn list(problems: &[ConfigProblem]) -> String {
+    problems
+        .iter()
+        .map(|p| format!("  - {p}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+impl ProfileError {
+    /// The dotted keys this error is about (for tests and tooling).
+    pub fn keys(&self) -> Vec<String> {
+        match self {
+            Self::Io { .. } => vec![],
+            Self::Parse { key, .. } => vec![key.clone()],
+            Self::Invalid { problems, .. } => problems.iter().map(|p| p.key.clone()).collect(),
+        }
+    }
+}
+
+/// Load and validate a profile file.
+pub fn load_file(path: &Path) -> Result<Profile, ProfileError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    load_str(&text, &file, Some(path.to_path_buf()))
+}
+
+/// Load and validate profile text; `file` names it in errors.
+pub fn load_str(text: &str, file: &str, path: Option<PathBuf>) -> Result<Profile, ProfileError> {
+    let raw = parse(text, file)?;
+    let default_name = path
+        .as_ref()
+        .and_then(|p| p.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| super::DEFAULT_PROFILE_NAME.to_string());
+    validate(raw, text, file, path, default_name)
+}
+
+fn parse(text: &str, file: &str) -> Result<ProfileFile, ProfileError> {
+    let parse_error = |key: String, err: &toml::de::Error| {
+        let (line, column) = match err.span() {
+            Some(span) => {
+                let (l, c) = line_col(text, span.start);
+                (Some(l), Some(c))
+            }
+            None => (None, None),
+        };
+        ProfileError::Parse {
+            file: file.to_string(),
+            key,
+            reason: err.message().trim().to_string(),
+            line,
+            column,
+        }
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| parse_error("(syntax)".into(), &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let key = if key == "." || key.is_empty() {
+            "(top level)".to_string()
+        } else {
+            key.replace("drone[", "drone[")
+                .replace("formation[", "formation[")
+        };
+        parse_error(key, e.inner())
+    })
+}
+
+/// 1-based line and column of byte offset `pos` in `text`.
+fn line_col(text: &str, pos: usize) -> (usize, usize) {
+    let before = &text[..pos.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+fn validate(
+    raw: ProfileFile,
+    text: &str,
+    file: &str,
+    path: Option<PathBuf>,
+    default_name: String,
+) -> Result<Profile, ProfileError> {
+    let mut problems = Vec::new();
+    raw.flight.validate(&mut problems);
+    raw.vehicle.validate("vehicle", &mut problems);
+    raw.ladder.validate(&mut problems);
+    let delta = raw.flight.safety_radius_m;
+
+    if let Some(arena) = &raw.arena {
+        if arena.x_m[0] >= arena.x_m[1] {
+            problems.push(ConfigProblem::new(
+                "arena.x_m",
+                "expected [min, max] with min < max",
+            ));
+        }
+        if arena.y_m[0] >= arena.y_m[1] {
+            problems.push(ConfigProblem::new(
+                "arena.y_m",
+                "expected [min, max] with min < max",
+            ));
+        }
+        if arena.z_max_m <= raw.flight.height_m {
+            problems.push(ConfigProblem::new(
+                "arena.z_max_m",
+                format!(
+                    "ceiling {} m is not above the flight height {} m",
+                    arena.z_max_m, raw.flight.height_m
+                ),
+            ));
+        }
+    }
+
+    if raw.drones.is_empty() {
+        problems.push(ConfigProblem::new(
+            "drone",
+            "the profile has no [[drone]] entries; add at least one with name, uri and start",
+        ));
+    }
+    let mut drones = Vec::new();
+    for (i, d) in raw.drones.iter().enumerate() {
+        let key = format!("drone[{i}]");
+        if d.name.trim().is_empty()
+            || !d
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            problems.push(ConfigProblem::new(
+                format!("{key}.name"),
+                format!(
+                    "`{}`: a drone name uses letters, digits, - or _ (it becomes an MCAP topic)",
+                    d.name
+                ),
+            ));
+        }
+        let uri = match LinkUri::parse(&d.uri) {
+            Ok(u) => Some(u),
+            Err(reason) => {
+                problems.push(ConfigProblem::new(format!("{key}.uri"), reason));
+                None
+            }
+        };
+        let start = match d.start.as_slice() {
+            [x, y] => Some([*x, *y, 0.0]),
+            [x, y, z] => Some([*x, *y, *z]),
+            _ => {
+                problems.push(ConfigProblem::new(
+                    format!("{key}.start"),
+                    format!(
+                        "expected [x, y] or [x, y, z] in metres, got {} numbers",
+                        d.start.len()
+                    ),
+                ));
+                None
+            }
+        };
+        if let Some(s) = start {
+            if s.iter().any(|v| !v.is_finite()) {
+                problems.push(ConfigProblem::new(format!("{key}.start"), "must be finite"));
+            }
+            if !(0.0..=0.5).contains(&s[2]) {
+                problems.push(ConfigProblem::new(
+                    format!("{key}.start"),
+                    format!(
+                        "start height {} m: drones start on (or near) the floor, 0–0.5 m",
+                        s[2]
+                    ),
+                ));
+            }
+            if let Some(arena) = &raw.arena {
+                if !arena.contains_xy(s[0], s[1]) {
+                    problems.push(ConfigProblem::new(
+                        format!("{key}.start"),
+                        format!("({}, {}) m is outside the arena", s[0], s[1]),
+                    ));
+                }
+            }
+        }
+        if !d.start_yaw_rad.is_finite() || d.start_yaw_rad.abs() > std::f64::consts::PI + 1e-9 {
+            problems.push(ConfigProblem::new(
+                format!("{key}.start_yaw_rad"),
+                format!("{} rad: expected −π ..= π", d.start_yaw_rad),
+            ));
+        }
+        if let (Some(uri), Some(start)) = (uri, start) {
+            drones.push(DroneConfig {
+                name: d.name.clone(),
+                uri,
+                start_m: start,
+                start_yaw_rad: d.start_yaw_rad,
+                faults: d.faults.clone(),
+            });
+        }
+    }
+    for i in 0..raw.drones.len() {
+        for j in 0..i {
+            if raw.drones[i].name == raw.drones[j].name {
+                problems.push(ConfigProblem::new(
+                    format!("drone[{i}].name"),
+                    format!(
+                        "`{}` is also the name of drone[{j}]; names must be unique",
+                        raw.drones[i].name
+                    ),
+                ));
+            }
+        }
+    }
+    for i in 0..drones.len() {
+        for j in 0..i {
+            if drones[i].uri == drones[j].uri {
+                problems.push(ConfigProblem::new(
+                    format!("drone[{}].uri", raw_index(&raw, &drones[i].name)),
+                    format!(
+                        "`{}` is also the URI of drone `{}`; each drone needs its own link",
+                        drones[i].uri, drones[j].name
+                    ),
+                ));
+            }
+            let (a, b) = (drones[i].start_m, drones[j].start_m);
+            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+            if d < delta {
+                problems.push(ConfigProblem::new(
+                    format!("drone[{}].start", raw_index(&raw, &drones[i].name)),
+                    format!(
+                        "{:.3} m from drone `{}`: start positions must be at least Δ = {} m apart",
+                        d, drones[j].name, delta
+                    ),
+                ));
+            }
+        }
+    }
+
+    let mut formations = Vec::new();
+    let mut current: Vec<[f64; 2]> = drones
+        .iter()
+        .map(|d| [d.start_m[0], d.start_m[1]])
+        .collect();
+    for (k, f) in raw.formations.iter().enumerate() {
+        let key = format!("formation[{k}]");
+        if !(f.hold_s.is_finite() && (1.0..=600.0).contains(&f.hold_s)) {
+            problems.push(ConfigProblem::new(
+                format!("{key}.hold_s"),
+                format!("{} s is out of range; expected 1 ..= 600 s", f.hold_s),
+            ));
+        }
+        for (name, target) in &f.targets {
+            let tkey = format!("{key}.targets.{name}");
+            let Some(idx) = drones.iter().position(|d| &d.name == name) else {
+                problems.push(ConfigProblem::new(
+                    tkey,
+                    format!("there is no drone called `{name}` in this profile"),
+                ));
+                continue;
+            };
+            match target.as_slice() {
+                [x, y] if x.is_finite() && y.is_finite() => {
+                    if let Some(arena) = &raw.arena {
+                        if !arena.contains_xy(*x, *y) {
+                            problems.push(ConfigProblem::new(
+                                tkey.clone(),
+                                format!("({x}, {y}) m is outside the arena"),
+                            ));
+                        }
+                    }
+                    current[idx] = [*x, *y];
+                }
+                _ => problems.push(ConfigProblem::new(
+                    tkey,
+                    "expected [x, y] in metres (the height is flight.height_m)",
+                )),
+            }
+        }
+        formations.push(Formation {
+            name: f.name.clone(),
+            hold_s: f.hold_s,
+            targets_m: current.clone(),
+        });
+    }
+
+    if !problems.is_empty() {
+        return Err(ProfileError::Invalid {
+            file: file.to_string(),
+            problems,
+        });
+    }
+    Ok(Profile {
+        name: raw.name.unwrap_or(default_name),
+        path,
+        source: text.to_string(),
+        description: raw.description,
+        mode: raw.mode,
+        flight: raw.flight,
+        arena: raw.arena,
+        drones,
+        formations,
+        vehicle: raw.vehicle,
+        firmware: raw.firmware,
+        ladder: raw.ladder,
+        record: raw.record,
+        mpc: raw.mpc,
+        lqr: raw.lqr,
+        sim: raw.sim,
+    })
+}
+
+fn raw_index(raw: &ProfileFile, name: &str) -> usize {
+    raw.drones.iter().position(|d| d.name == name).unwrap_or(0)
+}
