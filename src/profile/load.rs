@@ -215,13 +215,14 @@ fn validate(
                     ),
                 ));
             }
-            if let Some(arena) = &raw.arena {
-                if !arena.contains_xy(s[0], s[1]) {
-                    problems.push(ConfigProblem::new(
-                        format!("{key}.start"),
-                        format!("({}, {}) m is outside the arena", s[0], s[1]),
-                    ));
-                }
+            if let Some(arena) = raw.arena.as_ref().filter(|a| !a.contains_xy(s[0], s[1])) {
+                problems.push(ConfigProblem::new(
+                    format!("{key}.start"),
+                    format!(
+                        "({}, {}) m is outside the arena x {:?} m, y {:?} m",
+                        s[0], s[1], arena.x_m, arena.y_m
+                    ),
+                ));
             }
         }
         if !d.start_yaw_rad.is_finite() || d.start_yaw_rad.abs() > std::f64::consts::PI + 1e-9 {
@@ -302,13 +303,11 @@ fn validate(
             };
             match target.as_slice() {
                 [x, y] if x.is_finite() && y.is_finite() => {
-                    if let Some(arena) = &raw.arena {
-                        if !arena.contains_xy(*x, *y) {
-                            problems.push(ConfigProblem::new(
-                                tkey.clone(),
-                                format!("({x}, {y}) m is outside the arena"),
-                            ));
-                        }
+                    if raw.arena.as_ref().is_some_and(|a| !a.contains_xy(*x, *y)) {
+                        problems.push(ConfigProblem::new(
+                            tkey.clone(),
+                            format!("({x}, {y}) m is outside the arena"),
+                        ));
                     }
                     current[idx] = [*x, *y];
                 }

@@ -80,12 +80,13 @@ impl LinkUri {
                         ));
                     }
                 }
-                if let Some(addr) = parts.get(3) {
-                    if addr.len() != 10 || !addr.chars().all(|c| c.is_ascii_hexdigit()) {
-                        return Err(format!(
-                            "`{text}`: radio address `{addr}` must be 10 hex digits (e.g. E7E7E7E7E7)"
-                        ));
-                    }
+                if let Some(addr) = parts
+                    .get(3)
+                    .filter(|a| a.len() != 10 || !a.chars().all(|c| c.is_ascii_hexdigit()))
+                {
+                    return Err(format!(
+                        "`{text}`: radio address `{addr}` must be 10 hex digits (e.g. E7E7E7E7E7)"
+                    ));
                 }
                 Ok(Self::Radio(text.to_string()))
             }
