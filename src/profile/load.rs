@@ -106,8 +106,7 @@ fn parse(text: &str, file: &str) -> Result<ProfileFile, ProfileError> {
         let key = if key == "." || key.is_empty() {
             "(top level)".to_string()
         } else {
-            key.replace("drone[", "drone[")
-                .replace("formation[", "formation[")
+            key
         };
         parse_error(key, e.inner())
     })

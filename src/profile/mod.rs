@@ -336,7 +336,7 @@ impl FlightConfig {
             1000.0,
             "ms",
         );
-        if self.telemetry_period_ms % 10 != 0 {
+        if !self.telemetry_period_ms.is_multiple_of(10) {
             p.push(ConfigProblem::new(
                 "flight.telemetry_period_ms",
                 format!(
