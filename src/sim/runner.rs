@@ -1,0 +1,264 @@
+//! The async shell around a [`VirtualCrazyflie`]: [`spawn`] starts a tokio task that wakes
+//! every 1 ms of tokio time (and at once when a host packet arrives), runs the firmware up to
+//! the current time in fixed 1 ms ticks (catching up if woken late), and moves packets
+//! through the faulty virtual radio ([`Transport`]). The [`VirtualHandle`] is the host's side:
+//! send host → Crazyflie packets, receive Crazyflie → host packets, control faults, watch
+//! the true state. Clone it freely; the task ends when every clone is dropped or on
+//! [`VirtualHandle::shutdown`].
+//!
+//! Uses `tokio::time` only, so it runs on tokio's paused clock (virtual time) in tests.
+//! Time: ns since the spawn (the drone's boot).
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use crazyflie_lib::crazyflie_link::Packet;
+use tokio::sync::{mpsc, watch};
+use tokio::time::{Instant, MissedTickBehavior};
+
+use super::config::FaultConfig;
+use super::firmware::VirtualCrazyflie;
+use super::transport::{Transport, TransportStats};
+use super::{TruthState, VirtualParams};
+
+/// Host-side buffer of Crazyflie → host packets before they count as overflow.
+const DOWNLINK_BUFFER: usize = 1024;
+const TICK: Duration = Duration::from_millis(1);
+
+/// Run-time commands to a virtual Crazyflie.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimControl {
+    /// Replace the fault set (transport faults and battery sag).
+    SetFaults(FaultConfig),
+    /// Cut the link now: nothing passes either way afterwards.
+    CutLink,
+    /// End the task.
+    Shutdown,
+}
+
+/// Link counters of one virtual Crazyflie (monotonic), for tests and the console.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    pub transport: TransportStats,
+    /// Packets delivered by the radio that the host did not read in time (buffer full).
+    pub downlink_overflow: u64,
+    /// Packets the firmware's own TX queue dropped.
+    pub firmware_tx_dropped: u64,
+    pub link_cut: bool,
+    /// Last time the radio acknowledged (link alive), ns since boot.
+    pub last_ack_ns: u64,
+}
+
+struct Inner {
+    name: String,
+    start: Instant,
+    uplink: mpsc::UnboundedSender<Packet>,
+    downlink: tokio::sync::Mutex<mpsc::Receiver<Packet>>,
+    control: mpsc::UnboundedSender<SimControl>,
+    truth: watch::Receiver<TruthState>,
+    stats: Arc<Mutex<LinkStats>>,
+}
+
+/// The host's handle on a running virtual Crazyflie. See the module documentation.
+#[derive(Clone)]
+pub struct VirtualHandle {
+    inner: Arc<Inner>,
+}
+
+impl std::fmt::Debug for VirtualHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VirtualHandle")
+            .field("name", &self.inner.name)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Boot a virtual Crazyflie on the current tokio runtime.
+pub fn spawn(params: VirtualParams) -> VirtualHandle {
+    let (up_tx, up_rx) = mpsc::unbounded_channel();
+    let (down_tx, down_rx) = mpsc::channel(DOWNLINK_BUFFER);
+    let (ctl_tx, ctl_rx) = mpsc::unbounded_channel();
+    let transport = Transport::new(params.faults.clone(), params.sim.seed, &params.name);
+    let name = params.name.clone();
+    let cf = VirtualCrazyflie::new(params);
+    let (truth_tx, truth_rx) = watch::channel(cf.truth());
+    let stats = Arc::new(Mutex::new(LinkStats::default()));
+    let start = Instant::now();
+    let task = Task {
+        cf,
+        transport,
+        start,
+        up_rx,
+        down_tx,
+        ctl_rx,
+        truth_tx,
+        stats: stats.clone(),
+        overflow: 0,
+    };
+    tokio::spawn(task.run());
+    VirtualHandle {
+        inner: Arc::new(Inner {
+            name,
+            start,
+            uplink: up_tx,
+            downlink: tokio::sync::Mutex::new(down_rx),
+            control: ctl_tx,
+            truth: truth_rx,
+            stats,
+        }),
+    }
+}
+
+impl VirtualHandle {
+    pub fn name(&self) -> &str {
+        &self.inner.name
+    }
+
+    /// The tokio instant of the drone's boot (time 0 of its clock).
+    pub fn boot_instant(&self) -> Instant {
+        self.inner.start
+    }
+
+    /// Send a host → Crazyflie packet. `false` if the virtual Crazyflie has shut down.
+    pub fn send(&self, packet: Packet) -> bool {
+        self.inner.uplink.send(packet).is_ok()
+    }
+
+    /// Receive the next Crazyflie → host packet; `None` once the drone has shut down.
+    /// Cancel-safe (a dropped call loses no packet).
+    pub async fn recv(&self) -> Option<Packet> {
+        self.inner.downlink.lock().await.recv().await
+    }
+
+    /// A received packet if one is waiting (never waits).
+    pub fn try_recv(&self) -> Option<Packet> {
+        self.inner.downlink.try_lock().ok()?.try_recv().ok()
+    }
+
+    /// Replace the faults (transport and battery sag) from now on.
+    pub fn set_faults(&self, faults: FaultConfig) {
+        let _ = self.inner.control.send(SimControl::SetFaults(faults));
+    }
+
+    /// Cut the link now, for good.
+    pub fn cut_link(&self) {
+        let _ = self.inner.control.send(SimControl::CutLink);
+    }
+
+    /// End the virtual Crazyflie's task.
+    pub fn shutdown(&self) {
+        let _ = self.inner.control.send(SimControl::Shutdown);
+    }
+
+    /// Whether the task is still running.
+    pub fn is_running(&self) -> bool {
+        !self.inner.control.is_closed()
+    }
+
+    /// A watch of the true state, updated every millisecond of simulated time.
+    pub fn truth(&self) -> watch::Receiver<TruthState> {
+        self.inner.truth.clone()
+    }
+
+    /// The latest true state.
+    pub fn truth_now(&self) -> TruthState {
+        self.inner.truth.borrow().clone()
+    }
+
+    pub fn link_stats(&self) -> LinkStats {
+        self.inner.stats.lock().map(|s| *s).unwrap_or_default()
+    }
+
+    /// Time since the virtual radio last acknowledged (the link is alive while this stays
+    /// small; after a cut it grows without bound).
+    pub fn since_last_ack(&self) -> Duration {
+        let boot = self.inner.start;
+        let ack = boot + Duration::from_nanos(self.link_stats().last_ack_ns);
+        Instant::now().saturating_duration_since(ack)
+    }
+}
+
+struct Task {
+    cf: VirtualCrazyflie,
+    transport: Transport,
+    start: Instant,
+    up_rx: mpsc::UnboundedReceiver<Packet>,
+    down_tx: mpsc::Sender<Packet>,
+    ctl_rx: mpsc::UnboundedReceiver<SimControl>,
+    truth_tx: watch::Sender<TruthState>,
+    stats: Arc<Mutex<LinkStats>>,
+    overflow: u64,
+}
+
+impl Task {
+    fn now_ns(&self) -> u64 {
+        Instant::now()
+            .saturating_duration_since(self.start)
+            .as_nanos() as u64
+    }
+
+    async fn run(mut self) {
+        let mut interval = tokio::time::interval_at(self.start, TICK);
+        interval.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        loop {
+            tokio::select! {
+                biased;
+                ctl = self.ctl_rx.recv() => match ctl {
+                    None | Some(SimControl::Shutdown) => break,
+                    Some(SimControl::SetFaults(f)) => {
+                        self.cf.set_battery_sag_ohm(f.battery_sag_ohm);
+                        self.transport.set_faults(f);
+                    }
+                    Some(SimControl::CutLink) => self.transport.cut(),
+                },
+                pk = self.up_rx.recv() => match pk {
+                    None => break,
+                    Some(pk) => {
+                        let now = self.now_ns();
+                        self.transport.push_uplink(now, pk);
+                    }
+                },
+                _ = interval.tick() => {}
+            }
+            self.step();
+        }
+    }
+
+    /// Move everything due: uplink into the firmware, firmware time to now, downlink out.
+    fn step(&mut self) {
+        let now = self.now_ns();
+        while let Ok(pk) = self.up_rx.try_recv() {
+            self.transport.push_uplink(now, pk);
+        }
+        while let Some((at, pk)) = self.transport.pop_uplink(now) {
+            self.cf.handle_uplink(at, &pk);
+            self.forward_downlink(at);
+        }
+        self.cf.advance_to(now);
+        self.forward_downlink(now);
+        while let Some(pk) = self.transport.pop_downlink(now) {
+            if self.down_tx.try_send(pk).is_err() {
+                self.overflow += 1;
+            }
+        }
+        let cut = self.transport.is_cut(now);
+        if let Ok(mut s) = self.stats.lock() {
+            s.transport = self.transport.stats;
+            s.downlink_overflow = self.overflow;
+            s.firmware_tx_dropped = self.cf.dropped_downlink();
+            s.link_cut = cut;
+            if !cut {
+                s.last_ack_ns = now;
+            }
+        }
+        let mut truth = self.cf.truth();
+        truth.link_up = !cut;
+        self.truth_tx.send_replace(truth);
+    }
+
+    fn forward_downlink(&mut self, at_ns: u64) {
+        while let Some(pk) = self.cf.pop_downlink() {
+            self.transport.push_downlink(at_ns, pk);
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! The CRTP services of the virtual firmware: what each decoded uplink packet does and what
+//! is answered, byte for byte as the protocol reference describes (platform version 12 and
+//! version strings, link echo/source, log, param, memory count 0, commanders, high-level
+//! commander replies, localization, supervisor queries and commands). Packets the firmware
+//! would ignore are ignored; nothing here can panic on input.
+
+use crazyflie_lib::crazyflie_link::Packet;
+
+use super::codec::{self, HlCommand, Uplink};
+use super::firmware::VirtualCrazyflie;
+use super::params::P;
+use super::planner::HlParams;
+use super::setpoint::{PRIORITY_CRTP, StabModes, Submitted, from_generic};
+
+/// Platform protocol version served (`CRTP_PROTOCOL_VERSION`).
+pub const PROTOCOL_VERSION: u8 = 12;
+/// Firmware version string (platform version channel, command 1).
+pub const FIRMWARE_VERSION: &str = "2026.08";
+/// Device type string (platform version channel, command 2).
+pub const DEVICE_TYPE: &str = "Crazyflie 2.1";
+const SOURCE_BANNER: &[u8] = b"Bitcraze Crazyflie";
+
+impl VirtualCrazyflie {
+    pub(super) fn dispatch(&mut self, packet: &Packet) {
+        match codec::decode(packet) {
+            Uplink::Echo(data) => {
+                let delay_ms = self.params.f(P::CrtpEchoDelay) as u64;
+                if delay_ms == 0 {
+                    self.send(15, 0, data);
+                } else {
+                    let due = self.tick_ms + delay_ms;
+                    self.echo_queue.push_back((due, Packet::new(15, 0, data)));
+                }
+            }
+            Uplink::Source => {
+                let mut banner = SOURCE_BANNER.to_vec();
+                banner.resize(codec::MAX_PAYLOAD, 0);
+                self.send(15, 1, banner);
+            }
+            Uplink::PlatformVersion(cmd) => {
+                let reply = match cmd {
+                    0 => {
+                        let mut v = vec![0];
+                        v.extend_from_slice(&(PROTOCOL_VERSION as i32).to_le_bytes());
+                        v
+                    }
+                    1 => [&[1u8][..], FIRMWARE_VERSION.as_bytes()].concat(),
+                    2 => [&[2u8][..], DEVICE_TYPE.as_bytes()].concat(),
+                    _ => return,
+                };
+                self.send(13, 1, reply);
+            }
+            Uplink::PlatformCommand(data) => self.platform_command(&data),
+            Uplink::Log { channel, data } => {
+                let mut out = Vec::new();
+                self.log
+                    .handle(channel, &data, self.tick_ms, &self.tm, &mut out);
+                for (ch, d) in out {
+                    self.send(5, ch, d);
+                }
+            }
+            Uplink::Param { channel, data } => {
+                let mut out = Vec::new();
+                let changed = self.params.handle(channel, &data, &mut out);
+                for (ch, d) in out {
+                    self.send(2, ch, d);
+                }
+                if let Some(p) = changed {
+                    self.on_param_written(p);
+                }
+            }
+            Uplink::Memory { channel: 0, data } => {
+                // No memories (no EEPROM, decks' memories or trajectory memory advertised).
+                if data.first() == Some(&1) {
+                    self.send(4, 0, vec![1, 0]);
+                }
+            }
+            Uplink::Memory { .. } => {}
+            Uplink::Rpyt(v) => {
+                if self.supervisor.motors_allowed() {
+                    let modes = StabModes {
+                        roll_rate: self.params.f(P::FmStabRoll) == 0.0,
+                        pitch_rate: self.params.f(P::FmStabPitch) == 0.0,
+                        yaw_rate: self.params.f(P::FmStabYaw) == 0.0,
+                    };
+                    let sp = self.commander.decode_rpyt(&v, modes);
+                    self.submit_crtp(sp);
+                }
+            }
+            Uplink::Generic(g) => {
+                if self.supervisor.motors_allowed() {
+                    self.submit_crtp(from_generic(&g));
+                }
+            }
+            Uplink::NotifySetpointStop { .. } => {
+                let e = self.estimator.out;
+                self.planner.tell_state(e.position_m, e.rpy_rad[2]);
+                self.commander.relax_priority();
+            }
+            Uplink::HighLevel { command, raw } => self.high_level(&command, &raw),
+            Uplink::ExternalPosition(p) | Uplink::ExternalPose { position: p, .. } => {
+                let std = self.params.f(P::LocExtPosStdDev);
+                self.estimator.external_position(p.map(f64::from), std);
+            }
+            Uplink::SupervisorInfo(cmd) => {
+                let bits = self.supervisor_info();
+                let reply = if cmd == 0x0C {
+                    let b = bits.to_le_bytes();
+                    vec![0x8C, b[0], b[1]]
+                } else {
+                    vec![0x80 | cmd, ((bits >> (cmd - 1)) & 1) as u8]
+                };
+                self.send(9, 0, reply);
+            }
+            Uplink::Arm(arm) => {
+                let (ok, armed) = self.supervisor.arm_request(arm);
+                self.send(9, 1, vec![0x81, ok as u8, armed as u8]);
+            }
+            Uplink::CrashRecovery => {
+                let (ok, not_crashed) = self.supervisor.recover_request();
+                self.send(9, 1, vec![0x82, ok as u8, not_crashed as u8]);
+            }
+            Uplink::EmergencyStop => self.emergency_stop(),
+            Uplink::EmergencyStopWatchdog => self.supervisor.watchdog_ping(self.tick_ms),
+            Uplink::Ignored(_) => {}
+        }
+    }
+
+    fn submit_crtp(&mut self, sp: super::setpoint::Setpoint) {
+        if let Submitted::Accepted {
+            preempts_high_level: true,
+        } = self.commander.submit(sp, PRIORITY_CRTP, self.tick_ms)
+        {
+            self.planner.stop();
+        }
+    }
+
+    fn emergency_stop(&mut self) {
+        if self.supervisor.state() != super::supervisor::SupervisorState::Locked {
+            self.supervisor.emergency_stop();
+            self.on_supervisor_change(self.supervisor.state());
+        }
+    }
+
+    fn platform_command(&mut self, data: &[u8]) {
+        match data {
+            // Deprecated arm / crash recovery on the platform port: [cmd, success, state].
+            [1, arm, ..] => {
+                let (ok, armed) = self.supervisor.arm_request(*arm != 0);
+                self.send(13, 0, vec![1, ok as u8, armed as u8]);
+            }
+            [2, ..] => {
+                let (ok, not_crashed) = self.supervisor.recover_request();
+                self.send(13, 0, vec![2, ok as u8, not_crashed as u8]);
+            }
+            // Continuous wave and LED notification: accepted, nothing to show.
+            _ => {}
+        }
+    }
+
+    fn high_level(&mut self, command: &HlCommand, raw: &[u8]) {
+        let ret = match *command {
+            HlCommand::SetGroupMask(mask) => {
+                self.params.set(P::HlGroupMask, mask as f64);
+                let update = self.params.value_update(P::HlGroupMask);
+                self.send(2, 3, update);
+                0
+            }
+            _ => {
+                let params = HlParams {
+                    vtoff_mps: self.params.f(P::HlVtoff),
+                    vland_mps: self.params.f(P::HlVland),
+                    group_mask: self.params.f(P::HlGroupMask) as u8,
+                };
+                let now_s = self.now_s();
+                self.planner.handle(command, now_s, params)
+            }
+        };
+        // The firmware answers every HL packet with [cmd, data[1], data[2], ret].
+        let b = |i: usize| raw.get(i).copied().unwrap_or(0);
+        self.send(8, 0, vec![b(0), b(1), b(2), ret]);
+    }
+
+    fn on_param_written(&mut self, p: P) {
+        match p {
+            P::StabStop if self.params.f(P::StabStop) != 0.0 => self.emergency_stop(),
+            P::SupInfoDump if self.params.f(P::SupInfoDump) != 0.0 => {
+                let line = format!(
+                    "SUP: state {:?}, info 0x{:04x}",
+                    self.supervisor.state(),
+                    self.supervisor_info()
+                );
+                self.console(&line);
+            }
+            _ => {}
+        }
+    }
+}
