@@ -28,7 +28,10 @@ async fn connects_three_in_parallel_and_serves_the_tocs() {
         assert!(logs.contains(&"stateEstimate.x".to_string()));
         assert!(params.contains(&"kalman.resetEstimation".to_string()));
         assert_eq!(cf.platform.protocol_version().await.expect("version"), 12);
-        assert_eq!(cf.platform.device_type_name().await.expect("type"), "Crazyflie 2.1");
+        assert_eq!(
+            cf.platform.device_type_name().await.expect("type"),
+            "Crazyflie 2.1"
+        );
         let flow: u8 = cf.param.get("deck.bcFlow2").await.expect("deck param");
         assert_eq!(flow, 1);
         assert!(!cf.param.is_writable("deck.bcFlow2").expect("known"));
@@ -37,7 +40,9 @@ async fn connects_three_in_parallel_and_serves_the_tocs() {
 }
 
 /// `futures::future::join_all` without the dependency.
-async fn futures_join_all<F: std::future::Future>(futs: impl IntoIterator<Item = F>) -> Vec<F::Output>
+async fn futures_join_all<F: std::future::Future>(
+    futs: impl IntoIterator<Item = F>,
+) -> Vec<F::Output>
 where
     F: Send + 'static,
     F::Output: Send + 'static,
@@ -52,12 +57,22 @@ where
 
 #[tokio::test(start_paused = true)]
 async fn streams_state_estimate_at_100_hz() {
-    let (cf, _h) = connect(VirtualParams::new("log", [0.0; 3], 0.0)).await.expect("connect");
+    let (cf, _h) = connect(VirtualParams::new("log", [0.0; 3], 0.0))
+        .await
+        .expect("connect");
     let mut block = cf.log.create_block().await.expect("block");
-    for v in ["stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw"] {
+    for v in [
+        "stateEstimate.x",
+        "stateEstimate.y",
+        "stateEstimate.z",
+        "stateEstimate.yaw",
+    ] {
         block.add_variable(v).await.expect("add");
     }
-    let stream = block.start(LogPeriod::from_millis(10).expect("period")).await.expect("start");
+    let stream = block
+        .start(LogPeriod::from_millis(10).expect("period"))
+        .await
+        .expect("start");
     let t0 = Instant::now();
     let first = stream.next().await.expect("data");
     let mut n = 1;

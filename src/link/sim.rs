@@ -199,7 +199,11 @@ pub async fn connect(params: VirtualParams) -> Result<(Crazyflie, VirtualHandle)
 pub async fn connect_handle(handle: &VirtualHandle) -> Result<Crazyflie, SimLinkError> {
     let name = handle.name().to_string();
     let conn = Connection::new(Box::new(SimConnection::new(handle.clone())));
-    match tokio::time::timeout(CONNECT_TIMEOUT, Crazyflie::connect_from_link(conn, NoTocCache)).await
+    match tokio::time::timeout(
+        CONNECT_TIMEOUT,
+        Crazyflie::connect_from_link(conn, NoTocCache),
+    )
+    .await
     {
         Ok(Ok(cf)) => Ok(cf),
         Ok(Err(source)) => Err(SimLinkError::Connect { name, source }),
