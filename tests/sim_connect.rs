@@ -40,11 +40,9 @@ async fn connects_three_in_parallel_and_serves_the_tocs() {
 }
 
 /// `futures::future::join_all` without the dependency.
-async fn futures_join_all<F: std::future::Future>(
-    futs: impl IntoIterator<Item = F>,
-) -> Vec<F::Output>
+async fn futures_join_all<F>(futs: impl IntoIterator<Item = F>) -> Vec<F::Output>
 where
-    F: Send + 'static,
+    F: std::future::Future + Send + 'static,
     F::Output: Send + 'static,
 {
     let handles: Vec<_> = futs.into_iter().map(tokio::spawn).collect();
@@ -87,4 +85,102 @@ async fn streams_state_estimate_at_100_hz() {
     println!("log rate {rate:.1} Hz");
     assert!((rate - 100.0).abs() < 2.0, "rate {rate}");
     sleep(Duration::from_millis(1)).await;
+}
+
+#[tokio::test(start_paused = true)]
+async fn boot_console_is_one_line_per_packet_and_garbage_does_not_break_the_link() {
+    let h = cfswarm::sim::spawn(VirtualParams::new("console", [0.0; 3], 0.0));
+    sleep(Duration::from_millis(5)).await;
+    let mut text = String::new();
+    while let Some(pk) = h.try_recv() {
+        assert_eq!(pk.get_port(), 0);
+        let d = pk.get_data();
+        assert!(d.len() <= 30);
+        assert!(d.iter().filter(|&&b| b == b'\n').count() <= 1);
+        assert!(
+            !d[..d.len() - 1].contains(&b'\n'),
+            "the line ending closes a packet"
+        );
+        text.push_str(&String::from_utf8_lossy(d));
+    }
+    assert!(text.contains("SYS: Crazyflie 2.1 is up and running!\n"));
+    assert!(text.contains("DECK_CORE: Deck 0 is: bcFlow2\n"));
+
+    let cf = cfswarm::link::sim::connect_handle(&h)
+        .await
+        .expect("connect");
+    // Malformed and unknown packets straight into the radio: truncated setpoints, oversized
+    // payloads, unknown ports, a short log command, a param write of the wrong size.
+    let garbage: [&[u8]; 8] = [
+        &[0x70, 10, 1, 2],
+        &[0x30, 0, 0],
+        &[0x50; 31],
+        &[0xA0, 1, 2, 3],
+        &[0x51, 3],
+        &[0x22, 0, 0],
+        &[0x80],
+        &[0xFF],
+    ];
+    for g in garbage {
+        let pk = cfswarm::sim::codec::packet_from_wire(g).expect("non-empty");
+        assert!(h.send(pk));
+    }
+    let mut long = vec![0x72u8];
+    long.extend([0u8; 40]);
+    h.send(cfswarm::sim::codec::packet_from_wire(&long).expect("non-empty"));
+    sleep(Duration::from_millis(20)).await;
+    let kp: f32 = cf
+        .param
+        .get("pid_rate.roll_kp")
+        .await
+        .expect("still answering");
+    assert_eq!(kp, 250.0);
+    assert!(h.is_running());
+}
+
+#[tokio::test(start_paused = true)]
+async fn unsolicited_param_update_and_external_position() {
+    let (cf, _h) = connect(VirtualParams::new("misc", [0.0; 3], 0.0))
+        .await
+        .expect("connect");
+    let mask: u8 = cf.param.get("hlCommander.groupmask").await.expect("read");
+    assert_eq!(mask, 0);
+    // The deprecated HL command changes the param inside the firmware, which tells the host.
+    cf.high_level_commander
+        .set_group_mask(3)
+        .await
+        .expect("mask");
+    sleep(Duration::from_millis(20)).await;
+    let mask: u8 = cf.param.get("hlCommander.groupmask").await.expect("cached");
+    assert_eq!(
+        mask, 3,
+        "cache updated by the firmware's value-update packet"
+    );
+
+    let mut block = cf.log.create_block().await.expect("block");
+    block.add_variable("stateEstimate.x").await.expect("x");
+    block.add_variable("stateEstimate.y").await.expect("y");
+    let stream = block
+        .start(LogPeriod::from_millis(10).expect("p"))
+        .await
+        .expect("start");
+    for _ in 0..100 {
+        cf.localization
+            .external_pose
+            .send_external_position([1.0, -0.5, 0.0])
+            .await
+            .expect("ext");
+        sleep(Duration::from_millis(10)).await;
+    }
+    let mut last = None;
+    let deadline = Instant::now() + Duration::from_millis(50);
+    while let Ok(Ok(d)) = tokio::time::timeout_at(deadline, stream.next()).await {
+        last = Some((
+            d.data["stateEstimate.x"].to_f64_lossy(),
+            d.data["stateEstimate.y"].to_f64_lossy(),
+        ));
+    }
+    let (x, y) = last.expect("samples");
+    println!("estimate after 1 s of external positions: ({x:.3}, {y:.3})");
+    assert!((x - 1.0).abs() < 0.02 && (y + 0.5).abs() < 0.02);
 }

@@ -70,3 +70,76 @@ fn random_bytes_never_panic_the_core_and_replies_fit_a_crtp_packet() {
         }
     }
 }
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        /// Random byte strings on random ports at random times never panic the core, and
+        /// every reply fits a CRTP packet.
+        #[test]
+        fn random_packet_sequences(seq in proptest::collection::vec(
+            (any::<u8>(), proptest::collection::vec(any::<u8>(), 0..40), 0u64..20_000_000),
+            1..150,
+        )) {
+            let mut cf = VirtualCrazyflie::new(quiet("prop"));
+            let mut t = 0;
+            for (header, data, dt) in seq {
+                t += dt;
+                let mut wire = vec![header];
+                wire.extend(data);
+                let pk = cfswarm::sim::codec::packet_from_wire(&wire).expect("non-empty");
+                cf.handle_uplink(t, &pk);
+                while let Some(out) = cf.pop_downlink() {
+                    prop_assert!(out.get_data().len() <= 30);
+                }
+            }
+            let truth = cf.truth();
+            prop_assert!(truth.position_m.iter().all(|v| v.is_finite()));
+        }
+    }
+}
+
+#[test]
+fn toc_info_is_the_same_for_every_drone_and_answers_like_the_firmware() {
+    let info = |name: &str, port: u8| {
+        let mut cf = VirtualCrazyflie::new(quiet(name));
+        while cf.pop_downlink().is_some() {}
+        cf.handle_uplink(0, &Packet::new(port, 0, vec![3]));
+        cf.pop_downlink().expect("TOC info").get_data().clone()
+    };
+    let log_a = info("a", 5);
+    assert_eq!(log_a, info("b", 5), "CRC depends on the layout only");
+    assert_eq!(log_a.len(), 9);
+    assert_eq!(&log_a[7..], &[16, 128], "block and variable limits");
+    assert_eq!(info("a", 2).len(), 7);
+    assert_eq!(info("a", 2), info("c", 2));
+
+    let mut cf = VirtualCrazyflie::new(quiet("replies"));
+    while cf.pop_downlink().is_some() {}
+    let mut ask = |port: u8, ch: u8, data: &[u8]| {
+        cf.handle_uplink(0, &Packet::new(port, ch, data.to_vec()));
+        let out: Vec<Vec<u8>> = std::iter::from_fn(|| cf.pop_downlink())
+            .map(|p| p.get_data().clone())
+            .collect();
+        out
+    };
+    assert_eq!(ask(13, 1, &[0]), [vec![0, 12, 0, 0, 0]]);
+    assert_eq!(ask(5, 1, &[5]), [vec![5, 0, 0]]);
+    assert_eq!(ask(4, 0, &[1]), [vec![1, 0]]);
+    assert_eq!(
+        ask(2, 1, &[0xFF, 0xFF]),
+        [vec![0xFF, 0xFF, 2]],
+        "unknown param: ENOENT"
+    );
+    assert_eq!(ask(15, 0, &[1, 2, 3]), [vec![1, 2, 3]], "echo");
+    let source = ask(15, 1, &[]);
+    assert!(source[0].starts_with(b"Bitcraze Crazyflie") && source[0].len() == 30);
+    assert!(ask(15, 3, &[]).is_empty(), "null packet ignored");
+    assert!(ask(15, 2, &[9; 30]).is_empty(), "sink");
+    assert_eq!(ask(9, 0, &[0x0C])[0][0], 0x8C);
+    assert_eq!(ask(9, 1, &[0x02]), [vec![0x82, 1, 1]], "nothing to recover");
+}

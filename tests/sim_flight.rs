@@ -463,3 +463,117 @@ async fn high_level_take_off_and_land() {
     sleep(Duration::from_secs(6)).await;
     assert_eq!(h.truth_now().supervisor, SupervisorState::ReadyToFly);
 }
+
+/// Send `f()` at 100 Hz for `secs`.
+async fn stream_for<F, Fut>(secs: f64, mut f: F)
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = crazyflie_lib::Result<()>>,
+{
+    let t0 = Instant::now();
+    let mut tick = interval(Duration::from_millis(10));
+    while t0.elapsed().as_secs_f64() < secs {
+        tick.tick().await;
+        f().await.expect("setpoint");
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn position_velocity_and_full_state_setpoints_fly_where_asked() {
+    let (x0, y0) = (0.4, -0.6);
+    let mut p = quiet("pos");
+    p.start_position_m = [x0, y0, 0.0];
+    let (cf, h) = connect(p).await.expect("connect");
+    cf.param.set("kalman.initialX", x0 as f32).await.expect("x");
+    cf.param.set("kalman.initialY", y0 as f32).await.expect("y");
+    cf.param
+        .set("kalman.resetEstimation", 1u8)
+        .await
+        .expect("reset");
+    sleep(Duration::from_millis(20)).await;
+    let (xf, yf) = (x0 as f32, y0 as f32);
+    stream_for(8.0, || cf.commander.setpoint_position(xf, yf, 0.5, 0.0)).await;
+    let t = h.truth_now();
+    assert!((t.position_m[2] - 0.5).abs() < 0.03, "{:?}", t.position_m);
+    assert!((t.position_m[0] - x0).abs() < 0.01 && (t.position_m[1] - y0).abs() < 0.01);
+
+    let mut block = cf.log.create_block().await.expect("block");
+    block.add_variable("range.zrange").await.expect("zrange");
+    block.add_variable("stateEstimateZ.z").await.expect("z mm");
+    let stream = block
+        .start(LogPeriod::from_millis(10).expect("p"))
+        .await
+        .expect("start");
+    let d = stream.next().await.expect("data");
+    let (zrange, z_mm) = (
+        d.data["range.zrange"].to_f64_lossy(),
+        d.data["stateEstimateZ.z"].to_f64_lossy(),
+    );
+    println!("at 0.5 m: range.zrange {zrange} mm, stateEstimateZ.z {z_mm} mm");
+    assert!((zrange - 1000.0 * t.position_m[2]).abs() < 3.0);
+    assert!((z_mm - 1000.0 * t.position_m[2]).abs() < 3.0);
+    drop(stream);
+
+    stream_for(5.0, || {
+        cf.commander.setpoint_position(xf + 0.5, yf, 0.5, 30.0)
+    })
+    .await;
+    let t = h.truth_now();
+    println!(
+        "position setpoint +0.5 m x, yaw 30°: at {:?}, yaw {:.1}°",
+        t.position_m,
+        t.rpy_rad[2].to_degrees()
+    );
+    assert!((t.position_m[0] - (x0 + 0.5)).abs() < 0.03);
+    assert!((t.rpy_rad[2].to_degrees() - 30.0).abs() < 2.0);
+
+    stream_for(2.0, || {
+        cf.commander.setpoint_velocity_world(0.0, 0.3, 0.0, 0.0)
+    })
+    .await;
+    let v = h.truth_now();
+    println!("velocity world vy 0.3: vy {:.3} m/s", v.velocity_mps[1]);
+    assert!((v.velocity_mps[1] - 0.3).abs() < 0.05 && v.velocity_mps[0].abs() < 0.05);
+    assert!(v.position_m[1] > t.position_m[1] + 0.3);
+
+    let q = [0.0f32, 0.0, 0.0, 1.0];
+    let target = [x0 as f32, y0 as f32, 0.7];
+    stream_for(6.0, || {
+        cf.commander
+            .setpoint_full_state(target, [0.0; 3], [0.0; 3], q, [0.0; 3])
+    })
+    .await;
+    let f = h.truth_now();
+    println!("full state to {target:?}: at {:?}", f.position_m);
+    for (got, want) in f.position_m.iter().zip(target) {
+        assert!((got - want as f64).abs() < 0.05, "{:?}", f.position_m);
+    }
+    assert!(f.rpy_rad[2].abs() < 0.05, "yaw from the quaternion");
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_hard_fall_tips_it_over_and_the_supervisor_reports_a_crash() {
+    let (cf, h) = connect(quiet("crash")).await.expect("connect");
+    hover(&cf, &h, 9.0, ramp(1.6), |_, _| {}).await;
+    assert!(h.truth_now().position_m[2] > 1.5);
+    cf.commander.setpoint_stop().await.expect("stop");
+    sleep(Duration::from_millis(1000)).await;
+    let t = h.truth_now();
+    assert!(t.on_ground);
+    assert_eq!(t.supervisor, SupervisorState::Crashed);
+    assert!(t.rpy_rad[0].abs() > 3.0, "on its back");
+    assert_ne!(t.supervisor_info & (1 << 5), 0, "tumbled bit");
+    assert_ne!(t.supervisor_info & (1 << 7), 0, "crashed bit");
+    cf.supervisor
+        .send_crash_recovery_request()
+        .await
+        .expect("recover");
+    sleep(Duration::from_millis(100)).await;
+    assert_eq!(
+        h.truth_now().supervisor,
+        SupervisorState::Crashed,
+        "still upside down"
+    );
+    hover(&cf, &h, 0.5, |_| 0.5, |_, _| {}).await;
+    assert_eq!(h.truth_now().motor_cmd, [0; 4]);
+}

@@ -138,7 +138,7 @@ impl Estimator {
             acc_g: [0, 1, 2].map(|i| acc[i] + rng.normal(n.acc_std_g)),
             ..*prev
         };
-        if now_ms % 10 == 0 {
+        if now_ms.is_multiple_of(10) {
             let b = &ph.body;
             let cos_tilt = (b.q * Vector3::z()).z;
             let h = b.p.z;

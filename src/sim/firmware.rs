@@ -202,14 +202,14 @@ impl VirtualCrazyflie {
         self.supervisor
             .observe_acc(k, self.sensors.acc_g[2], tumble_check);
         let st = self.control_state();
-        if k % 10 == 0 {
+        if k.is_multiple_of(10) {
             let e = self.estimator.out;
             let sp = self
                 .planner
                 .setpoint(self.now_s(), e.position_m, e.rpy_rad[2]);
             self.commander.submit(sp, PRIORITY_HIGH_LEVEL, k);
         }
-        if k % 40 == 0 {
+        if k.is_multiple_of(40) {
             self.supervise(k);
         }
         let mut sp: Setpoint = *self.commander.active();
@@ -235,7 +235,7 @@ impl VirtualCrazyflie {
         let hover = self.physics.hover_thrust_n();
         self.battery
             .step(1e-3, self.physics.total_thrust_n(), hover);
-        if k % 10 == 0 {
+        if k.is_multiple_of(10) {
             self.vbat_measured_v =
                 self.battery.voltage_v() + self.rng.normal(self.cfg.sim.battery.noise_v);
         }

@@ -140,9 +140,8 @@ impl Physics {
             + Vector3::new(0.0, 0.0, -g);
         // (4.1c): torques Σ f_i y_i, Σ −f_i x_i, Σ f_i c_i, minus the gyroscopic term.
         let mut torque = Vector3::zeros();
-        for i in 0..4 {
-            let (x, y) = self.arm_xy[i];
-            torque += Vector3::new(f[i] * y, -f[i] * x, f[i] * self.yaw_coef[i]);
+        for ((fi, (x, y)), c) in f.iter().zip(self.arm_xy).zip(self.yaw_coef) {
+            torque += Vector3::new(fi * y, -fi * x, fi * c);
         }
         let jw = j.component_mul(&b.w);
         let w_dot = (torque - b.w.cross(&jw)).component_div(&j);

@@ -256,7 +256,7 @@ impl PidController {
             self.prev_modes = Some(sp.mode);
             self.reset_all(st);
         }
-        let attitude_tick = tick % 2 == 0;
+        let attitude_tick = tick.is_multiple_of(2);
         if attitude_tick {
             let yaw = &mut self.attitude_desired_deg[2];
             if sp.mode.yaw == Mode::Velocity {
@@ -277,7 +277,7 @@ impl PidController {
             }
             *yaw = cap_angle_deg(*yaw);
         }
-        if tick % 10 == 0 {
+        if tick.is_multiple_of(10) {
             self.position_loop(sp, st, &c);
         }
         if attitude_tick {
