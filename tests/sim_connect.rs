@@ -184,3 +184,27 @@ async fn unsolicited_param_update_and_external_position() {
     println!("estimate after 1 s of external positions: ({x:.3}, {y:.3})");
     assert!((x - 1.0).abs() < 0.02 && (y + 0.5).abs() < 0.02);
 }
+
+#[tokio::test(start_paused = true)]
+async fn dropping_every_handle_or_shutdown_ends_the_task() {
+    let h = cfswarm::sim::spawn(VirtualParams::new("gone", [0.0; 3], 0.0));
+    let mut truth = h.truth();
+    truth.changed().await.expect("running: truth updates");
+    drop(h);
+    let ended = tokio::time::timeout(Duration::from_secs(1), async {
+        while truth.changed().await.is_ok() {}
+    })
+    .await;
+    assert!(ended.is_ok(), "the task dropped its truth sender");
+
+    let (cf, h) = connect(VirtualParams::new("shut", [0.0; 3], 0.0))
+        .await
+        .expect("connect");
+    h.shutdown();
+    let reason = tokio::time::timeout(Duration::from_secs(2), cf.wait_disconnect())
+        .await
+        .expect("the link notices");
+    assert!(!h.is_running());
+    assert!(!reason.is_empty());
+    println!("after shutdown: `{reason}`");
+}

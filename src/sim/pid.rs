@@ -3,7 +3,7 @@
 //! units: position m → velocity m/s (100 Hz) → roll/pitch deg and thrust (16-bit) → body
 //! rates deg/s (500 Hz) → int16 roll/pitch/yaw commands → four 16-bit motor commands.
 //! x/y loops run in the yaw-rotated body frame; pitch uses the legacy sign (positive = nose
-//! up), so the pitch-rate loop measures `−gyro.y`. PID derivative terms act on the
+//! up), so the pitch-rate loop measures `−gyro.y`. The mixer is in [`super::mixer`]. PID derivative terms act on the
 //! measurement, integrals are clamped to `i_limit` before the gain, as in `pid.c`.
 //!
 //! The seed's Table 1 gains are the defaults (see [`crate::vehicle::FirmwareGains`]); the
@@ -364,25 +364,6 @@ impl PidController {
     }
 }
 
-/// Legacy quadrotor mixer (`power_distribution_quadrotor.c`): M1 front-right, M2 back-right,
-/// M3 back-left, M4 front-left. If a motor would exceed 65535 the excess is taken off all
-/// four (attitude authority is kept); then each is clamped to 0 ..= 65535.
-pub fn mix(c: &Control) -> [u16; 4] {
-    let r = (c.roll / 2.0).trunc();
-    let p = (c.pitch / 2.0).trunc();
-    let y = c.yaw;
-    let t = c.thrust;
-    let mut m = [t - r + p + y, t - r - p - y, t + r - p + y, t + r + p - y];
-    let max = m.iter().cloned().fold(f64::MIN, f64::max);
-    if max > 65535.0 {
-        let excess = max - 65535.0;
-        for v in &mut m {
-            *v -= excess;
-        }
-    }
-    m.map(|v| v.clamp(0.0, 65535.0) as u16)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -425,39 +406,7 @@ mod tests {
         }
         // z error 0.5 m → vz sp 1.0 (kp 2) + integral; thrust > base.
         assert!(ctl.thrust > 36000.0 + 20_000.0, "{ctl:?}");
-        let m = mix(&ctl);
+        let m = super::super::mixer::mix(&ctl);
         assert!(m.iter().all(|&v| v == m[0]), "level: equal motors {m:?}");
-    }
-
-    #[test]
-    fn mixer_signs_follow_the_motor_layout() {
-        // Positive roll command: left motors (M3, M4) up; positive pitch (nose up): front
-        // motors (M1, M4) up; positive (negated) yaw: M1/M3 up.
-        let base = Control {
-            thrust: 30000.0,
-            ..Control::default()
-        };
-        let m = mix(&Control {
-            roll: 1000.0,
-            ..base
-        });
-        assert!(m[2] > m[0] && m[3] > m[1]);
-        let m = mix(&Control {
-            pitch: 1000.0,
-            ..base
-        });
-        assert!(m[0] > m[1] && m[3] > m[2]);
-        let m = mix(&Control {
-            yaw: 1000.0,
-            ..base
-        });
-        assert!(m[0] > m[1] && m[2] > m[3]);
-        let m = mix(&Control {
-            thrust: 65000.0,
-            roll: 4000.0,
-            ..Control::default()
-        });
-        assert_eq!(m[2], 65535);
-        assert_eq!(m[2] - m[0], 4000);
     }
 }

@@ -117,10 +117,6 @@ impl Commander {
         &self.active
     }
 
-    pub fn priority(&self) -> u8 {
-        self.priority
-    }
-
     /// Age of the active setpoint, ms (the supervisor's watchdog input).
     pub fn age_ms(&self, now_ms: u64) -> u64 {
         now_ms.saturating_sub(self.timestamp_ms)
