@@ -1,0 +1,235 @@
+//! cfswarm's own message types (schema names `cfswarm.*`, JSON with a JSON Schema each).
+//!
+//! Units: SI and radians in fields whose names carry the unit (`position_m`,
+//! `yaw_rate_rad_s`, `latency_ms`); the `wire` parts of a setpoint hold exactly what went to
+//! crazyflie-lib, in the firmware's units (degrees, deg/s, 16-bit thrust). Positions are in
+//! the world frame (x forward, y left, z up). `timestamp` is the run clock, like the MCAP
+//! log time. Every `f64` must be finite: unknown values are `None` (JSON `null`).
+//! No nested arrays anywhere (Foxglove's FoxQL cannot plot them).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::foxglove::{Time, Vector3};
+
+/// `/<drone>/state`: the state estimate as received from the Crazyflie.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DroneState {
+    pub timestamp: Time,
+    /// The Crazyflie's own log timestamp, ms since its boot.
+    pub cf_time_ms: u32,
+    pub position_m: Vector3,
+    pub velocity_mps: Vector3,
+    pub roll_rad: f64,
+    pub pitch_rad: f64,
+    pub yaw_rad: f64,
+}
+
+/// `/<drone>/setpoint`: what was sent to the drone this tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Setpoint {
+    pub timestamp: Time,
+    pub command: SetpointCommand,
+}
+
+/// A setpoint in SI units, with the arguments of the crazyflie-lib call that sent it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "mode", rename_all = "snake_case")]
+pub enum SetpointCommand {
+    /// On-board velocity control in the world frame (`setpoint_velocity_world`).
+    VelocityWorld {
+        vx_mps: f64,
+        vy_mps: f64,
+        vz_mps: f64,
+        yaw_rate_rad_s: f64,
+        wire: VelocityWorldWire,
+    },
+    /// On-board hover: body-frame velocity at an absolute height (`setpoint_hover`).
+    Hover {
+        vx_mps: f64,
+        vy_mps: f64,
+        yaw_rate_rad_s: f64,
+        z_m: f64,
+        wire: HoverWire,
+    },
+    /// On-board position control (`setpoint_position`).
+    Position {
+        position_m: Vector3,
+        yaw_rad: f64,
+        wire: PositionWire,
+    },
+    /// Off-board: body rates and collective thrust (`setpoint_rpyt` in rate mode).
+    Rates {
+        roll_rate_rad_s: f64,
+        pitch_rate_rad_s: f64,
+        yaw_rate_rad_s: f64,
+        thrust_n: f64,
+        wire: RatesWire,
+    },
+    /// Motors off (`setpoint_stop`).
+    Stop,
+}
+
+/// Arguments of `setpoint_velocity_world`: m/s and deg/s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct VelocityWorldWire {
+    pub vx: f32,
+    pub vy: f32,
+    pub vz: f32,
+    pub yawrate: f32,
+}
+
+/// Arguments of `setpoint_hover`: m/s (body frame), deg/s, m.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct HoverWire {
+    pub vx: f32,
+    pub vy: f32,
+    pub yawrate: f32,
+    pub zdistance: f32,
+}
+
+/// Arguments of `setpoint_position`: m and degrees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PositionWire {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub yaw: f32,
+}
+
+/// Arguments of `setpoint_rpyt`: deg/s with the signs the library takes, 16-bit thrust.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RatesWire {
+    pub roll: f32,
+    pub pitch: f32,
+    pub yawrate: f32,
+    pub thrust: u16,
+}
+
+/// `/<drone>/target`: the position the drone is currently sent towards.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Target {
+    pub timestamp: Time,
+    pub position_m: Vector3,
+    pub yaw_rad: f64,
+    /// Where the target came from: `formation`, `manual`, `takeoff`, `land`, `ladder`, …
+    pub source: String,
+}
+
+/// `/<drone>/link`: link quality over the last reporting interval.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LinkStats {
+    pub timestamp: Time,
+    /// Fraction of uplink packets acknowledged, 0–1.
+    pub ack_rate: f64,
+    /// Round-trip latency (e.g. a link-service ping), ms; `None` if not measured.
+    pub latency_ms: Option<f64>,
+    /// Packets per second, console → drone.
+    pub up_pps: f64,
+    /// Packets per second, drone → console.
+    pub down_pps: f64,
+    /// Packets lost since the link was opened (cumulative).
+    pub lost_total: u64,
+    /// Received signal strength, dBm (Crazyradio only).
+    pub rssi_dbm: Option<f64>,
+}
+
+/// `/<drone>/status`: slow-changing health of one drone.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DroneStatus {
+    pub timestamp: Time,
+    pub battery_v: f64,
+    /// `pm.state`: battery, charging, charged, low_power, shut_down (or unknown).
+    pub battery_state: String,
+    /// `supervisor.info` state name (e.g. `ready_to_fly`, `flying`, `locked`).
+    pub supervisor_state: String,
+    /// `supervisor.info` bitfield as received.
+    pub supervisor_bits: u16,
+    pub estimator_converged: bool,
+    /// The console's flight phase for this drone (e.g. `idle`, `takeoff`, `flying`, `landing`).
+    pub flight_phase: String,
+}
+
+/// `/<drone>/console`: one line of firmware console text.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ConsoleLine {
+    pub timestamp: Time,
+    pub text: String,
+}
+
+/// `/planner`: one planner call.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PlannerCall {
+    pub timestamp: Time,
+    /// `centralised` or `admm` (or whatever the planner calls itself).
+    pub solver: String,
+    /// Solver outcome (`solved`, `almost_solved`, `max_iterations`, `infeasible`, …).
+    pub status: String,
+    pub objective: Option<f64>,
+    pub iterations: u32,
+    pub assemble_ms: f64,
+    pub solve_ms: f64,
+    pub total_ms: f64,
+    pub deadline_ms: f64,
+    pub deadline_missed: bool,
+    /// ADMM primal residual per iteration (empty for the centralised solver).
+    pub admm_primal_residual: Vec<f64>,
+    /// ADMM dual residual per iteration.
+    pub admm_dual_residual: Vec<f64>,
+}
+
+/// One drone pair's distance in `/separation`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PairDistance {
+    pub a: String,
+    pub b: String,
+    pub distance_m: f64,
+}
+
+/// `/separation`: all pairwise distances (flat), the minimum and its margin to Δ.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Separation {
+    pub timestamp: Time,
+    pub pairs: Vec<PairDistance>,
+    /// Smallest pairwise distance, m (`None` with fewer than two drones).
+    pub min_distance_m: Option<f64>,
+    pub min_a: String,
+    pub min_b: String,
+    /// Minimum safe distance Δ, m (the collision constraint's radius).
+    pub delta_m: f64,
+    /// The alarm fires when the minimum is below Δ + this margin, m.
+    pub alarm_margin_m: f64,
+    /// `min_distance_m - delta_m`, m (negative: Δ violated).
+    pub clearance_m: Option<f64>,
+    pub alarm: bool,
+}
+
+/// `/ladder`: one sample of a ladder step test.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LadderSample {
+    pub timestamp: Time,
+    pub drone: String,
+    pub step_index: u32,
+    pub reference_m: f64,
+    pub measured_m: f64,
+    /// The linear model's prediction for this instant, m.
+    pub predicted_m: Option<f64>,
+    /// Set on the sample that completes a step.
+    pub step: Option<LadderStepMetrics>,
+}
+
+/// Metrics of one completed ladder step.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LadderStepMetrics {
+    pub step_index: u32,
+    pub from_m: f64,
+    pub to_m: f64,
+    /// 10–90 % rise time, s.
+    pub rise_time_s: Option<f64>,
+    pub overshoot_pct: f64,
+    /// Time to stay within the settling band, s.
+    pub settling_time_s: Option<f64>,
+    pub steady_state_error_m: f64,
+    /// RMS of measured − predicted over the step, m.
+    pub model_rms_error_m: Option<f64>,
+}
