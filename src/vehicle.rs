@@ -56,7 +56,14 @@ impl VehicleParams {
 
     /// Range checks, reported under `prefix` (e.g. `vehicle`).
     pub fn validate(&self, prefix: &str, problems: &mut Vec<ConfigProblem>) {
-        check_range(problems, &format!("{prefix}.mass_kg"), self.mass_kg, 0.01, 0.2, "kg");
+        check_range(
+            problems,
+            &format!("{prefix}.mass_kg"),
+            self.mass_kg,
+            0.01,
+            0.2,
+            "kg",
+        );
         for (i, j) in self.inertia_kg_m2.iter().enumerate() {
             check_range(
                 problems,
@@ -67,7 +74,14 @@ impl VehicleParams {
                 "kg·m²",
             );
         }
-        check_range(problems, &format!("{prefix}.arm_m"), self.arm_m, 0.01, 0.5, "m");
+        check_range(
+            problems,
+            &format!("{prefix}.arm_m"),
+            self.arm_m,
+            0.01,
+            0.5,
+            "m",
+        );
         check_range(
             problems,
             &format!("{prefix}.thrust_max_per_motor_n"),
@@ -135,7 +149,12 @@ pub struct Pid {
 
 impl Pid {
     const fn new(kp: f64, ki: f64, kd: f64, i_limit: f64) -> Self {
-        Self { kp, ki, kd, i_limit }
+        Self {
+            kp,
+            ki,
+            kd,
+            i_limit,
+        }
     }
 }
 

@@ -110,6 +110,7 @@ impl SyntheticFlight {
             })
             .collect();
         let mut formation = u64::MAX;
+        let mut in_alarm = false;
         for (i, name) in names.iter().enumerate() {
             out.push(Stamped::new(
                 0,
@@ -303,13 +304,8 @@ impl SyntheticFlight {
                     self.delta_m,
                     ALARM_MARGIN_M,
                 );
-                if sep.alarm
-                    && !out
-                        .iter()
-                        .rev()
-                        .take(200)
-                        .any(|m| matches!(&m.record, Record::Event(l) if l.name == "alarm"))
-                {
+                // One alarm event per episode, when the alarm comes on.
+                if sep.alarm && !in_alarm {
                     out.push(Stamped::new(
                         t_ns,
                         Record::event(
@@ -326,6 +322,7 @@ impl SyntheticFlight {
                         ),
                     ));
                 }
+                in_alarm = sep.alarm;
                 out.push(Stamped::new(t_ns, Record::Separation(sep)));
             }
             if every(self.scene_hz, tick, base_hz) {
