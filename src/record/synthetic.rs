@@ -27,6 +27,8 @@ pub struct SyntheticFlight {
     pub planner_hz: f64,
     /// `/scene`, `/tf` and `/<drone>/plan`.
     pub scene_hz: f64,
+    /// `/ladder` samples of the first drone's height.
+    pub ladder_hz: f64,
     pub formation_period_s: f64,
     pub delta_m: f64,
 }
@@ -41,6 +43,7 @@ impl Default for SyntheticFlight {
             link_hz: 10.0,
             planner_hz: 10.0,
             scene_hz: 10.0,
+            ladder_hz: 10.0,
             formation_period_s: 5.0,
             delta_m: 0.3,
         }
@@ -372,9 +375,10 @@ impl SyntheticFlight {
                     })),
                 ));
             }
-            if every(10.0, tick, base_hz) && self.drones > 0 {
+            if every(self.ladder_hz, tick, base_hz) && self.drones > 0 {
                 let step_index = k as u32;
-                let done = ((tick + 10) as f64 * dt / self.formation_period_s) as u64 != k;
+                let next = tick + (base_hz / self.ladder_hz).round().max(1.0) as u64;
+                let done = (next as f64 * dt / self.formation_period_s) as u64 != k;
                 out.push(Stamped::new(
                     t_ns,
                     Record::Ladder(LadderSample {
