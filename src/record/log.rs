@@ -14,7 +14,8 @@ use super::message::{EventKind, Record, Stamped};
 use super::run::RunInfo;
 use super::stats::{FlightStats, StatsConfig};
 use super::summary::FlightSummary;
-use super::writer::parse_drop_total;
+use super::thread::parse_drop_total;
+use super::types::{DroneState, PlannerCall, Separation, Target};
 use crate::time::Nanos;
 
 /// An attachment stored in the file (the profile, normally).
@@ -181,13 +182,53 @@ impl FlightLog {
     }
 
     /// The messages of one topic, in log-time order.
-    pub fn topic<'a>(&'a self, topic: &str) -> impl Iterator<Item = &'a Stamped> + 'a {
+    pub fn topic<'a>(&'a self, topic: &str) -> impl Iterator<Item = &'a Stamped> + use<'a> {
         self.by_topic
             .get(topic)
             .map(|v| v.as_slice())
             .unwrap_or(&[])
             .iter()
             .map(|&i| &self.messages[i as usize])
+    }
+
+    /// A drone's state estimates with their log times.
+    pub fn states<'a>(
+        &'a self,
+        drone: &str,
+    ) -> impl Iterator<Item = (Nanos, &'a DroneState)> + use<'a> {
+        self.topic(&format!("/{drone}/state"))
+            .filter_map(|m| match &m.record {
+                Record::State { msg, .. } => Some((m.log_time_ns, msg)),
+                _ => None,
+            })
+    }
+
+    /// A drone's targets with their log times.
+    pub fn targets<'a>(
+        &'a self,
+        drone: &str,
+    ) -> impl Iterator<Item = (Nanos, &'a Target)> + use<'a> {
+        self.topic(&format!("/{drone}/target"))
+            .filter_map(|m| match &m.record {
+                Record::Target { msg, .. } => Some((m.log_time_ns, msg)),
+                _ => None,
+            })
+    }
+
+    /// Every `/separation` message with its log time.
+    pub fn separations(&self) -> impl Iterator<Item = (Nanos, &Separation)> {
+        self.topic("/separation").filter_map(|m| match &m.record {
+            Record::Separation(s) => Some((m.log_time_ns, s)),
+            _ => None,
+        })
+    }
+
+    /// Every planner call with its log time.
+    pub fn planner_calls(&self) -> impl Iterator<Item = (Nanos, &PlannerCall)> {
+        self.topic("/planner").filter_map(|m| match &m.record {
+            Record::Planner(p) => Some((m.log_time_ns, p)),
+            _ => None,
+        })
     }
 
     /// Drone names: the run's list, then any others seen in per-drone topics.

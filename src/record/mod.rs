@@ -27,6 +27,7 @@
 mod config;
 mod csv;
 pub mod foxglove;
+mod kind;
 mod log;
 mod logbook;
 mod message;
@@ -36,6 +37,7 @@ pub mod scene;
 mod stats;
 mod summary;
 pub mod synthetic;
+mod thread;
 pub mod types;
 mod writer;
 

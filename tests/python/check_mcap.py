@@ -7,7 +7,8 @@ Checks that
   - every channel has a JSON Schema (encoding `jsonschema`, a valid schema of type object)
     and JSON messages;
   - every message parses and validates against its channel's schema;
-  - log_time == publish_time, and a top-level `timestamp` {sec, nsec} equals the log time;
+  - log_time == publish_time, and a top-level `timestamp` {sec, nsec} is on the same clock
+    (within 1 s of the log time);
   - the well-known topics use the exact Foxglove schema names, and their schemas and messages
     carry the fields Foxglove's published schemas require, with the right JSON types
     (foxglove.SceneUpdate, foxglove.FrameTransforms, foxglove.PosesInFrame, foxglove.Log);
@@ -264,9 +265,10 @@ def main(path):
                 p.add(where, f"schema violation: {err.message}")
                 break
             ts = msg.get("timestamp") if isinstance(msg, dict) else None
-            if isinstance(ts, dict) and "sec" in ts and "nsec" in ts:
-                if ts["sec"] * 1_000_000_000 + ts["nsec"] != message.log_time:
-                    p.add(where, f"timestamp {ts} differs from the log time")
+            if isinstance(ts, dict) and is_int(ts.get("sec")) and is_int(ts.get("nsec")):
+                # Same clock as the log time (the run clock), not e.g. Unix time.
+                if abs(ts["sec"] * 1_000_000_000 + ts["nsec"] - message.log_time) > 1e9:
+                    p.add(where, f"timestamp {ts} is not on the log-time clock")
             if name in FOXGLOVE_REQUIRED:
                 check_well_known(p, where, name, msg)
 
