@@ -107,7 +107,11 @@ fn the_flight_log_supports_stepping_through_time() {
     assert!(states.iter().all(|m| m.record.kind() == Kind::State));
     assert_eq!(log.drones(), ["cf1", "cf2"]);
     assert_eq!(log.states("cf2").count(), 1201);
-    assert_eq!(log.targets("cf1").count(), 3, "take-off and two formation changes");
+    assert_eq!(
+        log.targets("cf1").count(),
+        3,
+        "take-off and two formation changes"
+    );
     assert_eq!(log.separations().count(), log.planner_calls().count());
 
     // The state shown at t = 5.005 s is the one logged at 5.00 s.

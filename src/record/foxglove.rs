@@ -12,6 +12,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::time::Nanos;
 
+/// Decode a JSON number, or `null` (how serde_json writes NaN and ±∞) as NaN.
+pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`nan_if_null`] for `f32`.
+pub(crate) fn nan_if_null_f32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
+}
+
 /// A Foxglove well-known type: its exact MCAP schema name.
 pub trait WellKnown {
     const SCHEMA_NAME: &'static str;
@@ -54,8 +64,11 @@ pub struct Duration {
 /// `foxglove.Vector3` (also used for sizes and scales).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Vector3 {
+    #[serde(deserialize_with = "nan_if_null")]
     pub x: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub y: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub z: f64,
 }
 
@@ -82,9 +95,13 @@ pub type Point3 = Vector3;
 /// `foxglove.Quaternion` (x, y, z, w).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Quaternion {
+    #[serde(deserialize_with = "nan_if_null")]
     pub x: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub y: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub z: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub w: f64,
 }
 
@@ -431,6 +448,15 @@ mod tests {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         assert!((q.z - h).abs() < 1e-12 && (q.w - h).abs() < 1e-12);
         assert!(q.x.abs() < 1e-12 && q.y.abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_finite_floats_are_written_as_null_and_read_back_as_nan() {
+        let v = Vector3::new(f64::NAN, 1.0, f64::INFINITY);
+        let json = serde_json::to_string(&v).unwrap();
+        assert_eq!(json, r#"{"x":null,"y":1.0,"z":null}"#);
+        let back: Vector3 = serde_json::from_str(&json).unwrap();
+        assert!(back.x.is_nan() && back.z.is_nan() && back.y == 1.0);
     }
 
     #[test]

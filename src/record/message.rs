@@ -300,6 +300,24 @@ mod tests {
     }
 
     #[test]
+    fn a_state_with_nan_stays_a_typed_state() {
+        let r = Record::State {
+            drone: "cf1".into(),
+            msg: DroneState {
+                roll_rad: f64::NAN,
+                ..Default::default()
+            },
+        };
+        let data = r.to_json().unwrap();
+        let Ok(Record::State { msg, .. }) =
+            Record::decode("/cf1/state", "cfswarm.DroneState", &data)
+        else {
+            panic!("a diverged estimate must still decode as a state");
+        };
+        assert!(msg.roll_rad.is_nan());
+    }
+
+    #[test]
     fn decode_reverses_encode_and_rejects_a_foreign_schema() {
         let r = Record::event(
             1_500_000_000,

@@ -4,13 +4,14 @@
 //! `yaw_rate_rad_s`, `latency_ms`); the `wire` parts of a setpoint hold exactly what went to
 //! crazyflie-lib, in the firmware's units (degrees, deg/s, 16-bit thrust). Positions are in
 //! the world frame (x forward, y left, z up). `timestamp` is the run clock, like the MCAP
-//! log time. Every `f64` must be finite: unknown values are `None` (JSON `null`).
+//! log time. Unknown values are `None` (JSON `null`). JSON has no NaN: a non-finite
+//! float (a diverged estimator) is written as `null` and read back as NaN.
 //! No nested arrays anywhere (Foxglove's FoxQL cannot plot them).
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use super::foxglove::{Time, Vector3};
+use super::foxglove::{Time, Vector3, nan_if_null, nan_if_null_f32};
 
 /// `/<drone>/state`: the state estimate as received from the Crazyflie.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -20,8 +21,11 @@ pub struct DroneState {
     pub cf_time_ms: u32,
     pub position_m: Vector3,
     pub velocity_mps: Vector3,
+    #[serde(deserialize_with = "nan_if_null")]
     pub roll_rad: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub pitch_rad: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub yaw_rad: f64,
 }
 
@@ -38,31 +42,44 @@ pub struct Setpoint {
 pub enum SetpointCommand {
     /// On-board velocity control in the world frame (`setpoint_velocity_world`).
     VelocityWorld {
+        #[serde(deserialize_with = "nan_if_null")]
         vx_mps: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         vy_mps: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         vz_mps: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         yaw_rate_rad_s: f64,
         wire: VelocityWorldWire,
     },
     /// On-board hover: body-frame velocity at an absolute height (`setpoint_hover`).
     Hover {
+        #[serde(deserialize_with = "nan_if_null")]
         vx_mps: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         vy_mps: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         yaw_rate_rad_s: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         z_m: f64,
         wire: HoverWire,
     },
     /// On-board position control (`setpoint_position`).
     Position {
         position_m: Vector3,
+        #[serde(deserialize_with = "nan_if_null")]
         yaw_rad: f64,
         wire: PositionWire,
     },
     /// Off-board: body rates and collective thrust (`setpoint_rpyt` in rate mode).
     Rates {
+        #[serde(deserialize_with = "nan_if_null")]
         roll_rate_rad_s: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         pitch_rate_rad_s: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         yaw_rate_rad_s: f64,
+        #[serde(deserialize_with = "nan_if_null")]
         thrust_n: f64,
         wire: RatesWire,
     },
@@ -73,35 +90,50 @@ pub enum SetpointCommand {
 /// Arguments of `setpoint_velocity_world`: m/s and deg/s.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VelocityWorldWire {
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub vx: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub vy: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub vz: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub yawrate: f32,
 }
 
 /// Arguments of `setpoint_hover`: m/s (body frame), deg/s, m.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct HoverWire {
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub vx: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub vy: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub yawrate: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub zdistance: f32,
 }
 
 /// Arguments of `setpoint_position`: m and degrees.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PositionWire {
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub x: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub y: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub z: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub yaw: f32,
 }
 
 /// Arguments of `setpoint_rpyt`: deg/s with the signs the library takes, 16-bit thrust.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RatesWire {
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub roll: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub pitch: f32,
+    #[serde(deserialize_with = "nan_if_null_f32")]
     pub yawrate: f32,
     pub thrust: u16,
 }
@@ -111,6 +143,7 @@ pub struct RatesWire {
 pub struct Target {
     pub timestamp: Time,
     pub position_m: Vector3,
+    #[serde(deserialize_with = "nan_if_null")]
     pub yaw_rad: f64,
     /// Where the target came from: `formation`, `manual`, `takeoff`, `land`, `ladder`, …
     pub source: String,
@@ -121,12 +154,15 @@ pub struct Target {
 pub struct LinkStats {
     pub timestamp: Time,
     /// Fraction of uplink packets acknowledged, 0–1.
+    #[serde(deserialize_with = "nan_if_null")]
     pub ack_rate: f64,
     /// Round-trip latency (e.g. a link-service ping), ms; `None` if not measured.
     pub latency_ms: Option<f64>,
     /// Packets per second, console → drone.
+    #[serde(deserialize_with = "nan_if_null")]
     pub up_pps: f64,
     /// Packets per second, drone → console.
+    #[serde(deserialize_with = "nan_if_null")]
     pub down_pps: f64,
     /// Packets lost since the link was opened (cumulative).
     pub lost_total: u64,
@@ -138,6 +174,7 @@ pub struct LinkStats {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct DroneStatus {
     pub timestamp: Time,
+    #[serde(deserialize_with = "nan_if_null")]
     pub battery_v: f64,
     /// `pm.state`: battery, charging, charged, low_power, shut_down (or unknown).
     pub battery_state: String,
@@ -167,9 +204,13 @@ pub struct PlannerCall {
     pub status: String,
     pub objective: Option<f64>,
     pub iterations: u32,
+    #[serde(deserialize_with = "nan_if_null")]
     pub assemble_ms: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub solve_ms: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub total_ms: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub deadline_ms: f64,
     pub deadline_missed: bool,
     /// ADMM primal residual per iteration (empty for the centralised solver).
@@ -183,6 +224,7 @@ pub struct PlannerCall {
 pub struct PairDistance {
     pub a: String,
     pub b: String,
+    #[serde(deserialize_with = "nan_if_null")]
     pub distance_m: f64,
 }
 
@@ -196,8 +238,10 @@ pub struct Separation {
     pub min_a: String,
     pub min_b: String,
     /// Minimum safe distance Δ, m (the collision constraint's radius).
+    #[serde(deserialize_with = "nan_if_null")]
     pub delta_m: f64,
     /// The alarm fires when the minimum is below Δ + this margin, m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub alarm_margin_m: f64,
     /// `min_distance_m - delta_m`, m (negative: Δ violated).
     pub clearance_m: Option<f64>,
@@ -210,7 +254,9 @@ pub struct LadderSample {
     pub timestamp: Time,
     pub drone: String,
     pub step_index: u32,
+    #[serde(deserialize_with = "nan_if_null")]
     pub reference_m: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub measured_m: f64,
     /// The linear model's prediction for this instant, m.
     pub predicted_m: Option<f64>,
@@ -222,13 +268,17 @@ pub struct LadderSample {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LadderStepMetrics {
     pub step_index: u32,
+    #[serde(deserialize_with = "nan_if_null")]
     pub from_m: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub to_m: f64,
     /// 10–90 % rise time, s.
     pub rise_time_s: Option<f64>,
+    #[serde(deserialize_with = "nan_if_null")]
     pub overshoot_pct: f64,
     /// Time to stay within the settling band, s.
     pub settling_time_s: Option<f64>,
+    #[serde(deserialize_with = "nan_if_null")]
     pub steady_state_error_m: f64,
     /// RMS of measured − predicted over the step, m.
     pub model_rms_error_m: Option<f64>,
