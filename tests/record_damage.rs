@@ -116,6 +116,20 @@ fn a_file_cut_short_is_read_up_to_its_last_complete_chunk() {
             assert!(w.contains(&format!("{complete} messages recovered")), "{w}");
         }
     }
+    // What `cfswarm review` shows for a cut file.
+    let cut = (chunks[3].0 + chunks[3].1 / 2) as usize;
+    let review = record::read_bytes(&path, &bytes[..cut])
+        .unwrap()
+        .review()
+        .to_string();
+    assert!(
+        review.lines().next().unwrap().ends_with(", incomplete)"),
+        "{review}"
+    );
+    assert!(
+        review.contains("warning: file ends inside a chunk at byte"),
+        "{review}"
+    );
     // Run metadata and the profile precede every chunk, so they survive any cut past them.
     let log = record::read_bytes(&path, &bytes[..chunks[0].0 as usize]).unwrap();
     assert_eq!(log.run().drones, ["cf1", "cf2", "cf3"]);

@@ -78,7 +78,12 @@ fn a_recorded_flight_reads_back_with_the_same_records_and_summary() {
     assert!(!from_file.alarms.is_empty());
     assert!(from_file.planner.as_ref().unwrap().calls > 100);
     assert!(from_file.drones.iter().all(|d| d.targets_total >= 3));
-    println!("{from_file}");
+    // `cfswarm review FILE --summary --json` prints the review; it parses back.
+    let json = serde_json::to_value(log.review()).unwrap();
+    assert_eq!(json["complete"], true);
+    let parsed: record::FlightSummary = serde_json::from_value(json["summary"].clone()).unwrap();
+    assert_eq!(parsed, from_file);
+    println!("{}", log.review());
 }
 
 #[test]

@@ -26,6 +26,7 @@
 
 mod config;
 mod csv;
+mod drone_stats;
 pub mod foxglove;
 mod kind;
 mod log;

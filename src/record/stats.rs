@@ -9,18 +9,13 @@
 
 use std::collections::BTreeMap;
 
-use super::foxglove::{LogLevel, Vector3};
+use super::drone_stats::{DroneAcc, finite, percentile, s_of};
+use super::foxglove::LogLevel;
 use super::message::{EventKind, Record};
 use super::run::RunInfo;
-use super::summary::{
-    DroneSummary, EventNote, FlightSummary, LinkSummary, PlannerSummary, SegmentSummary,
-    SeparationSummary,
-};
+use super::summary::{EventNote, FlightSummary, PlannerSummary, SeparationSummary};
 use super::types::LadderStepMetrics;
 use crate::time::Nanos;
-
-/// A target change smaller than this does not start a new segment, m.
-const SAME_TARGET_M: f64 = 1e-3;
 
 /// Knobs of the statistics.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,41 +30,6 @@ impl Default for StatsConfig {
             reach_tolerance_m: 0.05,
         }
     }
-}
-
-#[derive(Clone, Debug, Default)]
-struct Segment {
-    start_ns: Nanos,
-    target: Vector3,
-    source: String,
-    samples: u64,
-    last_ns: Option<Nanos>,
-    last_error_m: Option<f64>,
-    settled_since_ns: Option<Nanos>,
-    settled_sq_sum: f64,
-    settled_n: u64,
-}
-
-#[derive(Clone, Debug, Default)]
-struct LinkAcc {
-    samples: u64,
-    ack_sum: f64,
-    ack_min: f64,
-    latency_ms: Vec<f64>,
-    up_sum: f64,
-    down_sum: f64,
-    lost_max: u64,
-}
-
-#[derive(Clone, Debug, Default)]
-struct DroneAcc {
-    states: u64,
-    last_pos: Option<Vector3>,
-    last_state_ns: Option<Nanos>,
-    path_m: f64,
-    segments: Vec<Segment>,
-    min_battery_v: Option<f64>,
-    link: Option<LinkAcc>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -106,29 +66,6 @@ pub struct FlightStats {
     errors: Vec<EventNote>,
     ladder: Vec<LadderStepMetrics>,
     dropped: u64,
-}
-
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
-}
-
-fn finite3(v: &Vector3) -> bool {
-    v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
-}
-
-/// Nearest-rank percentile (`p` in 0–1) of unsorted samples.
-fn percentile(samples: &[f64], p: f64) -> Option<f64> {
-    if samples.is_empty() {
-        return None;
-    }
-    let mut s = samples.to_vec();
-    s.sort_by(f64::total_cmp);
-    let rank = (p * s.len() as f64).ceil() as usize;
-    Some(s[rank.clamp(1, s.len()) - 1])
-}
-
-fn s_of(ns: Nanos) -> f64 {
-    ns as f64 * 1e-9
 }
 
 impl FlightStats {
@@ -170,74 +107,13 @@ impl FlightStats {
         *self.per_topic.entry(record.topic()).or_insert(0) += 1;
         let tol = self.config.reach_tolerance_m;
         match record {
-            Record::State { drone, msg } => {
-                let p = msg.position_m;
-                if !finite3(&p) {
-                    return;
-                }
-                let d = self.drone(drone);
-                d.states += 1;
-                if let Some(last) = d.last_pos {
-                    d.path_m += last.distance(&p);
-                }
-                d.last_pos = Some(p);
-                d.last_state_ns = Some(t_ns);
-                if let Some(seg) = d.segments.last_mut() {
-                    let e = p.distance(&seg.target);
-                    seg.samples += 1;
-                    seg.last_ns = Some(t_ns);
-                    seg.last_error_m = Some(e);
-                    if e <= tol {
-                        seg.settled_since_ns.get_or_insert(t_ns);
-                        seg.settled_sq_sum += e * e;
-                        seg.settled_n += 1;
-                    } else {
-                        seg.settled_since_ns = None;
-                        seg.settled_sq_sum = 0.0;
-                        seg.settled_n = 0;
-                    }
-                }
-            }
+            Record::State { drone, msg } => self.drone(drone).on_state(t_ns, msg.position_m, tol),
             Record::Target { drone, msg } => {
-                let p = msg.position_m;
-                if !finite3(&p) {
-                    return;
-                }
-                let d = self.drone(drone);
-                let same = d
-                    .segments
-                    .last()
-                    .is_some_and(|s| s.target.distance(&p) <= SAME_TARGET_M);
-                if !same {
-                    d.segments.push(Segment {
-                        start_ns: t_ns,
-                        target: p,
-                        source: msg.source.clone(),
-                        ..Default::default()
-                    });
-                }
+                self.drone(drone)
+                    .on_target(t_ns, msg.position_m, &msg.source)
             }
-            Record::Status { drone, msg } => {
-                if let Some(v) = finite(msg.battery_v) {
-                    let d = self.drone(drone);
-                    d.min_battery_v = Some(d.min_battery_v.map_or(v, |m| m.min(v)));
-                }
-            }
-            Record::Link { drone, msg } => {
-                let l = self.drone(drone).link.get_or_insert_with(|| LinkAcc {
-                    ack_min: f64::INFINITY,
-                    ..Default::default()
-                });
-                l.samples += 1;
-                if let Some(a) = finite(msg.ack_rate) {
-                    l.ack_sum += a;
-                    l.ack_min = l.ack_min.min(a);
-                }
-                l.latency_ms.extend(msg.latency_ms.and_then(finite));
-                l.up_sum += finite(msg.up_pps).unwrap_or(0.0);
-                l.down_sum += finite(msg.down_pps).unwrap_or(0.0);
-                l.lost_max = l.lost_max.max(msg.lost_total);
-            }
+            Record::Status { drone, msg } => self.drone(drone).on_battery(msg.battery_v),
+            Record::Link { drone, msg } => self.drone(drone).on_link(msg),
             Record::Setpoint { drone, .. }
             | Record::Console { drone, .. }
             | Record::Plan { drone, .. } => {
@@ -297,7 +173,7 @@ impl FlightStats {
         let drones = self
             .order
             .iter()
-            .filter_map(|name| self.drones.get(name).map(|d| drone_summary(name, d, tol)))
+            .filter_map(|name| self.drones.get(name).map(|d| d.summary(name, tol)))
             .collect();
         let separation = self.sep.best.clone().map(|b| SeparationSummary {
             samples: self.sep.samples,
@@ -348,67 +224,10 @@ impl FlightStats {
     }
 }
 
-fn drone_summary(name: &str, d: &DroneAcc, tol: f64) -> DroneSummary {
-    let mut segments = Vec::with_capacity(d.segments.len());
-    let (mut sq, mut n) = (0.0, 0u64);
-    for (i, s) in d.segments.iter().enumerate() {
-        let end_ns = d
-            .segments
-            .get(i + 1)
-            .map(|next| next.start_ns)
-            .or(s.last_ns)
-            .unwrap_or(s.start_ns);
-        sq += s.settled_sq_sum;
-        n += s.settled_n;
-        let settled = s.settled_since_ns.filter(|_| s.settled_n > 0);
-        segments.push(SegmentSummary {
-            start_s: s_of(s.start_ns),
-            end_s: s_of(end_ns),
-            target_m: s.target.to_array(),
-            source: s.source.clone(),
-            samples: s.samples,
-            final_error_m: s.last_error_m,
-            reached: s.last_error_m.is_some_and(|e| e <= tol),
-            settle_time_s: settled.map(|t| s_of(t.saturating_sub(s.start_ns))),
-            settled_rms_m: settled.map(|_| (s.settled_sq_sum / s.settled_n as f64).sqrt()),
-        });
-    }
-    let link = d.link.as_ref().map(|l| LinkSummary {
-        samples: l.samples,
-        ack_rate_mean: l.ack_sum / l.samples.max(1) as f64,
-        ack_rate_min: if l.ack_min.is_finite() {
-            l.ack_min
-        } else {
-            0.0
-        },
-        latency_p50_ms: percentile(&l.latency_ms, 0.5),
-        latency_p99_ms: percentile(&l.latency_ms, 0.99),
-        latency_max_ms: percentile(&l.latency_ms, 1.0),
-        up_pps_mean: l.up_sum / l.samples.max(1) as f64,
-        down_pps_mean: l.down_sum / l.samples.max(1) as f64,
-        lost_total: l.lost_max,
-    });
-    DroneSummary {
-        name: name.to_string(),
-        state_samples: d.states,
-        path_length_m: d.path_m,
-        targets_reached: segments.iter().filter(|s| s.reached).count() as u64,
-        targets_total: segments.len() as u64,
-        worst_final_error_m: segments
-            .iter()
-            .filter_map(|s| s.final_error_m)
-            .max_by(f64::total_cmp),
-        settled_rms_m: (n > 0).then(|| (sq / n as f64).sqrt()),
-        segments,
-        min_battery_v: d.min_battery_v,
-        link,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::foxglove::Time;
+    use crate::record::foxglove::{Time, Vector3};
     use crate::record::types::{DroneState, PlannerCall, Target};
 
     fn state(x: f64) -> Record {
