@@ -323,6 +323,18 @@ fn validate(
         });
     }
 
+    if let Some(name) = raw
+        .ladder
+        .drone
+        .as_ref()
+        .filter(|n| !raw.drones.iter().any(|d| &d.name == *n))
+    {
+        problems.push(ConfigProblem::new(
+            "ladder.drone",
+            format!("there is no drone called `{name}` in this profile"),
+        ));
+    }
+
     if !problems.is_empty() {
         return Err(ProfileError::Invalid {
             file: file.to_string(),
