@@ -1,1 +1,6 @@
-//! (placeholder: this module is being written)
+//! The mission: connecting the fleet and setting origins, the control loops (on-board
+//! velocity setpoints from the MPC, off-board LQR), safety (separation alarms, watchdogs,
+//! failsafes), the ladder test and headless runs. It owns the fleet's state and publishes
+//! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
+
+pub mod snapshot;
