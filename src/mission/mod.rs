@@ -3,4 +3,6 @@
 //! failsafes), the ladder test and headless runs. It owns the fleet's state and publishes
 //! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
 
+pub mod bringup;
 pub mod snapshot;
+pub mod telemetry;

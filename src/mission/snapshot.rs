@@ -86,7 +86,9 @@ pub enum EstimatorView {
     #[default]
     Unknown,
     /// Variance spread (max − min over the window) still above the threshold.
-    Converging { spread: f64 },
+    Converging {
+        spread: f64,
+    },
     Converged,
     /// Did not converge within the profile's timeout.
     TimedOut,
@@ -232,7 +234,11 @@ pub enum Action {
     /// Switch centralised ↔ distributed.
     ToggleSolver,
     /// Move drone `i`'s target by (dx, dy) metres.
-    NudgeTarget { drone: usize, dx_m: f64, dy_m: f64 },
+    NudgeTarget {
+        drone: usize,
+        dx_m: f64,
+        dy_m: f64,
+    },
     Land,
     /// Emergency: cut every drone's motors at once.
     StopAll,

@@ -1,0 +1,344 @@
+//! Bringing one drone up: open its link, run crazyflie-lib's connect sequence, set its Kalman
+//! origin from the profile's start position and wait for the estimator to converge, then
+//! start telemetry. Each step reports progress as a [`DroneEvent`]; every step is bounded by
+//! a timeout, so a silent drone fails with a reason instead of hanging the swarm.
+//!
+//! Runs as one task per drone, all in parallel; a failure ends only this drone's task.
+//! Units: the origin is metres and radians in the shared world frame.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use crazyflie_lib::Crazyflie;
+use crazyflie_lib::subsystems::log::{LogPeriod, LogStream};
+use futures::StreamExt;
+use tokio::sync::mpsc;
+
+use super::telemetry::{
+    self, STATE_VARIABLES, STATUS_VARIABLES, StateSample, StatusSample, VARIANCE_VARIABLES,
+};
+use crate::link::{self, LinkEnv, LinkProbe};
+use crate::profile::{DroneConfig, FlightConfig};
+
+/// What a drone's tasks report to the mission.
+#[derive(Debug)]
+pub enum DroneEvent {
+    /// Connect progress in words (`opening link`, `TOC log 80/210 param 0/?`, `origin`).
+    Stage(usize, String),
+    /// The link is up and telemetry is flowing.
+    Ready(usize, Box<DroneLink>),
+    /// Bring-up failed; the reason.
+    Failed(usize, String),
+    /// Estimator variance spread while the origin converges (max − min over the window).
+    Converging(usize, f64),
+    /// The origin is set and the estimator converged (true) or timed out (false).
+    OriginSet(usize, bool),
+    State(usize, StateSample),
+    Status(usize, StatusSample),
+    Console(usize, String),
+    /// Echo round trip (ms) or `None` when the echo was lost.
+    Ping(usize, Option<f64>),
+    /// The link ended after being up; the reason.
+    Lost(usize, String),
+    /// A non-fatal problem worth an event line.
+    Warning(usize, String),
+}
+
+/// A drone whose link is up.
+pub struct DroneLink {
+    pub cf: Arc<Crazyflie>,
+    pub probe: LinkProbe,
+    /// Tasks streaming this drone's telemetry (aborted when the link is dropped).
+    pub tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for DroneLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("DroneLink")
+    }
+}
+
+impl Drop for DroneLink {
+    fn drop(&mut self) {
+        for t in &self.tasks {
+            t.abort();
+        }
+    }
+}
+
+/// The estimator counts as converged when every watched variance varied by less than this
+/// over the window (cflib's criterion).
+pub const VARIANCE_SPREAD_LIMIT: f64 = 1e-3;
+/// Samples in the convergence window, and their period.
+pub const VARIANCE_WINDOW: usize = 10;
+pub const VARIANCE_PERIOD_MS: u64 = 100;
+
+/// Bring drone `index` up and report through `events`. Returns when the drone is ready or
+/// has failed (both reported).
+pub async fn bring_up(
+    index: usize,
+    drone: DroneConfig,
+    env: LinkEnv,
+    flight: FlightConfig,
+    events: mpsc::UnboundedSender<DroneEvent>,
+) {
+    let result = bring_up_inner(index, &drone, &env, &flight, &events).await;
+    match result {
+        Ok(link) => {
+            let _ = events.send(DroneEvent::Ready(index, Box::new(link)));
+        }
+        Err(reason) => {
+            let _ = events.send(DroneEvent::Failed(index, reason));
+        }
+    }
+}
+
+async fn bring_up_inner(
+    index: usize,
+    drone: &DroneConfig,
+    env: &LinkEnv,
+    flight: &FlightConfig,
+    events: &mpsc::UnboundedSender<DroneEvent>,
+) -> Result<DroneLink, String> {
+    let stage = |s: &str| {
+        let _ = events.send(DroneEvent::Stage(index, s.to_string()));
+    };
+    stage("opening link");
+    let connect_timeout = Duration::from_secs_f64(flight.connect_timeout_s);
+    let (conn, probe) = tokio::time::timeout(connect_timeout, link::open(&drone.uri, env))
+        .await
+        .map_err(|_| format!("{}: opening the link timed out", drone.uri))?
+        .map_err(|e| e.to_string())?;
+
+    // Forward connect progress while the lib fetches the TOCs.
+    let mut stage_rx = probe.stage.clone();
+    let progress_events = events.clone();
+    let progress = tokio::spawn(async move {
+        while stage_rx.changed().await.is_ok() {
+            let s = stage_rx.borrow_and_update().to_string();
+            let _ = progress_events.send(DroneEvent::Stage(index, s));
+        }
+    });
+    let connected = link::connect_link(&drone.uri, conn, &probe, connect_timeout).await;
+    progress.abort();
+    let cf = Arc::new(connected.map_err(|e| e.to_string())?);
+
+    stage("checking decks");
+    match cf.param.get_lossy("deck.bcFlow2").await {
+        Ok(v) if v >= 1.0 => {}
+        Ok(_) => {
+            let _ = events.send(DroneEvent::Warning(
+                index,
+                "no Flow Deck v2 detected (deck.bcFlow2 = 0): position estimates will drift".into(),
+            ));
+        }
+        Err(_) => {
+            let _ = events.send(DroneEvent::Warning(
+                index,
+                "firmware has no deck.bcFlow2 parameter; cannot check the Flow Deck".into(),
+            ));
+        }
+    }
+
+    stage("setting origin");
+    let origin_timeout = Duration::from_secs_f64(flight.origin_timeout_s);
+    let converged = tokio::time::timeout(
+        origin_timeout + Duration::from_secs(2),
+        set_origin(index, &cf, drone, origin_timeout, events),
+    )
+    .await
+    .map_err(|_| {
+        "setting the Kalman origin timed out (no answer to parameter writes)".to_string()
+    })??;
+    let _ = events.send(DroneEvent::OriginSet(index, converged));
+    if !converged {
+        return Err(format!(
+            "the estimator did not converge within {:.1} s after the origin reset",
+            flight.origin_timeout_s
+        ));
+    }
+
+    stage("starting telemetry");
+    let state_stream = start_block(&cf, &STATE_VARIABLES, flight.telemetry_period_ms as u64)
+        .await
+        .map_err(|e| format!("cannot start the state log block: {e}"))?;
+    let status_stream = start_block(&cf, &STATUS_VARIABLES, 100)
+        .await
+        .map_err(|e| format!("cannot start the status log block: {e}"))?;
+
+    let mut tasks = Vec::new();
+    let tx = events.clone();
+    tasks.push(tokio::spawn(async move {
+        while let Ok(sample) = state_stream.next().await {
+            match telemetry::decode_state(sample.timestamp, &sample.data) {
+                Ok(s) => {
+                    if tx.send(DroneEvent::State(index, s)).is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    let _ = tx.send(DroneEvent::Warning(index, e.to_string()));
+                    break;
+                }
+            }
+        }
+    }));
+    let tx = events.clone();
+    tasks.push(tokio::spawn(async move {
+        while let Ok(sample) = status_stream.next().await {
+            if let Ok(s) = telemetry::decode_status(sample.timestamp, &sample.data) {
+                if tx.send(DroneEvent::Status(index, s)).is_err() {
+                    break;
+                }
+            }
+        }
+    }));
+    let tx = events.clone();
+    let console_cf = cf.clone();
+    tasks.push(tokio::spawn(async move {
+        let mut lines = console_cf.console.line_stream().await;
+        while let Some(line) = lines.next().await {
+            if tx.send(DroneEvent::Console(index, line)).is_err() {
+                break;
+            }
+        }
+    }));
+    let tx = events.clone();
+    let ping_cf = cf.clone();
+    tasks.push(tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            tick.tick().await;
+            let rtt = ping_cf.link_service.ping().await.ok();
+            if tx.send(DroneEvent::Ping(index, rtt)).is_err() {
+                break;
+            }
+        }
+    }));
+    let tx = events.clone();
+    let mut closed = probe.closed.clone();
+    tasks.push(tokio::spawn(async move {
+        loop {
+            if let Some(reason) = closed.borrow_and_update().clone() {
+                let _ = tx.send(DroneEvent::Lost(index, reason));
+                break;
+            }
+            if closed.changed().await.is_err() {
+                break;
+            }
+        }
+    }));
+
+    Ok(DroneLink { cf, probe, tasks })
+}
+
+/// Create and start a log block with `variables` at `period_ms`.
+pub async fn start_block(
+    cf: &Crazyflie,
+    variables: &[&str],
+    period_ms: u64,
+) -> Result<LogStream, crazyflie_lib::Error> {
+    let mut block = cf.log.create_block().await?;
+    for v in variables {
+        block.add_variable(v).await?;
+    }
+    block.start(LogPeriod::from_millis(period_ms)?).await
+}
+
+/// Write the Kalman origin, reset the estimator, and wait (up to `timeout`) until the
+/// variances settle. Returns whether they converged.
+async fn set_origin(
+    index: usize,
+    cf: &Crazyflie,
+    drone: &DroneConfig,
+    timeout: Duration,
+    events: &mpsc::UnboundedSender<DroneEvent>,
+) -> Result<bool, String> {
+    let param_err = |name: &str, e: crazyflie_lib::Error| format!("cannot set {name}: {e}");
+    let [x, y, z] = drone.start_m;
+    for (name, value) in [
+        ("kalman.initialX", x),
+        ("kalman.initialY", y),
+        ("kalman.initialZ", z),
+        ("kalman.initialYaw", drone.start_yaw_rad),
+    ] {
+        cf.param
+            .set_lossy(name, value)
+            .await
+            .map_err(|e| param_err(name, e))?;
+    }
+    // As cflib does: raise the flag, give the estimator a moment, lower it.
+    cf.param
+        .set_lossy("kalman.resetEstimation", 1.0)
+        .await
+        .map_err(|e| param_err("kalman.resetEstimation", e))?;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    cf.param
+        .set_lossy("kalman.resetEstimation", 0.0)
+        .await
+        .map_err(|e| param_err("kalman.resetEstimation", e))?;
+
+    let stream = start_block(cf, &VARIANCE_VARIABLES, VARIANCE_PERIOD_MS)
+        .await
+        .map_err(|e| format!("cannot start the variance log block: {e}"))?;
+    let mut windows: [Vec<f64>; 3] = Default::default();
+    let watch = async {
+        loop {
+            let sample = stream.next().await.map_err(|e| e.to_string())?;
+            for (w, name) in windows.iter_mut().zip(VARIANCE_VARIABLES) {
+                let v = sample.data.get(name).map_or(f64::NAN, |v| v.to_f64_lossy());
+                w.push(v);
+                if w.len() > VARIANCE_WINDOW {
+                    w.remove(0);
+                }
+            }
+            let spread = variance_spread(&windows);
+            let _ = events.send(DroneEvent::Converging(index, spread));
+            if windows[0].len() == VARIANCE_WINDOW && spread < VARIANCE_SPREAD_LIMIT {
+                return Ok::<bool, String>(true);
+            }
+        }
+    };
+    let converged = match tokio::time::timeout(timeout, watch).await {
+        Ok(r) => r?,
+        Err(_) => false,
+    };
+    let _ = stream.stop().await;
+    Ok(converged)
+}
+
+/// Largest (max − min) over the variance windows; NaN-safe (NaN counts as not converged).
+fn variance_spread(windows: &[Vec<f64>; 3]) -> f64 {
+    windows
+        .iter()
+        .map(|w| {
+            let (lo, hi) = w
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(*v), hi.max(*v))
+                });
+            if w.iter().any(|v| v.is_nan()) || w.is_empty() {
+                f64::INFINITY
+            } else {
+                hi - lo
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_needs_all_windows_flat() {
+        let flat = vec![0.1; VARIANCE_WINDOW];
+        let mut w = [flat.clone(), flat.clone(), flat.clone()];
+        assert!(variance_spread(&w) < VARIANCE_SPREAD_LIMIT);
+        w[1][3] = 0.2;
+        assert!((variance_spread(&w) - 0.1).abs() < 1e-12);
+        w[2][0] = f64::NAN;
+        assert!(variance_spread(&w).is_infinite());
+    }
+}
