@@ -6,3 +6,4 @@
 pub mod bringup;
 pub mod snapshot;
 pub mod telemetry;
+pub mod worker;
