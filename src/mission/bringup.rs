@@ -186,10 +186,10 @@ async fn bring_up_inner(
     let tx = events.clone();
     tasks.push(tokio::spawn(async move {
         while let Ok(sample) = status_stream.next().await {
-            if let Ok(s) = telemetry::decode_status(sample.timestamp, &sample.data) {
-                if tx.send(DroneEvent::Status(index, s)).is_err() {
-                    break;
-                }
+            if let Ok(s) = telemetry::decode_status(sample.timestamp, &sample.data)
+                && tx.send(DroneEvent::Status(index, s)).is_err()
+            {
+                break;
             }
         }
     }));
