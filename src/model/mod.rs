@@ -4,7 +4,8 @@
 //! - [`onboard`]: the full on-board closed loop (4.9), 16 states, reference inputs;
 //! - [`planning`]: the reduced per-axis planning model (6.9)–(6.11) for the MPC;
 //! - [`c2d`] (ZOH discretisation), [`dare`] / [`care`] (Riccati, (6.31) and (4.12)),
-//!   [`simulate`] and small linear-algebra helpers.
+//!   [`simulate`] and small linear-algebra helpers;
+//! - [`report`]: everything above as one printable / JSON report (`cfswarm model`).
 //!
 //! Pure computation, no I/O. Units are SI and radians throughout (world frame x forward,
 //! y left, z up); the only firmware units are the gains in [`crate::vehicle::FirmwareGains`],
@@ -16,6 +17,7 @@ pub mod hover;
 mod linalg;
 pub mod onboard;
 pub mod planning;
+mod report;
 mod riccati;
 mod simulate;
 mod state_space;
@@ -28,6 +30,7 @@ pub use linalg::{
 };
 pub use onboard::onboard_model;
 pub use planning::{AxisReduction, PlanningModel, planning_model};
+pub use report::{LqrSection, ModelReport, ModelSection, report};
 pub use riccati::{
     CareSolution, DareSolution, RiccatiSolution, care, care_residual, dare, dare_residual, lqr,
 };
