@@ -1,7 +1,7 @@
 //! The reduced planning model (6.9)–(6.11): its error against the full on-board model (4.9),
-//! measured here from the 16-state model directly, is small and much smaller than plain
-//! truncation; statics, signs, discretisation and the state mapping are right; the planner's
-//! DARE (6.31) solves on it.
+//! measured here from the 16-state model directly, is small (also with drag) and much
+//! smaller than plain truncation; statics, signs, discretisation and the state mapping are
+//! right; the planner's DARE (6.31) solves on it.
 
 use cfswarm::model::planning::idx as p;
 use cfswarm::model::{
@@ -68,9 +68,8 @@ fn reduction_error_against_the_16_state_model_is_small_and_beats_truncation() {
                 t[1] * 1e3,
                 t[2] * 1e3
             );
-            let bound = if seconds < 2.0 { 1e-3 } else { 5e-3 };
             assert!(
-                e[0] < bound && e[1] < bound && e[2] < 1e-3,
+                e[0] < 2e-3 && e[1] < 5e-3 && e[2] < 1e-3,
                 "{axis} {seconds} s: {e:?}"
             );
             assert!(
@@ -94,11 +93,19 @@ fn kept_poles_are_the_full_models_complex_pair_and_statics_are_exact() {
     assert_eq!(r.kept_poles.len(), 2);
     assert!(r.kept_poles[0].im.abs() > 1.0 && (r.kept_poles[0].re + 2.73).abs() < 0.05);
     assert_eq!(r.dropped_poles.len(), 2);
-    // Constant 0.5 m/s (x) and −0.3 m/s (y) references for 30 s: velocity → reference, tilt → 0.
+    // Constant 0.5 m/s (x) and −0.3 m/s (y) references for 30 s: velocity → reference
+    // (the fitted static gain is within 0.5 % of 1 without drag), tilt → 0.
     let u = DVector::from_row_slice(&[0.5, -0.3]);
     let xs = simulate(&pm, &DVector::zeros(6), &vec![u; 300]).unwrap();
     let last = xs.last().unwrap();
-    assert!((last[p::VX] - 0.5).abs() < 1e-9 && (last[p::VY] + 0.3).abs() < 1e-9);
+    for (axis, (row, v)) in [(p::VX, 0.5), (p::VY, -0.3)].into_iter().enumerate() {
+        assert!(
+            (last[row] / v - 1.0).abs() < 5e-3,
+            "axis {axis}: {}",
+            last[row]
+        );
+        assert!((last[row] / v - pm.reduction[axis].static_gain).abs() < 1e-9);
+    }
     assert!(last[p::PITCH].abs() < 1e-9 && last[p::ROLL].abs() < 1e-9);
     // Signs on the way: +vx reference pitches nose down (+), +vy reference rolls left (−).
     let xs = simulate(
@@ -164,4 +171,40 @@ fn the_planner_terminal_cost_solves_on_the_planning_model() {
         "planning DARE: {} iterations, residual {:.2e}, K =\n{}",
         s.iterations, s.residual, s.k
     );
+}
+
+#[test]
+fn linear_drag_keeps_exact_statics_and_a_small_error() {
+    let v = VehicleParams {
+        drag_n_per_mps: 0.01,
+        ..VehicleParams::default()
+    };
+    let pm = planning_model(&v, &FirmwareGains::default(), 0.1).unwrap();
+    // The drag row is the exact physics of the full model.
+    assert!((pm.a_c[(p::VX, p::VX)] + 0.01 / v.mass_kg).abs() < 1e-12);
+    let u = DVector::from_row_slice(&[0.4, 0.0]);
+    let xs = simulate(&pm, &DVector::zeros(6), &vec![u; 300]).unwrap();
+    let last = xs.last().unwrap();
+    // Over a planning horizon the full loop fights drag with its slow integrator only, so
+    // the fitted static gain is below 1.
+    let gain = pm.reduction[0].static_gain;
+    assert!(gain < 0.99 && gain > 0.8, "{gain}");
+    assert!((last[p::VX] - 0.4 * gain).abs() < 1e-9);
+    // In steady state the tilt holds against drag: g·θ = (d/m)·v.
+    let tilt = 0.01 / v.mass_kg * last[p::VX] / v.gravity_mps2;
+    assert!(
+        (last[p::PITCH] - tilt).abs() < 1e-9,
+        "{} vs {tilt}",
+        last[p::PITCH]
+    );
+    for r in &pm.reduction {
+        println!(
+            "drag 0.01 N/(m/s), axis {}: RMS pos {:.2} mm (1 s), {:.2} mm (3 s), static gain {:.4}",
+            r.axis,
+            r.rms_1s[0] * 1e3,
+            r.rms_3s[0] * 1e3,
+            r.static_gain
+        );
+        assert!(r.rms_1s[0] < 2e-3 && r.rms_3s[0] < 3e-3, "{r:?}");
+    }
 }

@@ -17,16 +17,22 @@
 //! ```
 //!
 //! whose closed loop with the kinematics has the characteristic polynomial
-//! s² + (a + d)s + gβ. This is a *dominant-pole* reduction: (a, β) are chosen so that the
-//! reduced loop has exactly two of the four stable eigenvalues of the full axis, and κ so
-//! that the static gain is exact (vx → vx_ref, θ → 0 in steady state). The pair kept is the
-//! one whose reduced step response is closest to the full one (RMS position error over 3 s,
-//! 1 m/s step); with the default gains it is the complex pair near −2.7 ± 4.3i, and the
-//! dropped modes (≈ −0.49 and ≈ −0.040) almost cancel against the zeros the PI integrators
-//! put at −K_xti/K_xtp = −0.5 and −K_xi/K_xp = −0.04. The measured error of the reduction
-//! is returned with the model ([`AxisReduction`]) and tested in `tests/model_planning.rs`.
-//! Default gains, 1 m/s step: RMS position error 0.36 mm over 1 s and 2.9 mm over 3 s;
-//! plain truncation (dropping the integrator states) gives 13.8 mm and 21.7 mm.
+//! s² + (a + d)s + (ad + γκ) (γ = ±g, d = drag/m). This is a *dominant-pole* reduction:
+//! (a, κ) give the reduced loop exactly two of the four stable eigenvalues of the full
+//! axis, and β — the only parameter left, on which the reduced response depends linearly —
+//! is the least-squares fit of the full model's position over a 3 s, 1 m/s reference step
+//! (closed form). The pair kept is the one with the smallest resulting RMS position error.
+//! With the default gains it is the complex pair near −2.7 ± 4.3i; the dropped modes
+//! (≈ −0.49 and ≈ −0.040) almost cancel against the zeros the PI integrators put at
+//! −K_xti/K_xtp = −0.5 and −K_xi/K_xp = −0.04. Fitting β rather than forcing the static
+//! gain to 1 matters once there is drag: the full loop then reaches vx_ref only through the
+//! slow (≈ 25 s) velocity integrator, so over a planning horizon it behaves like a static
+//! gain below 1 ([`AxisReduction::static_gain`] reports the reduced model's).
+//!
+//! The measured error is returned with the model ([`AxisReduction`]) and tested in
+//! `tests/model_planning.rs`. Default gains, no drag, 1 m/s step: RMS position error
+//! 1.0 mm over 1 s and 1.2 mm over 3 s; plain truncation (dropping the integrator states)
+//! gives 13.8 mm and 21.7 mm.
 
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -69,6 +75,8 @@ pub struct AxisReduction {
     pub reference_gain_rad_per_m: f64,
     /// κ: tilt rate per measured velocity, rad/s per m/s.
     pub velocity_gain_rad_per_m: f64,
+    /// Steady-state vx / vx_ref of the reduced model (1 would be exact statics).
+    pub static_gain: f64,
     /// The full model's eigenvalues kept by the reduction.
     pub kept_poles: Vec<Eigenvalue>,
     /// The full model's eigenvalues dropped (besides the position integrator, which stays).
@@ -181,15 +189,21 @@ const AXES: [AxisChain; 2] = [
 ];
 
 /// Continuous 3-state axis model [p, v, θ] for the kept pole pair with sum `sum` and
-/// product `prod`, given the exact rows v̇ = −d·v + γ·θ.
-fn axis_model(d: f64, gamma: f64, sum: f64, prod: f64) -> (DMatrix<f64>, DMatrix<f64>, [f64; 3]) {
-    // s² + (a + d)s + γβ = s² − sum·s + prod; κ from the exact static gain.
+/// product `prod` and input gain `beta`, given the exact rows ṗ = v, v̇ = −d·v + γ·θ.
+/// Returns (A, B, a, κ).
+fn axis_model(
+    d: f64,
+    gamma: f64,
+    sum: f64,
+    prod: f64,
+    beta: f64,
+) -> (DMatrix<f64>, DMatrix<f64>, f64, f64) {
+    // s² + (a + d)s + (ad + γκ) = s² − sum·s + prod.
     let a = -sum - d;
-    let beta = prod / gamma;
-    let kappa = beta - a * d / gamma;
+    let kappa = (prod - a * d) / gamma;
     let a3 = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, -d, gamma, 0.0, -kappa, -a]);
     let b3 = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, beta]);
-    (a3, b3, [a, beta, kappa])
+    (a3, b3, a, kappa)
 }
 
 /// Reduce one axis of `full`; returns the 3-state (A, B) and the reduction record.
@@ -238,7 +252,8 @@ fn reduce_axis(
     let full_d = discrete(&a5, &b5)?;
     let y_full = step_response(&full_d, 0, 1.0, steps_3s)?;
     let scale = ev.iter().map(|l| l.norm()).fold(1.0, f64::max);
-    let mut best: Option<(f64, usize, usize)> = None;
+    // Best (error, i, j, β) over all real or complex-conjugate pairs.
+    let mut best: Option<(f64, usize, usize, f64)> = None;
     for i in 0..ev.len() {
         for j in i + 1..ev.len() {
             let (li, lj) = (ev[i], ev[j]);
@@ -248,22 +263,35 @@ fn reduce_axis(
                 continue;
             }
             let (sum, prod) = ((li + lj).re, (li * lj).re);
-            let (a3, b3, _) = axis_model(d, gamma, sum, prod);
-            let y_red = step_response(&discrete(&a3, &b3)?, 0, 1.0, steps_3s)?;
+            let (a3, b3, _, _) = axis_model(d, gamma, sum, prod, 1.0);
+            let h_unit = step_response(&discrete(&a3, &b3)?, 0, 1.0, steps_3s)?;
+            // Least-squares β: the reduced response is β·h_unit.
+            let hh: f64 = h_unit.iter().map(|x| x[0] * x[0]).sum();
+            if hh.is_nan() || hh <= 0.0 {
+                continue;
+            }
+            let beta = h_unit
+                .iter()
+                .zip(&y_full)
+                .map(|(x, y)| x[0] * y[0])
+                .sum::<f64>()
+                / hh;
+            let y_red: Vec<DVector<f64>> = h_unit.iter().map(|x| x * beta).collect();
             let err = rms_difference(&y_full, &y_red, 0, 0, steps_3s + 1);
-            if best.is_none_or(|(e, _, _)| err < e) {
-                best = Some((err, i, j));
+            if best.is_none_or(|(e, ..)| err < e) {
+                best = Some((err, i, j, beta));
             }
         }
     }
-    let Some((_, i, j)) = best else {
+    let Some((_, i, j, beta)) = best else {
         return Err(ModelError::Unstable {
             what: "planning model",
             reason: format!("axis {}: no real or complex-conjugate pole pair", axis.name),
         });
     };
     let (li, lj) = (ev[i], ev[j]);
-    let (a3, b3, [a, beta, kappa]) = axis_model(d, gamma, (li + lj).re, (li * lj).re);
+    let prod = (li * lj).re;
+    let (a3, b3, a, kappa) = axis_model(d, gamma, (li + lj).re, prod, beta);
     let y_red = step_response(&discrete(&a3, &b3)?, 0, 1.0, steps_3s)?;
     let rms = |n: usize| [0, 1, 2].map(|s| rms_difference(&y_full, &y_red, s, s, n + 1));
     let record = AxisReduction {
@@ -271,6 +299,7 @@ fn reduce_axis(
         tilt_decay_per_s: a,
         reference_gain_rad_per_m: beta,
         velocity_gain_rad_per_m: kappa,
+        static_gain: beta * gamma / prod,
         kept_poles: vec![li.into(), lj.into()],
         dropped_poles: ev
             .iter()

@@ -187,19 +187,33 @@ fn write_matrix(f: &mut fmt::Formatter<'_>, name: &str, m: &Rows) -> fmt::Result
     Ok(())
 }
 
-fn write_eigs(f: &mut fmt::Formatter<'_>, name: &str, ev: &[Eigenvalue]) -> fmt::Result {
-    let parts: Vec<String> = ev
-        .iter()
-        .filter(|l| l.im >= 0.0)
-        .map(|l| {
-            if l.im == 0.0 {
-                num(l.re)
+/// "+ 2.5" or "− 2.5".
+fn signed(v: f64) -> String {
+    if v < 0.0 {
+        format!("− {}", num(-v))
+    } else {
+        format!("+ {}", num(v))
+    }
+}
+
+/// Eigenvalues as "a, b ± ci" (conjugate pairs once).
+fn write_eig_list(ev: &[Eigenvalue]) -> String {
+    ev.iter()
+        .filter_map(|l| {
+            if l.im.abs() <= 1e-9 * (1.0 + l.re.abs()) {
+                Some(num(l.re))
+            } else if l.im > 0.0 {
+                Some(format!("{} ± {}i", num(l.re), num(l.im)))
             } else {
-                format!("{} ± {}i", num(l.re), num(l.im))
+                None
             }
         })
-        .collect();
-    writeln!(f, "  {name}: {}", parts.join(", "))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn write_eigs(f: &mut fmt::Formatter<'_>, name: &str, ev: &[Eigenvalue]) -> fmt::Result {
+    writeln!(f, "  {name}: {}", write_eig_list(ev))
 }
 
 fn write_names(f: &mut fmt::Formatter<'_>, what: &str, names: &[&str]) -> fmt::Result {
@@ -245,26 +259,20 @@ impl fmt::Display for ModelReport {
         writeln!(f, "{}", self.planning)?;
         writeln!(
             f,
-            "Reduction (4.9) → (6.9): exact kinematics, tilt law matched to the dominant pole pair"
+            "Reduction (4.9) → (6.9): exact kinematics, tilt law on the dominant pole pair, \
+             input gain fitted to the full step response"
         )?;
         for r in &self.reduction {
             writeln!(
                 f,
-                "  axis {}: tilt' = {}·v_ref − {}·v − {}·tilt; kept poles {}; dropped {}",
+                "  axis {}: tilt' = {}·v_ref {}·v {}·tilt (static gain {:.4}); kept poles {}; dropped {}",
                 r.axis,
                 num(r.reference_gain_rad_per_m),
-                num(r.velocity_gain_rad_per_m),
-                num(r.tilt_decay_per_s),
-                r.kept_poles
-                    .iter()
-                    .map(|l| format!("{}{:+}i", num(l.re), num(l.im)))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                r.dropped_poles
-                    .iter()
-                    .map(|l| num(l.re))
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                signed(-r.velocity_gain_rad_per_m),
+                signed(-r.tilt_decay_per_s),
+                r.static_gain,
+                write_eig_list(&r.kept_poles),
+                write_eig_list(&r.dropped_poles),
             )?;
             writeln!(
                 f,
