@@ -17,13 +17,15 @@ fn no_integral() -> LqrConfig {
 }
 
 /// Fly the linear hover model (ZOH at the control rate) from `s0` towards `reference` for
-/// `seconds`; `thrust_gain` scales the thrust the plant really gets (a thrust-map error).
+/// `seconds`; the plant really gets `thrust_gain`·command + `thrust_bias_n` (thrust-map,
+/// mass or battery errors).
 fn fly_linear(
     cfg: &LqrConfig,
     s0: [f64; 9],
     reference: Reference,
     seconds: f64,
     thrust_gain: f64,
+    thrust_bias_n: f64,
 ) -> (Vec<DVector<f64>>, OffboardLqr) {
     let v = VehicleParams::default();
     let hover = hover_model(&v);
@@ -41,7 +43,7 @@ fn fly_linear(
         let out = ctl.step(&meas, &reference, dt);
         let c = out.command;
         let du = DVector::from_row_slice(&[
-            thrust_gain * c.thrust_n - v.hover_thrust_n(),
+            thrust_gain * c.thrust_n + thrust_bias_n - v.hover_thrust_n(),
             c.roll_rate_radps,
             c.pitch_rate_radps,
             c.yaw_rate_radps,
@@ -75,7 +77,7 @@ fn lqr_removes_a_step_error_on_the_linear_hover_model() {
     };
     for cfg in [LqrConfig::default(), no_integral()] {
         let s0 = [0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let (traj, _) = fly_linear(&cfg, s0, reference, 12.0, 1.0);
+        let (traj, _) = fly_linear(&cfg, s0, reference, 12.0, 1.0, 0.0);
         let end = traj.last().unwrap();
         for (i, r) in [(0, 0.0), (1, 0.0), (2, 0.7), (8, 0.3)] {
             assert!(
@@ -104,24 +106,28 @@ fn lqr_removes_a_step_error_on_the_linear_hover_model() {
 
 #[test]
 fn lqi_removes_the_steady_state_error_of_a_thrust_bias() {
-    // The plant gets 92 % of the commanded thrust (a thrust-map or mass error).
     let reference = Reference {
-        position_m: [0.0, 0.0, 0.5],
+        position_m: [0.2, -0.1, 0.5],
         yaw_rad: 0.0,
     };
     let s0 = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    let (lqr, _) = fly_linear(&no_integral(), s0, reference, 30.0, 0.92);
-    let (lqi, ctl) = fly_linear(&LqrConfig::default(), s0, reference, 30.0, 0.92);
-    let e_lqr = lqr.last().unwrap()[2] - 0.5;
-    let e_lqi = lqi.last().unwrap()[2] - 0.5;
-    println!(
-        "steady-state height error: LQR {:.1} mm, LQI {:.3} mm",
-        e_lqr * 1e3,
-        e_lqi * 1e3
-    );
-    assert!(e_lqr < -0.02, "LQR alone should sag: {e_lqr}");
-    assert!(e_lqi.abs() < 1e-3, "LQI should remove it: {e_lqi}");
-    assert!(ctl.integral_ms()[2] < 0.0);
+    // A constant −25 mN (≈ 9 % of hover) thrust bias, then a 92 % thrust-map gain error.
+    for (gain, bias) in [(1.0, -0.025), (0.92, 0.0)] {
+        let (lqr, _) = fly_linear(&no_integral(), s0, reference, 30.0, gain, bias);
+        let (lqi, ctl) = fly_linear(&LqrConfig::default(), s0, reference, 30.0, gain, bias);
+        let e_lqr = lqr.last().unwrap()[2] - 0.5;
+        let e_lqi = lqi.last().unwrap()[2] - 0.5;
+        println!(
+            "thrust ×{gain} {bias:+} N: steady-state height error LQR {:.1} mm, LQI {:.3} mm",
+            e_lqr * 1e3,
+            e_lqi * 1e3
+        );
+        assert!(e_lqr < -0.02, "LQR alone should sag: {e_lqr}");
+        assert!(e_lqi.abs() < 1e-3, "LQI should remove it: {e_lqi}");
+        let end = lqi.last().unwrap();
+        assert!((end[0] - 0.2).abs() < 1e-3 && (end[1] + 0.1).abs() < 1e-3);
+        assert!(ctl.integral_ms()[2] < 0.0);
+    }
 }
 
 #[test]
