@@ -127,3 +127,15 @@ fn inverse_conversion_recovers_the_command() {
         assert!((back.yaw_rate_radps - cmd.yaw_rate_radps).abs() < 1e-6);
     }
 }
+
+#[test]
+fn absurd_rates_are_clipped_not_sent_as_infinity() {
+    let cmd = RateThrust {
+        thrust_n: 0.3,
+        roll_rate_radps: 1e300,
+        pitch_rate_radps: f64::NAN,
+        yaw_rate_radps: -1e9,
+    };
+    let sp = to_rpyt(&cmd, &linear());
+    assert_eq!((sp.roll, sp.pitch, sp.yawrate), (2000.0, 0.0, 2000.0));
+}

@@ -59,8 +59,8 @@ pub enum OffboardStatus {
     Tracking,
     /// At least one output was clipped to its limit.
     Saturated,
-    /// Non-finite measurement, reference or dt: the command is hover thrust, zero rates,
-    /// and the integrators are left untouched.
+    /// Non-finite (or absurd, |value| ≥ 1e6) measurement, reference or dt, or a negative
+    /// dt: the command is hover thrust, zero rates, and the integrators are left untouched.
     InvalidInput,
 }
 
@@ -207,7 +207,8 @@ impl OffboardLqr {
             .chain(&meas.attitude_rad)
             .chain(&reference.position_m)
             .chain([&reference.yaw_rad, &dt_s])
-            .all(|v| v.is_finite());
+            // Finite and physically possible (so no product below can overflow).
+            .all(|v| v.is_finite() && v.abs() < 1e6);
         if !finite || dt_s < 0.0 {
             return OffboardOutput {
                 command: self.hover_command(),

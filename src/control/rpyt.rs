@@ -49,11 +49,15 @@ pub struct RpytSetpoint {
     pub thrust: u16,
 }
 
-/// SI command → `setpoint_rpyt` arguments.
+/// Rates beyond the gyro's full scale (±2000 °/s) are clipped there; non-finite rates are
+/// sent as 0 and non-finite or negative thrust as 0.
+pub const MAX_RATE_DPS: f64 = 2000.0;
+
+/// SI command → `setpoint_rpyt` arguments (rates clipped to ±[`MAX_RATE_DPS`]).
 pub fn to_rpyt(cmd: &RateThrust, map: &ThrustMap) -> RpytSetpoint {
     let dps = |v: f64| {
         if v.is_finite() {
-            v.to_degrees() as f32
+            v.to_degrees().clamp(-MAX_RATE_DPS, MAX_RATE_DPS) as f32
         } else {
             0.0
         }
