@@ -5,5 +5,6 @@
 
 pub mod bringup;
 pub mod snapshot;
+pub mod step_metrics;
 pub mod telemetry;
 pub mod worker;
