@@ -22,6 +22,9 @@ pub struct Snapshot {
     pub delta_m: f64,
     /// Separations below Δ + margin raise a warning, m.
     pub alarm_margin_m: f64,
+    /// The profile's flight height (`[flight] height_m`), m: the reference line of the
+    /// console's height view.
+    pub flight_height_m: f64,
     pub arena: Option<Arena>,
     pub drones: Vec<DroneView>,
     pub formation: Option<FormationView>,
@@ -86,7 +89,9 @@ pub enum EstimatorView {
     #[default]
     Unknown,
     /// Variance spread (max − min over the window) still above the threshold.
-    Converging { spread: f64 },
+    Converging {
+        spread: f64,
+    },
     Converged,
     /// Did not converge within the profile's timeout.
     TimedOut,
@@ -207,7 +212,8 @@ pub struct RecordingView {
     pub drops: u64,
 }
 
-/// Review playback state (when the snapshot comes from a log).
+/// Review playback state (when the snapshot comes from a log). The playback position is the
+/// snapshot's own `t_s` (seconds since the start of the recorded mission).
 #[derive(Clone, Debug, Default)]
 pub struct ReviewView {
     pub file: String,
@@ -232,7 +238,11 @@ pub enum Action {
     /// Switch centralised ↔ distributed.
     ToggleSolver,
     /// Move drone `i`'s target by (dx, dy) metres.
-    NudgeTarget { drone: usize, dx_m: f64, dy_m: f64 },
+    NudgeTarget {
+        drone: usize,
+        dx_m: f64,
+        dy_m: f64,
+    },
     Land,
     /// Emergency: cut every drone's motors at once.
     StopAll,
