@@ -54,6 +54,13 @@ pub fn sci(v: Option<f64>) -> String {
     }
 }
 
+/// `1`, `-0.5`, `0.25`: a number with at most two decimals and no trailing zeros.
+pub fn trim_num(v: f64) -> String {
+    let v = if v.abs() < 5e-3 { 0.0 } else { v };
+    let s = format!("{v:.2}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
 /// The file name part of a path (recordings are shown by name; the full path is in the log).
 pub fn file_name(path: &str) -> &str {
     path.rsplit(['/', '\\']).next().unwrap_or(path)
@@ -81,6 +88,14 @@ mod tests {
         assert_eq!(pps(25_000.0), "25k");
         assert_eq!(count(1_234_567), "1 234 567");
         assert_eq!(count(12), "12");
+    }
+
+    #[test]
+    fn numbers_lose_trailing_zeros() {
+        assert_eq!(trim_num(1.0), "1");
+        assert_eq!(trim_num(-0.5), "-0.5");
+        assert_eq!(trim_num(0.25), "0.25");
+        assert_eq!(trim_num(-1e-12), "0");
     }
 
     #[test]

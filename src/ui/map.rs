@@ -3,6 +3,7 @@
 //! circles Δ/2 (its own disc: two discs touch at separation Δ) and Δ (the keep-out radius, in
 //! the alarm colour when the drone is in a warning or violating pair), its planned horizon, its
 //! target (`×`), its trail, metre ticks on the edges and a scale bar in the bottom border.
+//! Text on the map (numbers, ticks, targets) is placed by [`super::map_labels`].
 //!
 //! The aspect ratio is honest: [`fit_bounds`] widens the shorter world range so one metre spans
 //! the same physical length across and down, taking a terminal cell as [`CELL_ASPECT`] times
@@ -10,15 +11,14 @@
 
 use ratatui::buffer::Buffer;
 use ratatui::layout::Rect;
-use ratatui::style::{Color, Modifier, Style};
+use ratatui::style::{Color, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Circle, Line as CanvasLine, Points, Rectangle};
 use ratatui::widgets::{Block, Widget};
 
-use super::UiState;
-use super::theme;
-use crate::mission::snapshot::{AlarmLevel, LinkState, Snapshot};
+use super::{UiState, format, map_labels, theme};
+use crate::mission::snapshot::{AlarmLevel, Snapshot};
 
 /// Height of a terminal cell over its width (typical monospace fonts).
 pub const CELL_ASPECT: f64 = 2.0;
@@ -95,16 +95,19 @@ impl MapProjection {
         }
     }
 
-    /// The buffer cell a label printed at world `(x, y)` lands on (ratatui's canvas label rule).
+    /// The buffer cell the canvas paints world `(x, y)` into (braille: 2 × 4 dots a cell), or
+    /// `None` outside the map.
     pub fn cell(&self, x: f64, y: f64) -> Option<(u16, u16)> {
         let [left, right] = self.x_bounds;
         let [bottom, top] = self.y_bounds;
-        if x < left || x > right || y < bottom || y > top || self.inner.is_empty() {
+        if !(left..=right).contains(&x) || !(bottom..=top).contains(&y) || self.inner.is_empty() {
             return None;
         }
-        let cx = ((x - left) * f64::from(self.inner.width - 1) / (right - left)) as u16;
-        let cy = ((top - y) * f64::from(self.inner.height - 1) / (top - bottom)) as u16;
-        Some((self.inner.x + cx, self.inner.y + cy))
+        let dots_x = f64::from(self.inner.width) * 2.0 - 1.0;
+        let dots_y = f64::from(self.inner.height) * 4.0 - 1.0;
+        let dx = ((x - left) * dots_x / (right - left)).round() as u16;
+        let dy = ((top - y) * dots_y / (top - bottom)).round() as u16;
+        Some((self.inner.x + dx / 2, self.inner.y + dy / 4))
     }
 
     /// Metres per terminal column.
@@ -131,7 +134,7 @@ fn scale_bar(m_per_col: f64, max_cols: f64) -> (f64, usize) {
 }
 
 /// Tick spacing (m) so that ticks are at least `min_cols` columns apart.
-fn tick_step(m_per_col: f64, min_cols: f64) -> f64 {
+pub(super) fn tick_step(m_per_col: f64, min_cols: f64) -> f64 {
     [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
         .into_iter()
         .find(|s| s / m_per_col >= min_cols)
@@ -158,7 +161,7 @@ pub fn render(area: Rect, buf: &mut Buffer, s: &Snapshot, ui: &UiState) {
     let bar = format!(
         "├{}┤ {} m ",
         "─".repeat(bar_cols.saturating_sub(2)),
-        trim_num(len_m)
+        format::trim_num(len_m)
     );
     let block = Block::bordered()
         .border_style(theme::dim())
@@ -237,54 +240,9 @@ pub fn render(area: Rect, buf: &mut Buffer, s: &Snapshot, ui: &UiState) {
                     color: theme::drone_colour(i),
                 });
             }
-            // Labels print on top of every layer, in this order.
-            let mut t = (left / step).ceil() * step;
-            while t <= right {
-                if (t - left) / proj.m_per_col() >= 2.0 {
-                    ctx.print(t, bottom, Span::styled(trim_num(t), theme::dim()));
-                }
-                t += step;
-            }
-            let mut t = (bottom / step).ceil() * step;
-            while t <= top {
-                if (top - t) / proj.m_per_row() >= 1.0 && (t - bottom) / proj.m_per_row() >= 1.0 {
-                    ctx.print(left, t, Span::styled(trim_num(t), theme::dim()));
-                }
-                t += step;
-            }
-            for (i, d) in s.drones.iter().enumerate() {
-                if let Some([x, y]) = d.target_m {
-                    ctx.print(
-                        x,
-                        y,
-                        Span::styled("×", Style::new().fg(theme::drone_colour(i))),
-                    );
-                }
-            }
-            for (i, d) in s.drones.iter().enumerate() {
-                let Some(p) = d.position_m else { continue };
-                let mut style = Style::new()
-                    .fg(theme::drone_colour(i))
-                    .add_modifier(Modifier::BOLD);
-                match d.link {
-                    LinkState::Failed(_) | LinkState::Lost(_) => style = style.fg(theme::BAD),
-                    LinkState::Excluded => style = style.fg(theme::DIM),
-                    _ => {}
-                }
-                if ui.selected == Some(i) {
-                    style = style.add_modifier(Modifier::REVERSED);
-                }
-                ctx.print(p[0], p[1], Span::styled(format!("●{}", i + 1), style));
-            }
         });
     Widget::render(canvas, area, buf);
-}
-
-/// `1`, `-0.5`, `0.25`: a number without trailing zeros.
-fn trim_num(v: f64) -> String {
-    let v = if v.abs() < 1e-9 { 0.0 } else { v };
-    let s = format!("{v:.2}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
+    map_labels::render(buf, &proj, s, ui, step);
 }
 
 #[cfg(test)]
@@ -311,13 +269,5 @@ mod tests {
         let (len, cols) = scale_bar(0.04, 10.0);
         assert_eq!(len, 0.25);
         assert!(cols <= 10);
-    }
-
-    #[test]
-    fn numbers_lose_trailing_zeros() {
-        assert_eq!(trim_num(1.0), "1");
-        assert_eq!(trim_num(-0.5), "-0.5");
-        assert_eq!(trim_num(0.25), "0.25");
-        assert_eq!(trim_num(-1e-12), "0");
     }
 }

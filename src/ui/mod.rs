@@ -23,6 +23,7 @@ mod help;
 pub mod keys;
 mod layout;
 mod map;
+mod map_labels;
 mod planner;
 mod run;
 mod separations;
