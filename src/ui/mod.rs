@@ -20,6 +20,7 @@ mod format;
 mod header;
 mod heights;
 mod help;
+mod key_tables;
 pub mod keys;
 mod layout;
 mod map;
