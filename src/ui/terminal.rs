@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crossterm::cursor::{Hide, Show};
 use crossterm::terminal::{
-    EnterAlternateScreen, LeaveAlternateScreen, disable_raw_mode, enable_raw_mode,
+    Clear, ClearType, EnterAlternateScreen, LeaveAlternateScreen, disable_raw_mode, enable_raw_mode,
 };
 use ratatui::Terminal;
 use ratatui::backend::CrosstermBackend;
@@ -107,10 +107,16 @@ impl TerminalGuard {
         SESSION.begin();
         let entered = (|| {
             enable_raw_mode()?;
-            crossterm::execute!(io::stdout(), EnterAlternateScreen, Hide)?;
-            let mut terminal = Terminal::new(CrosstermBackend::new(io::stdout()))?;
-            terminal.clear()?;
-            Ok(terminal)
+            // Clear with crossterm, not `Terminal::clear`: that one asks the terminal for the
+            // cursor position, a round trip that stalls on slow links and terminals that
+            // never answer.
+            crossterm::execute!(
+                io::stdout(),
+                EnterAlternateScreen,
+                Hide,
+                Clear(ClearType::All)
+            )?;
+            Terminal::new(CrosstermBackend::new(io::stdout()))
         })();
         match entered {
             Ok(terminal) => Ok(Self { terminal }),
