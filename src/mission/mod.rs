@@ -3,4 +3,8 @@
 //! failsafes), the ladder test and headless runs. It owns the fleet's state and publishes
 //! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
 
+pub mod bringup;
 pub mod snapshot;
+pub mod step_metrics;
+pub mod telemetry;
+pub mod worker;
