@@ -31,6 +31,22 @@ pub enum Command {
     Fly(FlyArgs),
     /// Serve virtual Crazyflies over UDP (one port each) for cflib, cfclient or another cfswarm.
     Sim(SimArgs),
+    /// Print the linearised models (A, B, C; discrete A_d, B_d), eigenvalues and LQR gains.
+    ///
+    /// The outer-loop hover model (4.7a)/(4.8a), the 16-state on-board closed-loop model (4.9)
+    /// built from the firmware gains, and the reduced planning model (6.9) the MPC uses,
+    /// discretised with the MPC period; plus the off-board LQR of (4.12) from `[lqr]`.
+    Model {
+        /// Profile whose [vehicle], [firmware] and [lqr] settings to use (default: sim-3).
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// Discretisation step T, s.
+        #[arg(long, default_value_t = 0.1)]
+        period_s: f64,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
@@ -99,10 +115,34 @@ pub fn main() -> ExitCode {
 fn run(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Check { profiles } => Ok(check(&profiles)),
+        Command::Model {
+            profile,
+            period_s,
+            json,
+        } => {
+            let p = load_profile(profile.as_deref())?;
+            if !(period_s.is_finite() && (0.001..=1.0).contains(&period_s)) {
+                anyhow::bail!("--period-s {period_s}: expected 0.001 ..= 1.0 s");
+            }
+            let report = crate::model::report(&p.vehicle, &p.firmware, &p.lqr, period_s)?;
+            if json {
+                out(&serde_json::to_string_pretty(&report)?);
+            } else {
+                out(&report.to_string());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Fly(_) | Command::Sim(_) => {
             anyhow::bail!("this command is not built yet in this version")
         }
     }
+}
+
+/// Print a report to stdout; a closed pipe (`cfswarm model | head`) is not an error.
+fn out(text: &str) {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    let _ = writeln!(stdout, "{text}").and_then(|_| stdout.flush());
 }
 
 fn check(paths: &[PathBuf]) -> ExitCode {

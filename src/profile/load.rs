@@ -131,6 +131,7 @@ fn validate(
     raw.flight.validate(&mut problems);
     raw.vehicle.validate("vehicle", &mut problems);
     raw.ladder.validate(&mut problems);
+    raw.lqr.validate("lqr", &mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {

@@ -22,6 +22,7 @@ pub use load::{ProfileError, load_file, load_str};
 pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
+use crate::control::LqrConfig;
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
 /// The profile `cargo run --release` and `cfswarm fly` use when none is given: three virtual
@@ -81,7 +82,7 @@ pub(crate) struct ProfileFile {
     #[serde(default)]
     pub mpc: Option<toml::Table>,
     #[serde(default)]
-    pub lqr: Option<toml::Table>,
+    pub lqr: LqrConfig,
     #[serde(default)]
     pub sim: Option<toml::Table>,
 }
@@ -274,7 +275,7 @@ pub struct Profile {
     pub ladder: LadderConfig,
     pub record: RecordConfig,
     pub mpc: Option<toml::Table>,
-    pub lqr: Option<toml::Table>,
+    pub lqr: LqrConfig,
     pub sim: Option<toml::Table>,
 }
 
