@@ -4,6 +4,7 @@
 //! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
 
 pub mod bringup;
+pub mod predict;
 pub mod snapshot;
 pub mod step_metrics;
 pub mod telemetry;
