@@ -131,6 +131,7 @@ fn validate(
     raw.flight.validate(&mut problems);
     raw.vehicle.validate("vehicle", &mut problems);
     raw.ladder.validate(&mut problems);
+    raw.lqr.validate("lqr", &mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -321,6 +322,18 @@ fn validate(
             hold_s: f.hold_s,
             targets_m: current.clone(),
         });
+    }
+
+    if let Some(name) = raw
+        .ladder
+        .drone
+        .as_ref()
+        .filter(|n| !raw.drones.iter().any(|d| &d.name == *n))
+    {
+        problems.push(ConfigProblem::new(
+            "ladder.drone",
+            format!("there is no drone called `{name}` in this profile"),
+        ));
     }
 
     if !problems.is_empty() {
