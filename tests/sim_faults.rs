@@ -288,3 +288,27 @@ async fn battery_sags_under_load_with_the_fault_and_reports_low_power() {
     let (v, state) = mean_vbat(&cf, 0.0, 3).await;
     assert!(v < 3.2 && state == 3.0, "low power: {v} V, state {state}");
 }
+
+#[tokio::test(start_paused = true)]
+async fn total_uplink_loss_starves_the_radio_of_acks_and_disconnects() {
+    let (cf, h) = connect(VirtualParams::new("deaf", [0.0; 3], 0.0))
+        .await
+        .expect("connect");
+    h.set_faults(FaultConfig {
+        uplink_loss: 0.5,
+        ..FaultConfig::default()
+    });
+    sleep(Duration::from_secs(3)).await;
+    assert!(
+        h.since_last_ack() < Duration::from_millis(50),
+        "half the polls still get through"
+    );
+    let t0 = Instant::now();
+    h.set_faults(FaultConfig {
+        uplink_loss: 1.0,
+        ..FaultConfig::default()
+    });
+    let (reason, after) = wait_disconnect_time(&cf, t0).await;
+    assert_eq!(reason, "Connection timeout");
+    assert!(after >= Duration::from_millis(1000) && after < Duration::from_millis(1150));
+}

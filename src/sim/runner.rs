@@ -242,12 +242,13 @@ impl Task {
             }
         }
         let cut = self.transport.is_cut(now);
+        let acked = self.transport.radio_ack(now);
         if let Ok(mut s) = self.stats.lock() {
             s.transport = self.transport.stats;
             s.downlink_overflow = self.overflow;
             s.firmware_tx_dropped = self.cf.dropped_downlink();
             s.link_cut = cut;
-            if !cut {
+            if acked {
                 s.last_ack_ns = now;
             }
         }

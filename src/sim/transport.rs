@@ -35,6 +35,7 @@ struct Lane {
 pub struct Transport {
     faults: FaultConfig,
     rng: SimRng,
+    ack_rng: SimRng,
     cut: bool,
     up: Lane,
     down: Lane,
@@ -46,6 +47,7 @@ impl Transport {
         Self {
             faults,
             rng: SimRng::new(seed, name, "link"),
+            ack_rng: SimRng::new(seed, name, "acks"),
             cut: false,
             up: Lane::default(),
             down: Lane::default(),
@@ -78,6 +80,12 @@ impl Transport {
             self.cut();
         }
         self.cut
+    }
+
+    /// One radio poll at `now_ns` (the host's radio transmits continuously, null packets when
+    /// idle): acknowledged unless the link is cut or the poll is lost (uplink loss rate).
+    pub fn radio_ack(&mut self, now_ns: u64) -> bool {
+        !self.is_cut(now_ns) && !self.ack_rng.chance(self.faults.uplink_loss)
     }
 
     fn delay_ns(&mut self) -> u64 {
@@ -200,6 +208,7 @@ mod tests {
         assert!((lost - 0.25).abs() < 0.03, "lost {lost}");
         assert!(!t.is_cut(999_999_999));
         assert!(t.is_cut(1_000_000_000));
+        assert!(!t.radio_ack(1_000_000_000));
         t.push_downlink(1_000_000_001, pk(1));
         assert!(t.pop_downlink(u64::MAX).is_none());
     }
