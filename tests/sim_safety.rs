@@ -284,3 +284,27 @@ async fn a_hard_fall_tips_it_over_and_the_supervisor_reports_a_crash() {
     hover(&cf, &h, 0.5, |_| 0.5, |_, _| {}).await;
     assert_eq!(h.truth_now().motor_cmd, [0; 4]);
 }
+
+#[tokio::test(start_paused = true)]
+async fn disarmed_drones_ignore_setpoints_until_armed_again() {
+    let (cf, h) = connect(quiet("arm")).await.expect("connect");
+    cf.supervisor
+        .send_arming_request(false)
+        .await
+        .expect("disarm");
+    sleep(Duration::from_millis(50)).await;
+    let t = h.truth_now();
+    assert_eq!(t.supervisor, SupervisorState::PreFlightChecksPassed);
+    assert_eq!(
+        t.supervisor_info & 0b1010,
+        0,
+        "neither armed nor able to fly"
+    );
+    hover(&cf, &h, 1.0, |_| 0.5, |_, _| {}).await;
+    assert_eq!(h.truth_now().motor_cmd, [0; 4]);
+    cf.supervisor.send_arming_request(true).await.expect("arm");
+    sleep(Duration::from_millis(50)).await;
+    assert_eq!(h.truth_now().supervisor, SupervisorState::ReadyToFly);
+    hover(&cf, &h, 2.0, ramp(0.3), |_, _| {}).await;
+    assert!(h.truth_now().position_m[2] > 0.2);
+}
