@@ -45,7 +45,7 @@ pub use firmware::VirtualCrazyflie;
 pub use runner::{LinkStats, SimControl, VirtualHandle, spawn};
 pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION};
 pub use supervisor::SupervisorState;
-pub use transport::Transport;
+pub use transport::{Transport, TransportStats};
 
 /// Everything that defines one virtual Crazyflie.
 #[derive(Clone, Debug, PartialEq)]
