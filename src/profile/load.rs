@@ -132,6 +132,7 @@ fn validate(
     raw.vehicle.validate("vehicle", &mut problems);
     raw.ladder.validate(&mut problems);
     raw.lqr.validate("lqr", &mut problems);
+    raw.record.validate("record", &mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {

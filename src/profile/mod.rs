@@ -23,6 +23,7 @@ pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
 use crate::control::LqrConfig;
+pub use crate::record::RecordConfig;
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
 /// The profile `cargo run --release` and `cfswarm fly` use when none is given: three virtual
@@ -214,24 +215,6 @@ impl Default for LadderConfig {
             hold_s: 5.0,
             mode: LadderMode::Offboard,
             settle_band_m: 0.02,
-        }
-    }
-}
-
-/// `[record]`: flight recording.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecordConfig {
-    pub enabled: bool,
-    /// Directory for `<UTC time>-<profile>.mcap` files (relative to the working directory).
-    pub dir: PathBuf,
-}
-
-impl Default for RecordConfig {
-    fn default() -> Self {
-        Self {
-            enabled: true,
-            dir: PathBuf::from("logs"),
         }
     }
 }
