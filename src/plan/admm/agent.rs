@@ -1,0 +1,476 @@
+//! One agent of the fully decentralised ADMM (Algorithm 1, with Modification 1 of the seed's
+//! reference [24]: the separation is re-linearised around the newest predictions in every
+//! iteration). The agent owns its prediction QP (7.6)/(7.7), its coordination QPs (7.8)/(7.9),
+//! its multipliers and copies; it learns about neighbours only from their messages.
+//!
+//! Per iteration: prediction → communication I (send p_i, receive p_j) → linearisation →
+//! coordination → mediation (7.4) → communication II (send λ_{i→j}, w_{i→j}; receive
+//! λ_{j→i}, w_{j→i}). An agent stops when its own and its neighbours' residuals are within
+//! tolerance, at the iteration cap, or when another iteration would not fit the budget; a
+//! stopping agent sends `Final` so that neighbours stop waiting for it and keep its last
+//! messages. Between calls everything is shifted one step (warm start). Positions in m.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::mpsc::{Receiver, Sender};
+use std::time::Instant;
+
+use super::super::collision::{fallback_direction, linearise};
+use super::super::config::MpcConfig;
+use super::super::horizon::{self, HorizonQp, HorizonShape};
+use super::super::model::{PlanCost, PlanModel};
+use super::coordination::CoordinationQp;
+use super::messages::{
+    AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, PeerMsg, StopReason,
+};
+use crate::plan::PlanError;
+
+/// A neighbour silent for this long is treated as stopped (it crashed or left the range).
+const PEER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// What agent i keeps about neighbour j.
+struct PeerState {
+    /// λ_{i→j}, w_{i→j}: this agent's multiplier and proposal for j.
+    lambda_out: Path,
+    w_out: Path,
+    /// λ_{j→i}, w_{j→i}: j's multiplier and proposal for this agent.
+    lambda_in: Path,
+    w_in: Path,
+    /// p_j, j's latest predicted positions.
+    p: Path,
+    frozen: bool,
+    converged: bool,
+}
+
+pub(crate) struct Agent {
+    id: usize,
+    model: PlanModel,
+    config: MpcConfig,
+    prediction: Box<dyn HorizonQp>,
+    coordination: HashMap<usize, CoordinationQp>,
+    lambda_self: Path,
+    w_self: Path,
+    peers: BTreeMap<usize, PeerState>,
+    warm: bool,
+    call: u64,
+    inbox: Receiver<Envelope>,
+    outbox: Vec<Sender<Envelope>>,
+    pending: Vec<PeerMsg>,
+}
+
+/// Time spent per activity in one call, s.
+#[derive(Default)]
+struct Clocks {
+    prediction: f64,
+    coordination: f64,
+    waiting: f64,
+}
+
+impl Agent {
+    pub(crate) fn new(
+        id: usize,
+        model: &PlanModel,
+        cost: &PlanCost,
+        config: &MpcConfig,
+        inbox: Receiver<Envelope>,
+        outbox: Vec<Sender<Envelope>>,
+    ) -> Result<Self, PlanError> {
+        let shape = HorizonShape {
+            agents: 1,
+            horizon: config.horizon,
+            pairs: Vec::new(),
+            arena: config.arena,
+            u_max: config.u_max_mps,
+            time_limit_s: config.time_budget_ms * 1e-3,
+        };
+        let prediction = horizon::build(config.formulation, model, cost, shape)?;
+        let n_h = config.horizon;
+        Ok(Self {
+            id,
+            model: model.clone(),
+            config: config.clone(),
+            prediction,
+            coordination: HashMap::new(),
+            lambda_self: vec![[0.0; 2]; n_h],
+            w_self: vec![[0.0; 2]; n_h],
+            peers: BTreeMap::new(),
+            warm: false,
+            call: 0,
+            inbox,
+            outbox,
+            pending: Vec::new(),
+        })
+    }
+
+    /// The agent's thread body: serve calls until shut down.
+    pub(crate) fn run(mut self, reports: Sender<AgentReport>) {
+        loop {
+            match self.inbox.recv() {
+                Ok(Envelope::Start(setup)) => {
+                    let report = self.serve(setup);
+                    if reports.send(report).is_err() {
+                        return;
+                    }
+                }
+                Ok(Envelope::Peer(msg)) => {
+                    if msg.call > self.call {
+                        self.pending.push(msg);
+                    }
+                }
+                Ok(Envelope::Shutdown) | Err(_) => return,
+            }
+        }
+    }
+
+    fn serve(&mut self, setup: CallSetup) -> AgentReport {
+        let t0 = Instant::now();
+        self.call = setup.call;
+        self.pending.retain(|m| m.call >= setup.call);
+        let mut clocks = Clocks::default();
+        let mut report = AgentReport {
+            agent: self.id,
+            call: setup.call,
+            trajectory: None,
+            iterations: 0,
+            stop: StopReason::Cap,
+            residuals: Vec::new(),
+            prediction_s: 0.0,
+            coordination_s: 0.0,
+            compute_s: 0.0,
+            waiting_s: 0.0,
+        };
+        report.stop = match self.iterate(&setup, &mut clocks, &mut report, t0) {
+            Ok(stop) => stop,
+            Err(stop) => stop,
+        };
+        // Neighbours may still wait for this agent (it stopped early, or they are new and it
+        // failed before learning of them): tell every neighbour of this call it is done.
+        for &j in &setup.neighbours {
+            self.send(j, report.iterations, PeerBody::Final);
+        }
+        if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
+            report.trajectory = Some(self.prediction.trajectory(0));
+        } else {
+            self.warm = false;
+        }
+        let total = t0.elapsed().as_secs_f64();
+        report.prediction_s = clocks.prediction;
+        report.coordination_s = clocks.coordination;
+        report.waiting_s = clocks.waiting;
+        report.compute_s = (total - clocks.waiting).max(0.0);
+        report
+    }
+
+    /// Runs the iterations; `Err` carries an early stop that is not convergence.
+    fn iterate(
+        &mut self,
+        setup: &CallSetup,
+        clocks: &mut Clocks,
+        report: &mut AgentReport,
+        t0: Instant,
+    ) -> Result<StopReason, StopReason> {
+        let n_h = self.config.horizon;
+        let rho = self.config.rho;
+        self.prediction.set_initial(0, &setup.s0);
+        self.prediction.set_reference(0, &setup.reference);
+
+        if setup.neighbours.is_empty() || !self.warm {
+            // Alone, or a cold start: the agent's own problem without ADMM terms.
+            self.prediction.set_position_weight(0, 0.0);
+            for k in 1..=n_h {
+                self.prediction.set_position_linear(0, k, [0.0; 2]);
+            }
+            let p = self.predict(clocks)?;
+            if setup.neighbours.is_empty() {
+                self.peers.clear();
+                self.warm = false;
+                return Ok(StopReason::Alone);
+            }
+            self.lambda_self = vec![[0.0; 2]; n_h];
+            self.w_self = p;
+            self.peers.clear();
+        } else {
+            shift(&mut self.lambda_self);
+            shift(&mut self.w_self);
+        }
+        self.warm = true;
+        // Neighbour bookkeeping: drop those out of range, shift the rest, add newcomers.
+        self.peers.retain(|j, _| setup.neighbours.contains(j));
+        for peer in self.peers.values_mut() {
+            for path in [
+                &mut peer.lambda_out,
+                &mut peer.w_out,
+                &mut peer.lambda_in,
+                &mut peer.w_in,
+                &mut peer.p,
+            ] {
+                shift(path);
+            }
+            peer.frozen = false;
+            peer.converged = false;
+        }
+        for &j in &setup.neighbours {
+            self.peers.entry(j).or_insert_with(|| PeerState {
+                lambda_out: vec![[0.0; 2]; n_h],
+                w_out: vec![[0.0; 2]; n_h],
+                lambda_in: vec![[0.0; 2]; n_h],
+                w_in: self.w_self.clone(),
+                p: vec![[0.0; 2]; n_h],
+                frozen: false,
+                converged: false,
+            });
+        }
+        let n_peers = self.peers.len();
+        let mut last_iteration_s = 0.0;
+        for t in 1..=self.config.admm_max_iterations {
+            let t_iter = Instant::now();
+            if t > 1 && t0.elapsed().as_secs_f64() + last_iteration_s > setup.budget_s {
+                return Err(StopReason::Budget);
+            }
+            report.iterations = t;
+
+            // 1. prediction (7.6): c = ρ(1 + |N_i|)/2 on ‖p‖², linear term
+            //    λ_i − ρw_i + Σ_j (λ_{j→i} − ρw_{j→i}).
+            self.prediction
+                .set_position_weight(0, rho * (1 + n_peers) as f64 / 2.0);
+            for k in 0..n_h {
+                let mut l = [0.0; 2];
+                for axis in 0..2 {
+                    l[axis] = self.lambda_self[k][axis] - rho * self.w_self[k][axis];
+                    for peer in self.peers.values() {
+                        l[axis] += peer.lambda_in[k][axis] - rho * peer.w_in[k][axis];
+                    }
+                }
+                self.prediction.set_position_linear(0, k + 1, l);
+            }
+            let p_i = self.predict(clocks)?;
+
+            // 2. communication I.
+            let sent = p_i.clone();
+            self.broadcast(t, || PeerBody::Positions(sent.clone()));
+            for (j, body) in self.gather(t, true, clocks) {
+                if let (Some(peer), PeerBody::Positions(p)) = (self.peers.get_mut(&j), body) {
+                    peer.p = p;
+                }
+            }
+
+            // 3.–4. linearisation around (p_i, p_j) and coordination (7.8)/(7.9).
+            let t_coord = Instant::now();
+            let qp = match self.coordination.entry(n_peers) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    let qp =
+                        CoordinationQp::new(n_h, n_peers, rho, self.config.time_budget_ms * 1e-3)
+                            .map_err(|_| StopReason::PredictionFailed { infeasible: false })?;
+                    e.insert(qp)
+                }
+            };
+            qp.set_target(0, &self.lambda_self, &p_i, rho);
+            for (s, (&j, peer)) in self.peers.iter().enumerate() {
+                qp.set_target(s + 1, &peer.lambda_out, &peer.p, rho);
+                let dir = fallback_direction(p_i[0], peer.p[0], self.id.min(j), self.id.max(j));
+                for k in 1..=n_h {
+                    let row = linearise(p_i[k - 1], peer.p[k - 1], setup.delta_m, dir);
+                    qp.set_separation(s, k, row);
+                }
+            }
+            let solved = qp.solve().map(|r| r.status.has_solution()).unwrap_or(false);
+            let mut res = LocalResidual {
+                entries: 2 * n_h * (1 + n_peers),
+                ..LocalResidual::default()
+            };
+            if solved {
+                let w_i = qp.block(0);
+                res.dual_sq += rho * rho * dist_sq(&w_i, &self.w_self);
+                self.w_self = w_i;
+                for (s, peer) in self.peers.values_mut().enumerate() {
+                    let w = qp.block(s + 1);
+                    res.dual_sq += rho * rho * dist_sq(&w, &peer.w_out);
+                    peer.w_out = w;
+                }
+            }
+            clocks.coordination += t_coord.elapsed().as_secs_f64();
+
+            // 5. mediation (7.4).
+            res.primal_sq += dist_sq(&p_i, &self.w_self);
+            axpy(&mut self.lambda_self, rho, &p_i, &self.w_self);
+            for peer in self.peers.values_mut() {
+                res.primal_sq += dist_sq(&peer.p, &peer.w_out);
+                axpy(&mut peer.lambda_out, rho, &peer.p, &peer.w_out);
+            }
+            report.residuals.push(res);
+            let entries = res.entries as f64;
+            let converged = (res.primal_sq / entries).sqrt() <= self.config.admm_primal_tol_m
+                && (res.dual_sq / entries).sqrt() <= self.config.admm_dual_tol;
+
+            // 6. communication II.
+            let proposals: Vec<(usize, Path, Path)> = self
+                .peers
+                .iter()
+                .filter(|(_, p)| !p.frozen)
+                .map(|(&j, p)| (j, p.lambda_out.clone(), p.w_out.clone()))
+                .collect();
+            for (j, lambda, w) in proposals {
+                self.send(
+                    j,
+                    t,
+                    PeerBody::Proposal {
+                        lambda,
+                        w,
+                        converged,
+                    },
+                );
+            }
+            for (j, body) in self.gather(t, false, clocks) {
+                if let (
+                    Some(peer),
+                    PeerBody::Proposal {
+                        lambda,
+                        w,
+                        converged,
+                    },
+                ) = (self.peers.get_mut(&j), body)
+                {
+                    peer.lambda_in = lambda;
+                    peer.w_in = w;
+                    peer.converged = converged;
+                }
+            }
+            last_iteration_s = t_iter.elapsed().as_secs_f64();
+            if converged && self.peers.values().all(|p| p.frozen || p.converged) {
+                return Ok(StopReason::Converged);
+            }
+        }
+        Ok(StopReason::Cap)
+    }
+
+    /// Solves the prediction QP and returns p_i(1..N).
+    fn predict(&mut self, clocks: &mut Clocks) -> Result<Path, StopReason> {
+        let t = Instant::now();
+        let res = self.prediction.solve();
+        clocks.prediction += t.elapsed().as_secs_f64();
+        match res {
+            Ok(r) if r.status.has_solution() => {
+                let traj = self.prediction.trajectory(0);
+                Ok(traj.states[1..]
+                    .iter()
+                    .map(|s| self.model.position(s))
+                    .collect())
+            }
+            Ok(r) => Err(StopReason::PredictionFailed {
+                infeasible: r.status == super::super::qp::QpStatus::Infeasible,
+            }),
+            Err(_) => Err(StopReason::PredictionFailed { infeasible: false }),
+        }
+    }
+
+    fn send(&self, to: usize, iteration: u32, body: PeerBody) {
+        if let Some(tx) = self.outbox.get(to) {
+            // A closed inbox means that agent is gone; the network notices when it collects.
+            let _ = tx.send(Envelope::Peer(PeerMsg {
+                from: self.id,
+                call: self.call,
+                iteration,
+                body,
+            }));
+        }
+    }
+
+    /// Sends `body()` to every neighbour that is still iterating.
+    fn broadcast(&self, iteration: u32, body: impl Fn() -> PeerBody) {
+        for (&j, peer) in &self.peers {
+            if !peer.frozen {
+                self.send(j, iteration, body());
+            }
+        }
+    }
+
+    /// Collects one message of iteration `t` (positions if `first`, else proposals) from
+    /// every neighbour still iterating; a `Final` freezes its sender instead.
+    fn gather(&mut self, t: u32, first: bool, clocks: &mut Clocks) -> Vec<(usize, PeerBody)> {
+        let t_wait = Instant::now();
+        let mut waiting: Vec<usize> = self
+            .peers
+            .iter()
+            .filter(|(_, p)| !p.frozen)
+            .map(|(&j, _)| j)
+            .collect();
+        let mut got = Vec::with_capacity(waiting.len());
+        let matches = |m: &PeerMsg, call: u64| {
+            m.call == call
+                && match m.body {
+                    PeerBody::Final => true,
+                    PeerBody::Positions(_) => first && m.iteration == t,
+                    PeerBody::Proposal { .. } => !first && m.iteration == t,
+                }
+        };
+        let mut idx = 0;
+        while idx < self.pending.len() {
+            if waiting.contains(&self.pending[idx].from) && matches(&self.pending[idx], self.call) {
+                let m = self.pending.remove(idx);
+                self.accept(m, &mut waiting, &mut got);
+            } else {
+                idx += 1;
+            }
+        }
+        while !waiting.is_empty() {
+            match self.inbox.recv_timeout(PEER_TIMEOUT) {
+                Ok(Envelope::Peer(m)) => {
+                    if m.call < self.call {
+                        continue;
+                    }
+                    if waiting.contains(&m.from) && matches(&m, self.call) {
+                        self.accept(m, &mut waiting, &mut got);
+                    } else {
+                        self.pending.push(m);
+                    }
+                }
+                // The network never starts a call while one is running; a shutdown, a closed
+                // inbox or a silent neighbour ends the wait (its last messages stand).
+                Ok(Envelope::Start(_)) | Ok(Envelope::Shutdown) | Err(_) => {
+                    for j in waiting.drain(..) {
+                        if let Some(p) = self.peers.get_mut(&j) {
+                            p.frozen = true;
+                        }
+                    }
+                }
+            }
+        }
+        clocks.waiting += t_wait.elapsed().as_secs_f64();
+        got
+    }
+
+    fn accept(&mut self, m: PeerMsg, waiting: &mut Vec<usize>, got: &mut Vec<(usize, PeerBody)>) {
+        waiting.retain(|&j| j != m.from);
+        if let PeerBody::Final = m.body {
+            if let Some(p) = self.peers.get_mut(&m.from) {
+                p.frozen = true;
+            }
+        } else {
+            got.push((m.from, m.body));
+        }
+    }
+}
+
+/// Shifts a path one step towards the present, repeating the last entry.
+fn shift(path: &mut Path) {
+    if path.len() > 1 {
+        path.remove(0);
+        let last = path[path.len() - 1];
+        path.push(last);
+    }
+}
+
+fn dist_sq(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2))
+        .sum()
+}
+
+/// λ ← λ + ρ(p − w).
+fn axpy(lambda: &mut [[f64; 2]], rho: f64, p: &[[f64; 2]], w: &[[f64; 2]]) {
+    for ((l, p), w) in lambda.iter_mut().zip(p).zip(w) {
+        l[0] += rho * (p[0] - w[0]);
+        l[1] += rho * (p[1] - w[1]);
+    }
+}

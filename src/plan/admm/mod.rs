@@ -1,0 +1,242 @@
+//! The distributed problem (7.1)/(7.5) solved by the fully decentralised ADMM (Algorithm 1):
+//! one OS thread per agent ([`agent`]), connected by channels only ([`messages`]); no state
+//! is shared, so the agents could run on separate machines with the same messages.
+//!
+//! [`AdmmNetwork`] is the front-end the planner talks to. It plays the part of the radio
+//! medium and the operator: it tells each agent its start state and target, decides who can
+//! hear whom by range (neighbour sets (5.4), symmetric), starts the call, and collects each
+//! agent's plan, residuals and timings. It never takes part in the iterations.
+//!
+//! The ADMM plan is each agent's last prediction p_i; the separation is enforced on the
+//! copies w, so p keeps it only up to the primal residual. A plan whose predicted separation
+//! falls short of Δ by more than [`SEPARATION_SLACK_M`] is reported as not usable.
+
+mod agent;
+mod coordination;
+mod messages;
+
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use nalgebra::DVector;
+
+use super::PlanError;
+use super::config::MpcConfig;
+use super::horizon::Trajectory;
+use super::model::{PlanCost, PlanModel};
+use super::outcome::{AgentTimings, PlanStatus, Residual, min_separation};
+use agent::Agent;
+use messages::{AgentReport, CallSetup, Envelope, StopReason};
+
+/// How far below Δ an ADMM plan's predicted separation may fall and still be flown, m.
+pub const SEPARATION_SLACK_M: f64 = 0.01;
+
+/// The result of one distributed call.
+pub(crate) struct DistributedRun {
+    pub status: PlanStatus,
+    pub reason: Option<String>,
+    pub trajectories: Vec<Trajectory>,
+    pub objective: Option<f64>,
+    pub iterations: u32,
+    pub residuals: Vec<Residual>,
+    pub per_agent: Vec<AgentTimings>,
+}
+
+/// Agent threads plus the channels to reach them.
+pub struct AdmmNetwork {
+    model: PlanModel,
+    cost: PlanCost,
+    config: MpcConfig,
+    inboxes: Vec<Sender<Envelope>>,
+    reports: Receiver<AgentReport>,
+    handles: Vec<JoinHandle<()>>,
+    call: u64,
+}
+
+impl AdmmNetwork {
+    /// Starts one thread per agent.
+    pub(crate) fn new(
+        model: &PlanModel,
+        cost: &PlanCost,
+        config: &MpcConfig,
+        agents: usize,
+    ) -> Result<Self, PlanError> {
+        let (report_tx, reports) = mpsc::channel();
+        let (senders, receivers): (Vec<_>, Vec<_>) = (0..agents).map(|_| mpsc::channel()).unzip();
+        let mut handles = Vec::with_capacity(agents);
+        for (id, inbox) in receivers.into_iter().enumerate() {
+            let agent = Agent::new(id, model, cost, config, inbox, senders.clone())?;
+            let tx = report_tx.clone();
+            let handle = std::thread::Builder::new()
+                .name(format!("admm-agent-{id}"))
+                .spawn(move || agent.run(tx))
+                .map_err(|e| PlanError::Network(format!("cannot start agent {id}: {e}")))?;
+            handles.push(handle);
+        }
+        Ok(Self {
+            model: model.clone(),
+            cost: cost.clone(),
+            config: config.clone(),
+            inboxes: senders,
+            reports,
+            handles,
+            call: 0,
+        })
+    }
+
+    /// One MPC call: agents start from `s0` towards `refs`, neighbours within `range_m`.
+    pub(crate) fn solve(
+        &mut self,
+        s0: &[DVector<f64>],
+        refs: &[DVector<f64>],
+        delta_m: f64,
+        range_m: f64,
+    ) -> Result<DistributedRun, PlanError> {
+        self.call += 1;
+        let m = self.inboxes.len();
+        let pos: Vec<[f64; 2]> = s0.iter().map(|s| self.model.position(s)).collect();
+        let budget_s = self.config.time_budget_ms * 1e-3;
+        for i in 0..m {
+            // (5.4): N_i = { j : ‖p_j − p_i‖ < r }.
+            let neighbours = (0..m)
+                .filter(|&j| {
+                    j != i && (pos[i][0] - pos[j][0]).hypot(pos[i][1] - pos[j][1]) < range_m
+                })
+                .collect();
+            let setup = CallSetup {
+                call: self.call,
+                s0: s0[i].clone(),
+                reference: refs[i].clone(),
+                neighbours,
+                delta_m,
+                budget_s,
+            };
+            self.inboxes[i]
+                .send(Envelope::Start(setup))
+                .map_err(|_| PlanError::Network(format!("agent {i} has stopped")))?;
+        }
+        let mut reports: Vec<Option<AgentReport>> = (0..m).map(|_| None).collect();
+        let wait = Duration::from_secs_f64(budget_s * 10.0 + 10.0);
+        while reports.iter().any(Option::is_none) {
+            let r = self
+                .reports
+                .recv_timeout(wait)
+                .map_err(|_| PlanError::Network("an agent did not report".into()))?;
+            if r.call == self.call && r.agent < m {
+                let agent = r.agent;
+                reports[agent] = Some(r);
+            }
+        }
+        let reports: Vec<AgentReport> = reports.into_iter().flatten().collect();
+        Ok(self.aggregate(reports, refs, delta_m))
+    }
+
+    fn aggregate(
+        &self,
+        reports: Vec<AgentReport>,
+        refs: &[DVector<f64>],
+        delta_m: f64,
+    ) -> DistributedRun {
+        let per_agent = reports
+            .iter()
+            .map(|r| AgentTimings {
+                prediction_ms: r.prediction_s * 1e3,
+                coordination_ms: r.coordination_s * 1e3,
+                compute_ms: r.compute_s * 1e3,
+                waiting_ms: r.waiting_s * 1e3,
+            })
+            .collect();
+        let iterations = reports.iter().map(|r| r.iterations).max().unwrap_or(0);
+        let mut residuals = Vec::with_capacity(iterations as usize);
+        for t in 0..iterations as usize {
+            let (mut p, mut d, mut n) = (0.0, 0.0, 0usize);
+            for r in &reports {
+                // Agents that stopped earlier keep their last residual.
+                if let Some(res) = r.residuals.get(t).or(r.residuals.last()) {
+                    p += res.primal_sq;
+                    d += res.dual_sq;
+                    n += res.entries;
+                }
+            }
+            if n > 0 {
+                residuals.push(Residual {
+                    iteration: t as u32 + 1,
+                    primal_m: (p / n as f64).sqrt(),
+                    dual: (d / n as f64).sqrt(),
+                });
+            }
+        }
+        let mut run = DistributedRun {
+            status: PlanStatus::Solved,
+            reason: None,
+            trajectories: Vec::new(),
+            objective: None,
+            iterations,
+            residuals,
+            per_agent,
+        };
+        if let Some(failed) = reports
+            .iter()
+            .find(|r| matches!(r.stop, StopReason::PredictionFailed { .. }))
+        {
+            let infeasible = failed.stop == StopReason::PredictionFailed { infeasible: true };
+            run.status = if infeasible {
+                PlanStatus::Infeasible
+            } else {
+                PlanStatus::SolverFailed
+            };
+            run.reason = Some(format!(
+                "agent {}'s prediction QP {}",
+                failed.agent,
+                if infeasible {
+                    "is infeasible"
+                } else {
+                    "failed"
+                }
+            ));
+            return run;
+        }
+        let stops: Vec<StopReason> = reports.iter().map(|r| r.stop).collect();
+        let trajectories: Vec<Trajectory> =
+            reports.into_iter().filter_map(|r| r.trajectory).collect();
+        run.objective = Some(super::central::total_cost(&self.cost, &trajectories, refs));
+        let last_primal = run.residuals.last().map_or(0.0, |r| r.primal_m);
+        if stops.iter().any(|s| *s == StopReason::Budget) {
+            run.status = PlanStatus::IterationCap;
+            run.reason = Some(format!(
+                "stopped after {iterations} ADMM iterations to stay within the time budget"
+            ));
+        } else if stops.iter().any(|s| *s == StopReason::Cap) {
+            run.status = PlanStatus::IterationCap;
+            run.reason = Some(format!(
+                "ADMM iteration cap {} reached, primal residual {last_primal:.4} m",
+                self.config.admm_max_iterations
+            ));
+        }
+        let positions = super::central::positions(&self.model, &trajectories);
+        if let Some(sep) = min_separation(&positions) {
+            if sep.distance_m < delta_m - SEPARATION_SLACK_M {
+                run.status = PlanStatus::SeparationViolated;
+                run.reason = Some(format!(
+                    "no collision-free consensus after {iterations} ADMM iterations: agents {} and {} \
+                     are predicted {:.3} m apart at step {} (Δ = {delta_m} m)",
+                    sep.agents.0, sep.agents.1, sep.distance_m, sep.step
+                ));
+            }
+        }
+        run.trajectories = trajectories;
+        run
+    }
+}
+
+impl Drop for AdmmNetwork {
+    fn drop(&mut self) {
+        for tx in &self.inboxes {
+            let _ = tx.send(Envelope::Shutdown);
+        }
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}

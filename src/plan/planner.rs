@@ -1,0 +1,396 @@
+//! The receding-horizon planner the mission loop calls once per period (10 Hz) on its own
+//! thread: [`Planner::plan`] takes every agent's planning-state estimate, target and the input
+//! already committed for the coming period, and returns a [`PlanOutcome`].
+//!
+//! Per call: (1) delay compensation (seed Section 9.1): the input applied during the coming
+//! period was computed one period ago, so the plan starts from s(0) = A_d s_now + B_d u_applied
+//! and its u(0) is the command for the period after that; (2) the previous usable plan,
+//! shifted by the periods elapsed, is the nominal for the first linearisation; (3) the
+//! centralised or distributed solver runs within the time budget; (4) a fallback is always
+//! attached: the previous plan shifted, if every agent is still near where it predicted,
+//! else hold position (zero velocity references).
+//!
+//! Units: SI; states in the planning model's order; times measured on a [`Clock`].
+
+use nalgebra::DVector;
+
+use super::PlanError;
+use super::admm::AdmmNetwork;
+use super::central::{CentralSolver, positions};
+use super::config::{MpcConfig, SolverKind};
+use super::horizon::Trajectory;
+use super::model::{PlanCost, PlanModel};
+use super::outcome::{
+    AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Timings,
+    min_separation,
+};
+
+/// A source of compute time, s. The planner measures its own work (real time even when the
+/// rest of a test runs on tokio's paused clock); tests inject a scripted clock.
+pub trait Clock: Send {
+    /// Seconds since an arbitrary, fixed origin.
+    fn now_s(&self) -> f64;
+}
+
+/// The process's monotonic clock.
+#[derive(Debug)]
+pub struct WallClock(std::time::Instant);
+
+impl Default for WallClock {
+    fn default() -> Self {
+        Self(std::time::Instant::now())
+    }
+}
+
+impl Clock for WallClock {
+    fn now_s(&self) -> f64 {
+        self.0.elapsed().as_secs_f64()
+    }
+}
+
+/// One agent's part of a request.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentRequest {
+    /// Current planning-state estimate in the model's order (reduced Crazyflie model (6.10):
+    /// x, y m; vx, vy m/s; pitch, roll rad), world frame.
+    pub state: Vec<f64>,
+    /// Target position, m, world frame.
+    pub target_m: [f64; 2],
+    /// The velocity reference that will be applied during the coming period, m/s (the
+    /// previous call's command). Used only with delay compensation.
+    pub applied_input: [f64; 2],
+}
+
+/// Everything one planning call needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanRequest {
+    /// One entry per agent, in the planner's agent order.
+    pub agents: Vec<AgentRequest>,
+    /// Minimum separation Δ, m.
+    pub delta_m: f64,
+}
+
+/// The last usable plan and how many calls ago it was made.
+struct Previous {
+    trajectories: Vec<Trajectory>,
+    age_calls: usize,
+}
+
+enum Backend {
+    Central(CentralSolver),
+    Distributed(AdmmNetwork),
+}
+
+/// The multi-agent MPC planner.
+pub struct Planner {
+    config: MpcConfig,
+    model: PlanModel,
+    cost: PlanCost,
+    agents: usize,
+    backend: Backend,
+    previous: Option<Previous>,
+    clock: Box<dyn Clock>,
+}
+
+impl Planner {
+    /// A planner for `agents` agents flying `model`, configured by `config` (validated here).
+    /// The model's step must equal `config.period_s`.
+    pub fn new(config: &MpcConfig, model: PlanModel, agents: usize) -> Result<Self, PlanError> {
+        let mut problems = Vec::new();
+        config.validate("mpc", &mut problems);
+        if !problems.is_empty() {
+            return Err(PlanError::Config(problems));
+        }
+        if (model.step_s() - config.period_s).abs() > 1e-9 {
+            return Err(PlanError::Model(format!(
+                "model step {} s differs from mpc.period_s = {} s",
+                model.step_s(),
+                config.period_s
+            )));
+        }
+        if agents == 0 || agents > 200 {
+            return Err(PlanError::Request(format!(
+                "{agents} agents; expected 1 ..= 200"
+            )));
+        }
+        let cost = PlanCost::from_config(config, &model)?;
+        let backend = match config.solver {
+            SolverKind::Centralised => {
+                Backend::Central(CentralSolver::new(&model, &cost, config, agents))
+            }
+            SolverKind::Distributed => {
+                Backend::Distributed(AdmmNetwork::new(&model, &cost, config, agents)?)
+            }
+        };
+        Ok(Self {
+            config: config.clone(),
+            model,
+            cost,
+            agents,
+            backend,
+            previous: None,
+            clock: Box::new(WallClock::default()),
+        })
+    }
+
+    /// Replaces the compute clock (tests script time with it).
+    pub fn with_clock(mut self, clock: Box<dyn Clock>) -> Self {
+        self.clock = clock;
+        self
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &MpcConfig {
+        &self.config
+    }
+    /// The model in use.
+    pub fn model(&self) -> &PlanModel {
+        &self.model
+    }
+    /// The cost weights in use (with the terminal weight).
+    pub fn cost(&self) -> &PlanCost {
+        &self.cost
+    }
+
+    /// Forgets the previous plan (a new mission, or agents moved by hand).
+    pub fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    /// Plans one period. `Err` only when the request does not fit the planner (agent count,
+    /// state length, non-finite numbers, Δ ≤ 0); every solver outcome is a status.
+    pub fn plan(&mut self, req: &PlanRequest) -> Result<PlanOutcome, PlanError> {
+        let t_start = self.clock.now_s();
+        self.check(req)?;
+        let n_h = self.config.horizon;
+        let s0: Vec<DVector<f64>> = req
+            .agents
+            .iter()
+            .map(|a| {
+                let s = DVector::from_column_slice(&a.state);
+                if self.config.delay_compensation {
+                    let u = DVector::from_column_slice(&a.applied_input);
+                    self.model.propagate(&s, &u)
+                } else {
+                    s
+                }
+            })
+            .collect();
+        let refs: Vec<DVector<f64>> = req
+            .agents
+            .iter()
+            .map(|a| self.model.reference(a.target_m))
+            .collect();
+        let fallback = self.fallback(&s0);
+        let nominal = self.shifted_nominal(&s0);
+        let deadline_s = t_start + self.config.time_budget_ms * 1e-3;
+
+        let mut outcome = PlanOutcome {
+            status: PlanStatus::Solved,
+            reason: None,
+            solver: self.config.solver,
+            objective: None,
+            iterations: 0,
+            objective_history: Vec::new(),
+            residuals: Vec::new(),
+            timings: Timings::default(),
+            agents: Vec::new(),
+            min_separation: None,
+            delay_compensated: self.config.delay_compensation,
+            fallback,
+        };
+        let trajectories = match &mut self.backend {
+            Backend::Central(c) => {
+                let run = c.solve(
+                    &s0,
+                    &refs,
+                    req.delta_m,
+                    nominal,
+                    self.clock.as_ref(),
+                    deadline_s,
+                )?;
+                outcome.status = run.status;
+                outcome.reason = run.reason;
+                outcome.objective = run.objective;
+                outcome.iterations = run.linearisations;
+                outcome.objective_history = run.history;
+                outcome.timings.assembly_ms = run.assembly_s * 1e3;
+                outcome.timings.solve_ms = run.solve_s * 1e3;
+                run.trajectories
+            }
+            Backend::Distributed(net) => {
+                let run = net.solve(&s0, &refs, req.delta_m, self.config.neighbour_range_m)?;
+                outcome.status = run.status;
+                outcome.reason = run.reason;
+                outcome.objective = run.objective;
+                outcome.iterations = run.iterations;
+                outcome.residuals = run.residuals;
+                outcome.timings.per_agent = run.per_agent;
+                outcome.timings.solve_ms = max_over(&outcome.timings.per_agent, |t| {
+                    t.prediction_ms + t.coordination_ms
+                });
+                outcome.timings.assembly_ms = max_over(&outcome.timings.per_agent, |t| {
+                    t.compute_ms - t.prediction_ms - t.coordination_ms
+                });
+                run.trajectories
+            }
+        };
+        let plan_positions = positions(&self.model, &trajectories);
+        outcome.min_separation = min_separation(&plan_positions);
+        outcome.agents = trajectories
+            .iter()
+            .zip(&plan_positions)
+            .map(|(t, p)| AgentPlan {
+                states: t
+                    .states
+                    .iter()
+                    .map(|s| s.iter().copied().collect())
+                    .collect(),
+                positions_m: p.clone(),
+                inputs: t.inputs.iter().map(|u| [u[0], u[1]]).collect(),
+            })
+            .collect();
+        if outcome.status == PlanStatus::Infeasible {
+            if let Some(close) = closest_start(&s0, &self.model).filter(|c| c.0 < req.delta_m) {
+                outcome.reason = Some(format!(
+                    "agents {} and {} start {:.3} m apart, closer than Δ = {} m",
+                    close.1, close.2, close.0, req.delta_m
+                ));
+            }
+        }
+        let total_s = self.clock.now_s() - t_start;
+        outcome.timings.total_ms = total_s * 1e3;
+        if total_s > self.config.time_budget_ms * 1e-3 {
+            outcome.status = PlanStatus::TimeBudgetExceeded;
+            outcome.reason = Some(format!(
+                "took {:.1} ms of a {:.1} ms budget",
+                total_s * 1e3,
+                self.config.time_budget_ms
+            ));
+        }
+        if outcome.is_usable() {
+            self.previous = Some(Previous {
+                trajectories,
+                age_calls: 0,
+            });
+        } else if let Some(p) = &mut self.previous {
+            p.age_calls += 1;
+        }
+        let _ = n_h;
+        Ok(outcome)
+    }
+
+    fn check(&self, req: &PlanRequest) -> Result<(), PlanError> {
+        let bad = |why: String| Err(PlanError::Request(why));
+        if req.agents.len() != self.agents {
+            return bad(format!(
+                "{} agents in the request, the planner has {}",
+                req.agents.len(),
+                self.agents
+            ));
+        }
+        if !(req.delta_m.is_finite() && req.delta_m > 0.0) {
+            return bad(format!("Δ = {} m is not positive", req.delta_m));
+        }
+        for (i, a) in req.agents.iter().enumerate() {
+            if a.state.len() != self.model.nx() {
+                return bad(format!(
+                    "agent {i}: state has {} entries, the model {}",
+                    a.state.len(),
+                    self.model.nx()
+                ));
+            }
+            let numbers = a.state.iter().chain(&a.target_m).chain(&a.applied_input);
+            if numbers.clone().any(|v| !v.is_finite()) {
+                return bad(format!("agent {i}: non-finite state, target or input"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Shift (in steps) of the previous plan for the coming command, if it still has one.
+    fn previous_shift(&self) -> Option<(&Previous, usize)> {
+        let prev = self.previous.as_ref()?;
+        let shift = prev.age_calls + 1;
+        (shift < self.config.horizon).then_some((prev, shift))
+    }
+
+    fn fallback(&self, s0: &[DVector<f64>]) -> Fallback {
+        let Some((prev, shift)) = self.previous_shift() else {
+            let why = match &self.previous {
+                None => "no previous plan".to_string(),
+                Some(p) => format!("the previous plan is {} periods old", p.age_calls + 1),
+            };
+            return Fallback::hold(self.agents, why);
+        };
+        for (i, (t, s)) in prev.trajectories.iter().zip(s0).enumerate() {
+            let p_pred = self.model.position(&t.states[shift]);
+            let p_now = self.model.position(s);
+            let dev = (p_pred[0] - p_now[0]).hypot(p_pred[1] - p_now[1]);
+            if dev > self.config.fallback_max_deviation_m {
+                return Fallback::hold(
+                    self.agents,
+                    format!(
+                        "agent {i} is {dev:.3} m from where the previous plan predicted (limit {} m)",
+                        self.config.fallback_max_deviation_m
+                    ),
+                );
+            }
+        }
+        Fallback {
+            kind: FallbackKind::ShiftedPlan { age_steps: shift },
+            commands: prev
+                .trajectories
+                .iter()
+                .map(|t| [t.inputs[shift][0], t.inputs[shift][1]])
+                .collect(),
+            reason: format!("previous plan shifted by {shift} periods, all agents on track"),
+        }
+    }
+
+    /// The previous plan's positions shifted to start at the new s(0), extended at the end
+    /// by propagating its last state with zero input.
+    fn shifted_nominal(&self, s0: &[DVector<f64>]) -> Option<Vec<Vec<[f64; 2]>>> {
+        let (prev, shift) = self.previous_shift()?;
+        let n_h = self.config.horizon;
+        let zero = DVector::zeros(self.model.nu());
+        Some(
+            prev.trajectories
+                .iter()
+                .zip(s0)
+                .map(|(t, s)| {
+                    let mut out = vec![self.model.position(s)];
+                    let mut last = t.states[n_h].clone();
+                    for k in 1..=n_h {
+                        if shift + k <= n_h {
+                            out.push(self.model.position(&t.states[shift + k]));
+                        } else {
+                            last = self.model.propagate(&last, &zero);
+                            out.push(self.model.position(&last));
+                        }
+                    }
+                    out
+                })
+                .collect(),
+        )
+    }
+}
+
+fn max_over(per_agent: &[AgentTimings], f: impl Fn(&AgentTimings) -> f64) -> f64 {
+    per_agent.iter().map(f).fold(0.0, f64::max)
+}
+
+/// The closest pair of start positions: (distance, i, j).
+fn closest_start(s0: &[DVector<f64>], model: &PlanModel) -> Option<(f64, usize, usize)> {
+    let p: Vec<[f64; 2]> = s0.iter().map(|s| model.position(s)).collect();
+    let mut best: Option<(f64, usize, usize)> = None;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = (p[i][0] - p[j][0]).hypot(p[i][1] - p[j][1]);
+            if best.is_none_or(|b| d < b.0) {
+                best = Some((d, i, j));
+            }
+        }
+    }
+    best
+}
