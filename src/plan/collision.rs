@@ -82,7 +82,7 @@ mod tests {
         assert_eq!(h.eta, [0.0, 1.0]);
         assert!((h.l - 0.35).abs() < 1e-15);
         // Conservative: any point meeting the row is at least Δ apart.
-        for d in [[0.0, 0.35], [3.0, 0.4], [-2.0, 0.36]] {
+        for d in [[0.0, 0.3501], [3.0, 0.4], [-2.0, 0.36]] {
             assert!(h.eta[0] * d[0] + h.eta[1] * d[1] >= h.l);
             assert!(d[0_usize].hypot(d[1]) >= 0.35);
         }

@@ -38,9 +38,9 @@ impl PlanModel {
         if nx == 0 || a_d.ncols() != nx {
             return bad(format!("A_d is {}×{}, expected square", nx, a_d.ncols()));
         }
-        if b_d.nrows() != nx || b_d.ncols() == 0 || b_d.ncols() > 8 {
+        if b_d.nrows() != nx || b_d.ncols() != 2 {
             return bad(format!(
-                "B_d is {}×{}, expected {nx} rows and 1 ..= 8 inputs",
+                "B_d is {}×{}, expected {nx} rows and 2 inputs (x/y)",
                 b_d.nrows(),
                 b_d.ncols()
             ));
@@ -77,6 +77,25 @@ impl PlanModel {
             velocity,
             step_s,
         })
+    }
+
+    /// The reduced Crazyflie planning model (6.9)–(6.11) from [`crate::model`]: state
+    /// [x, y, vx, vy, pitch, roll], inputs [vx_ref, vy_ref] (m/s).
+    pub fn from_planning(m: &crate::model::PlanningModel) -> Result<Self, PlanError> {
+        use crate::model::PlanningModel as Pm;
+        Self::new(m.a_d.clone(), m.b_d.clone(), Pm::POSITION, Pm::VELOCITY, m.t_s)
+    }
+
+    /// The reduced planning model of a Crazyflie with `vehicle` parameters and the firmware's
+    /// `gains`, discretised with step `step_s`.
+    pub fn crazyflie(
+        vehicle: &crate::vehicle::VehicleParams,
+        gains: &crate::vehicle::FirmwareGains,
+        step_s: f64,
+    ) -> Result<Self, PlanError> {
+        let m = crate::model::planning_model(vehicle, gains, step_s)
+            .map_err(|e| PlanError::Model(e.to_string()))?;
+        Self::from_planning(&m)
     }
 
     /// The planar double integrator (6.2): state [x, y, vx, vy], input [ax, ay] (m/s²).
@@ -191,7 +210,7 @@ pub struct PlanCost {
 
 impl PlanCost {
     /// Q = diag(q_position on positions, q_velocity on velocities, 0 elsewhere) and
-    /// R = r_input·I, as Section 6.4.2; Q_N = Q (no dual mode).
+    /// R = r_input·I, as Section 6.4.2; Q_N = Q (no dual mode; see [`PlanCost::from_config`]).
     pub fn stage_only(config: &MpcConfig, model: &PlanModel) -> Self {
         let mut q = DMatrix::zeros(model.nx(), model.nx());
         for i in model.position_index() {
@@ -208,10 +227,18 @@ impl PlanCost {
         }
     }
 
-    /// The weights of `config` with the dual-mode terminal weight Q_N (6.31).
+    /// The weights of `config` with the dual-mode terminal weight Q_N (6.31): the
+    /// stabilising solution of the discrete algebraic Riccati equation for (A_d, B_d, Q, R),
+    /// so that the finite horizon plus terminal cost equals the infinite-horizon cost of the
+    /// unconstrained problem (6.32).
     pub fn from_config(config: &MpcConfig, model: &PlanModel) -> Result<Self, PlanError> {
-        // Until the model module's DARE is merged, the terminal weight is the stage weight.
-        Ok(Self::stage_only(config, model))
+        let stage = Self::stage_only(config, model);
+        let dare = crate::model::dare(model.a_d(), model.b_d(), &stage.q, &stage.r)
+            .map_err(|e| PlanError::Model(format!("terminal weight (6.31): {e}")))?;
+        Ok(Self {
+            q_terminal: dare.p,
+            ..stage
+        })
     }
 
     /// The cost of one agent's trajectory: Σ_{k=1}^{N−1} ‖s(k) − r‖²_Q + ‖s(N) − r‖²_{Q_N}
@@ -250,6 +277,32 @@ mod tests {
         for (got, want) in reach.iter().zip(want) {
             assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         }
+    }
+
+    #[test]
+    fn crazyflie_model_has_integrator_positions_and_a_riccati_terminal_weight() {
+        let config = MpcConfig::default();
+        let m = PlanModel::crazyflie(
+            &crate::vehicle::VehicleParams::default(),
+            &crate::vehicle::FirmwareGains::default(),
+            config.period_s,
+        )
+        .expect("planning model");
+        assert_eq!((m.nx(), m.nu()), (6, 2));
+        let cost = PlanCost::from_config(&config, &m).expect("DARE");
+        // Q_N satisfies (6.31) in its discrete Riccati form.
+        let (a, b, p) = (m.a_d(), m.b_d(), &cost.q_terminal);
+        let s = &cost.r + b.transpose() * p * b;
+        let gain = s.clone().lu().solve(&(b.transpose() * p * a)).expect("regular");
+        let rhs = a.transpose() * p * a - a.transpose() * p * b * gain + &cost.q;
+        let residual = (p - rhs).norm();
+        assert!(residual < 1e-8 * p.norm(), "DARE residual {residual}");
+        // A 1 m/s reference moves the drone forward.
+        let mut s0 = m.rest_state([0.0, 0.0]);
+        for _ in 0..20 {
+            s0 = m.propagate(&s0, &DVector::from_vec(vec![1.0, 0.0]));
+        }
+        assert!(m.position(&s0)[0] > 1.0 && m.position(&s0)[1].abs() < 1e-12);
     }
 
     #[test]
