@@ -12,7 +12,7 @@
 use nalgebra::DVector;
 
 use super::PlanError;
-use super::collision::{fallback_direction, linearise, may_meet};
+use super::collision::{linearise_pair, may_meet};
 use super::config::MpcConfig;
 use super::horizon::{self, HorizonQp, HorizonShape, Trajectory};
 use super::model::{PlanCost, PlanModel};
@@ -243,11 +243,11 @@ impl CentralSolver {
             }
             // (6.5)/(6.6)/(6.20) around the nominal, for the rows that are needed.
             for (p, &(i, j)) in built.pairs.iter().enumerate() {
-                let dir = fallback_direction(free[i][0], free[j][0], i, j);
+                let rows = linearise_pair(&nominal[i][1..], &nominal[j][1..], delta_m, i, j);
                 for k in 1..=n_h {
-                    let row =
-                        active[p][k].then(|| linearise(nominal[i][k], nominal[j][k], delta_m, dir));
-                    built.qp.set_separation(p, k, row);
+                    built
+                        .qp
+                        .set_separation(p, k, active[p][k].then_some(rows[k - 1]));
                 }
             }
             let t_solve = clock.now_s();

@@ -44,17 +44,87 @@ fn unit_or_default(v: [f64; 2]) -> [f64; 2] {
     }
 }
 
-/// A direction for pair (i, j) when their nominal positions coincide: their current offset,
-/// or a deterministic direction that differs between pairs if they also start coincident.
-pub(crate) fn fallback_direction(p_i0: [f64; 2], p_j0: [f64; 2], i: usize, j: usize) -> [f64; 2] {
-    let d = [p_i0[0] - p_j0[0], p_i0[1] - p_j0[1]];
-    if d[0].hypot(d[1]) > DEGENERATE_M {
-        d
+/// A direction for d = p_i − p_j when nothing else defines one (agents coincide and do not
+/// move relative to each other): deterministic, different between pairs, and antisymmetric
+/// (the direction for (j, i) is minus that for (i, j)) so that two ADMM agents agree.
+pub(crate) fn pair_direction(i: usize, j: usize) -> [f64; 2] {
+    let (lo, hi, sign) = if i < j { (i, j, 1.0) } else { (j, i, -1.0) };
+    // Golden-angle spread, so that several coincident agents get different directions.
+    let angle = 2.399_963_229_728_653 * (lo * 7 + hi) as f64;
+    [sign * angle.cos(), sign * angle.sin()]
+}
+
+/// The separation rows of one pair for k = 1..N around nominal positions `p_i`, `p_j`
+/// (index k − 1 holds step k).
+///
+/// Normally (6.6): η(k) = d̄(k)/‖d̄(k)‖ with d̄ = p̄_i − p̄_j. When the nominal paths pass
+/// through each other (closest nominal distance below Δ/2), that η flips sign across the
+/// crossing and the rows on either side demand that the agents swap sides within a step or
+/// two, which no bounded input can do. Then the side is fixed first: n is the part of d̄ at
+/// the closest approach perpendicular to the relative motion (keep the side the nominal
+/// passes on), or the relative motion turned +90° for an exact head-on pass, or, with no
+/// relative motion, d̄(1) / [`pair_direction`]; and η(k) = (d̄(k) + Δn)/‖d̄(k) + Δn‖, which
+/// turns smoothly around the other agent. Any unit η keeps ‖d‖ ≥ ηᵀd ≥ l = Δ, so every
+/// choice is safe; the next linearisation, around a separated solution, is the plain (6.6).
+/// The construction is antisymmetric in (i, j), so both agents of an ADMM pair agree.
+pub(crate) fn linearise_pair(
+    p_i: &[[f64; 2]],
+    p_j: &[[f64; 2]],
+    delta_m: f64,
+    i: usize,
+    j: usize,
+) -> Vec<HalfPlane> {
+    let d: Vec<[f64; 2]> = p_i
+        .iter()
+        .zip(p_j)
+        .map(|(a, b)| [a[0] - b[0], a[1] - b[1]])
+        .collect();
+    let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+    let Some((k_min, d_min)) = d
+        .iter()
+        .map(|&v| norm(v))
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+    else {
+        return Vec::new();
+    };
+    let fallback = if norm(d[0]) > DEGENERATE_M {
+        d[0]
     } else {
-        // Golden-angle spread, so that several coincident agents get different directions.
-        let angle = 2.399_963_229_728_653 * (i * 7 + j) as f64;
-        [angle.cos(), angle.sin()]
+        pair_direction(i, j)
+    };
+    if d_min >= 0.5 * delta_m {
+        return d
+            .iter()
+            .map(|&v| linearise(v, [0.0; 2], delta_m, fallback))
+            .collect();
     }
+    let before = d[k_min.saturating_sub(1)];
+    let after = d[(k_min + 1).min(d.len() - 1)];
+    let rel = [after[0] - before[0], after[1] - before[1]];
+    let side = if norm(rel) > DEGENERATE_M {
+        let v = unit_or_default(rel);
+        let along = d[k_min][0] * v[0] + d[k_min][1] * v[1];
+        let perp = [d[k_min][0] - along * v[0], d[k_min][1] - along * v[1]];
+        if norm(perp) > 1e-3 * delta_m {
+            unit_or_default(perp)
+        } else {
+            // Head-on: pass keeping right of the relative motion (antisymmetric in i, j
+            // because the relative motion of (j, i) is the opposite one).
+            [v[1], -v[0]]
+        }
+    } else {
+        unit_or_default(fallback)
+    };
+    d.iter()
+        .map(|&v| {
+            let shifted = [v[0] + delta_m * side[0], v[1] + delta_m * side[1]];
+            HalfPlane {
+                eta: unit_or_default(shifted),
+                l: delta_m,
+            }
+        })
+        .collect()
 }
 
 /// True if agents whose free responses (zero-input predictions) at step k are `f_i` and
@@ -93,11 +163,32 @@ mod tests {
         let h = linearise([0.5, 0.5], [0.5, 0.5], 0.3, [0.0, -2.0]);
         assert_eq!(h.eta, [0.0, -1.0]);
         assert!((h.l - 0.3).abs() < 1e-15);
-        let dir = fallback_direction([0.0, 0.0], [0.0, 0.0], 0, 1);
+        let dir = pair_direction(0, 1);
         assert!(dir.iter().all(|v| v.is_finite()));
-        assert_ne!(dir, fallback_direction([0.0, 0.0], [0.0, 0.0], 0, 2));
+        assert_ne!(dir, pair_direction(0, 2));
+        assert_eq!(pair_direction(1, 0), dir.map(|v| -v));
         let h = linearise([0.0; 2], [0.0; 2], 0.3, [f64::NAN, 0.0]);
         assert_eq!(h.eta, [1.0, 0.0]);
+    }
+
+    #[test]
+    fn head_on_nominals_get_one_consistent_side() {
+        // Agents swap places along x through the same point: the plain η flips at k = 5.
+        let p_i: Vec<[f64; 2]> = (1..=10).map(|k| [1.0 - 0.2 * k as f64, 0.0]).collect();
+        let p_j: Vec<[f64; 2]> = p_i.iter().map(|p| [-p[0], 0.0]).collect();
+        let rows = linearise_pair(&p_i, &p_j, 0.35, 0, 1);
+        let back = linearise_pair(&p_j, &p_i, 0.35, 1, 0);
+        for (k, (a, b)) in rows.iter().zip(&back).enumerate() {
+            assert!((a.eta[0] + b.eta[0]).abs() < 1e-12 && (a.eta[1] + b.eta[1]).abs() < 1e-12);
+            assert!((a.eta[0].hypot(a.eta[1]) - 1.0).abs() < 1e-12);
+            // One side throughout: y-components share a sign, so no flip across the crossing.
+            assert!(a.eta[1] * rows[0].eta[1] > 0.0, "step {k}: {:?}", a.eta);
+        }
+        // Separated nominals keep the plain (6.6).
+        let q_j: Vec<[f64; 2]> = p_i.iter().map(|p| [p[0], 1.0]).collect();
+        for row in linearise_pair(&p_i, &q_j, 0.35, 0, 1) {
+            assert_eq!(row.eta, [0.0, -1.0]);
+        }
     }
 
     #[test]

@@ -31,22 +31,22 @@ pub mod config;
 mod csc;
 mod horizon;
 pub mod model;
-// pub mod offline;
+pub mod offline;
 pub mod outcome;
 pub mod planner;
 mod qp;
-// pub mod scenario;
+pub mod scenario;
 mod sparse;
 
 pub use config::{ArenaBounds, Formulation, MpcConfig, SolverKind};
 pub use model::{PlanCost, PlanModel};
-// pub use offline::{OfflineOptions, OfflineReport, run_offline};
+pub use offline::{OfflineOptions, OfflineReport, run_offline};
 pub use outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Residual, Separation,
     Timings,
 };
 pub use planner::{AgentRequest, Clock, PlanRequest, Planner, WallClock};
-// pub use scenario::Scenario;
+pub use scenario::Scenario;
 
 /// Bad input or broken plumbing. Solver outcomes (infeasible, late, …) are not errors: they
 /// are a [`PlanStatus`] in a [`PlanOutcome`].

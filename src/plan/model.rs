@@ -83,7 +83,13 @@ impl PlanModel {
     /// [x, y, vx, vy, pitch, roll], inputs [vx_ref, vy_ref] (m/s).
     pub fn from_planning(m: &crate::model::PlanningModel) -> Result<Self, PlanError> {
         use crate::model::PlanningModel as Pm;
-        Self::new(m.a_d.clone(), m.b_d.clone(), Pm::POSITION, Pm::VELOCITY, m.t_s)
+        Self::new(
+            m.a_d.clone(),
+            m.b_d.clone(),
+            Pm::POSITION,
+            Pm::VELOCITY,
+            m.t_s,
+        )
     }
 
     /// The reduced planning model of a Crazyflie with `vehicle` parameters and the firmware's
@@ -293,7 +299,11 @@ mod tests {
         // Q_N satisfies (6.31) in its discrete Riccati form.
         let (a, b, p) = (m.a_d(), m.b_d(), &cost.q_terminal);
         let s = &cost.r + b.transpose() * p * b;
-        let gain = s.clone().lu().solve(&(b.transpose() * p * a)).expect("regular");
+        let gain = s
+            .clone()
+            .lu()
+            .solve(&(b.transpose() * p * a))
+            .expect("regular");
         let rhs = a.transpose() * p * a - a.transpose() * p * b * gain + &cost.q;
         let residual = (p - rhs).norm();
         assert!(residual < 1e-8 * p.norm(), "DARE residual {residual}");

@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::mpsc::{Receiver, Sender};
 use std::time::Instant;
 
-use super::super::collision::{fallback_direction, linearise};
+use super::super::collision::linearise_pair;
 use super::super::config::MpcConfig;
 use super::super::horizon::{self, HorizonQp, HorizonShape};
 use super::super::model::{PlanCost, PlanModel};
@@ -267,10 +267,9 @@ impl Agent {
             qp.set_target(0, &self.lambda_self, &p_i, rho);
             for (s, (&j, peer)) in self.peers.iter().enumerate() {
                 qp.set_target(s + 1, &peer.lambda_out, &peer.p, rho);
-                let dir = fallback_direction(p_i[0], peer.p[0], self.id.min(j), self.id.max(j));
-                for k in 1..=n_h {
-                    let row = linearise(p_i[k - 1], peer.p[k - 1], setup.delta_m, dir);
-                    qp.set_separation(s, k, row);
+                let rows = linearise_pair(&p_i, &peer.p, setup.delta_m, self.id, j);
+                for (k, row) in rows.into_iter().enumerate() {
+                    qp.set_separation(s, k + 1, row);
                 }
             }
             let solved = qp.solve().map(|r| r.status.has_solution()).unwrap_or(false);
