@@ -41,14 +41,14 @@ impl std::str::FromStr for SolverKind {
     }
 }
 
-/// How the centralised QP is written down. Both give the same optimum; they differ in speed.
+/// How the horizon QPs are written down. Both give the same optimum; they differ in speed.
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Formulation {
     /// States and inputs are variables, dynamics are equality rows (the seed's (6.26)).
+    #[default]
     Sparse,
     /// Inputs only; states are eliminated through the prediction matrices.
-    #[default]
     Condensed,
 }
 
@@ -78,7 +78,7 @@ impl ArenaBounds {
 pub struct MpcConfig {
     /// `centralised` (default) or `distributed`.
     pub solver: SolverKind,
-    /// `condensed` (default, faster — see the planner benchmarks) or `sparse`.
+    /// `sparse` (default, faster — see the planner benchmarks) or `condensed`.
     pub formulation: Formulation,
     /// Prediction horizon N, steps (10, as the seed's receding-horizon runs).
     pub horizon: usize,
@@ -101,9 +101,10 @@ pub struct MpcConfig {
     pub rho: f64,
     /// At most this many ADMM iterations per distributed call (15).
     pub admm_max_iterations: u32,
-    /// ADMM stops early when the RMS primal residual ‖p − w‖ per position is below this, m.
+    /// ADMM stops early when the primal residual max |p − w| (every agent, step and axis) is
+    /// below this, m (0.005: predictions within 5 mm of their collision-free copies).
     pub admm_primal_tol_m: f64,
-    /// … and the RMS dual residual ρ‖w − w_prev‖ per position is below this (ρ·m).
+    /// … and the dual residual ρ·max |w − w_prev| is below this (0.2 = 5 mm at ρ = 40).
     pub admm_dual_tol: f64,
     /// Agents closer than this exchange plans (neighbour set (5.4)), m. Pairs farther apart
     /// cannot meet within the default horizon: 2·u_max·N·T = 2 m < 3 m.
@@ -125,7 +126,7 @@ impl Default for MpcConfig {
     fn default() -> Self {
         Self {
             solver: SolverKind::Centralised,
-            formulation: Formulation::Condensed,
+            formulation: Formulation::Sparse,
             horizon: 10,
             period_s: 0.1,
             q_position: 10.0,
@@ -136,8 +137,8 @@ impl Default for MpcConfig {
             max_linearisations: 8,
             rho: 40.0,
             admm_max_iterations: 15,
-            admm_primal_tol_m: 0.002,
-            admm_dual_tol: 0.05,
+            admm_primal_tol_m: 0.005,
+            admm_dual_tol: 0.2,
             neighbour_range_m: 3.0,
             delay_compensation: true,
             time_budget_ms: 80.0,

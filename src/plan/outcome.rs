@@ -98,14 +98,15 @@ pub struct AgentTimings {
     pub waiting_ms: f64,
 }
 
-/// ADMM residuals after one iteration, RMS per position entry over all agents.
+/// ADMM residuals after one iteration, largest entry over all agents (∞-norm), so that the
+/// primal residual bounds how far a prediction is from its collision-free copy.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Residual {
     /// 1-based ADMM iteration.
     pub iteration: u32,
-    /// Primal residual: RMS of p_i − w_i and p_j − w_{i→j}, m.
+    /// Primal residual: max |p_i − w_i|, |p_j − w_{i→j}| per axis and step, m.
     pub primal_m: f64,
-    /// Dual residual: ρ × RMS of w − w_prev.
+    /// Dual residual: ρ · max |w − w_prev|.
     pub dual: f64,
 }
 

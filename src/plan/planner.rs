@@ -155,6 +155,9 @@ impl Planner {
     /// Forgets the previous plan (a new mission, or agents moved by hand).
     pub fn reset(&mut self) {
         self.previous = None;
+        if let Backend::Distributed(net) = &mut self.backend {
+            net.reset();
+        }
     }
 
     /// Plans one period. `Err` only when the request does not fit the planner (agent count,

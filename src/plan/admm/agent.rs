@@ -8,7 +8,9 @@
 //! λ_{j→i}, w_{j→i}). An agent stops when its own and its neighbours' residuals are within
 //! tolerance, at the iteration cap, or when another iteration would not fit the budget; a
 //! stopping agent sends `Final` so that neighbours stop waiting for it and keep its last
-//! messages. Between calls everything is shifted one step (warm start). Positions in m.
+//! messages. Between calls everything is shifted one step (warm start). The copies are
+//! separated by Δ + 2√2·tol (tol = `admm_primal_tol_m`), so that predictions within the primal
+//! tolerance of their copies keep Δ. Positions in m.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::mpsc::{Receiver, Sender};
@@ -125,6 +127,9 @@ impl Agent {
         let t0 = Instant::now();
         self.call = setup.call;
         self.pending.retain(|m| m.call >= setup.call);
+        if setup.cold {
+            self.warm = false;
+        }
         let mut clocks = Clocks::default();
         let mut report = AgentReport {
             agent: self.id,
@@ -220,6 +225,10 @@ impl Agent {
             });
         }
         let n_peers = self.peers.len();
+        // Tightened Δ for the copies: once max |p − w| ≤ tol per axis for both agents of a
+        // pair, ‖p_i − p_j‖ ≥ ‖w_i − w_{i→j}‖ − 2√2·tol ≥ Δ.
+        let delta_c =
+            setup.delta_m + 2.0 * std::f64::consts::SQRT_2 * self.config.admm_primal_tol_m;
         let mut last_iteration_s = 0.0;
         for t in 1..=self.config.admm_max_iterations {
             let t_iter = Instant::now();
@@ -267,39 +276,38 @@ impl Agent {
             qp.set_target(0, &self.lambda_self, &p_i, rho);
             for (s, (&j, peer)) in self.peers.iter().enumerate() {
                 qp.set_target(s + 1, &peer.lambda_out, &peer.p, rho);
-                let rows = linearise_pair(&p_i, &peer.p, setup.delta_m, self.id, j);
+                let rows = linearise_pair(&p_i, &peer.p, delta_c, self.id, j);
                 for (k, row) in rows.into_iter().enumerate() {
                     qp.set_separation(s, k + 1, row);
                 }
             }
             let solved = qp.solve().map(|r| r.status.has_solution()).unwrap_or(false);
-            let mut res = LocalResidual {
-                entries: 2 * n_h * (1 + n_peers),
-                ..LocalResidual::default()
-            };
+            let mut res = LocalResidual::default();
             if solved {
                 let w_i = qp.block(0);
-                res.dual_sq += rho * rho * dist_sq(&w_i, &self.w_self);
+                res.dual = res.dual.max(rho * max_diff(&w_i, &self.w_self));
                 self.w_self = w_i;
                 for (s, peer) in self.peers.values_mut().enumerate() {
                     let w = qp.block(s + 1);
-                    res.dual_sq += rho * rho * dist_sq(&w, &peer.w_out);
+                    res.dual = res.dual.max(rho * max_diff(&w, &peer.w_out));
                     peer.w_out = w;
                 }
+            } else {
+                // No new copies: report an unconverged iteration.
+                res.dual = f64::INFINITY;
             }
             clocks.coordination += t_coord.elapsed().as_secs_f64();
 
             // 5. mediation (7.4).
-            res.primal_sq += dist_sq(&p_i, &self.w_self);
+            res.primal_m = res.primal_m.max(max_diff(&p_i, &self.w_self));
             axpy(&mut self.lambda_self, rho, &p_i, &self.w_self);
             for peer in self.peers.values_mut() {
-                res.primal_sq += dist_sq(&peer.p, &peer.w_out);
+                res.primal_m = res.primal_m.max(max_diff(&peer.p, &peer.w_out));
                 axpy(&mut peer.lambda_out, rho, &peer.p, &peer.w_out);
             }
             report.residuals.push(res);
-            let entries = res.entries as f64;
-            let converged = (res.primal_sq / entries).sqrt() <= self.config.admm_primal_tol_m
-                && (res.dual_sq / entries).sqrt() <= self.config.admm_dual_tol;
+            let converged = res.primal_m <= self.config.admm_primal_tol_m
+                && res.dual <= self.config.admm_dual_tol;
 
             // 6. communication II.
             let proposals: Vec<(usize, Path, Path)> = self
@@ -459,11 +467,12 @@ fn shift(path: &mut Path) {
     }
 }
 
-fn dist_sq(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+/// max_k max_axis |a − b|.
+fn max_diff(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     a.iter()
         .zip(b)
-        .map(|(p, q)| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2))
-        .sum()
+        .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+        .fold(0.0, f64::max)
 }
 
 /// λ ← λ + ρ(p − w).

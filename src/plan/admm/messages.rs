@@ -30,6 +30,8 @@ pub(crate) struct CallSetup {
     pub neighbours: Vec<usize>,
     pub delta_m: f64,
     pub budget_s: f64,
+    /// Forget the previous call (no warm start).
+    pub cold: bool,
 }
 
 /// One agent-to-agent message.
@@ -56,12 +58,12 @@ pub(crate) enum PeerBody {
     Final,
 }
 
-/// Local residual sums of one iteration: Σ squares and the number of entries.
+/// Local residuals of one iteration, largest entry (∞-norm): primal max |p − w| over the
+/// agent's own and proposed copies, m; dual ρ·max |w − w_prev|.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct LocalResidual {
-    pub primal_sq: f64,
-    pub dual_sq: f64,
-    pub entries: usize,
+    pub primal_m: f64,
+    pub dual: f64,
 }
 
 /// Why an agent stopped iterating.

@@ -52,6 +52,7 @@ pub struct AdmmNetwork {
     reports: Receiver<AgentReport>,
     handles: Vec<JoinHandle<()>>,
     call: u64,
+    cold_next: bool,
 }
 
 impl AdmmNetwork {
@@ -82,7 +83,13 @@ impl AdmmNetwork {
             reports,
             handles,
             call: 0,
+            cold_next: true,
         })
+    }
+
+    /// The next call starts cold: agents forget multipliers and copies.
+    pub(crate) fn reset(&mut self) {
+        self.cold_next = true;
     }
 
     /// One MPC call: agents start from `s0` towards `refs`, neighbours within `range_m`.
@@ -111,11 +118,13 @@ impl AdmmNetwork {
                 neighbours,
                 delta_m,
                 budget_s,
+                cold: self.cold_next,
             };
             self.inboxes[i]
                 .send(Envelope::Start(setup))
                 .map_err(|_| PlanError::Network(format!("agent {i} has stopped")))?;
         }
+        self.cold_next = false;
         let mut reports: Vec<Option<AgentReport>> = (0..m).map(|_| None).collect();
         let wait = Duration::from_secs_f64(budget_s * 10.0 + 10.0);
         while reports.iter().any(Option::is_none) {
@@ -150,20 +159,20 @@ impl AdmmNetwork {
         let iterations = reports.iter().map(|r| r.iterations).max().unwrap_or(0);
         let mut residuals = Vec::with_capacity(iterations as usize);
         for t in 0..iterations as usize {
-            let (mut p, mut d, mut n) = (0.0, 0.0, 0usize);
+            let (mut primal_m, mut dual, mut any) = (0.0_f64, 0.0_f64, false);
             for r in &reports {
                 // Agents that stopped earlier keep their last residual.
                 if let Some(res) = r.residuals.get(t).or(r.residuals.last()) {
-                    p += res.primal_sq;
-                    d += res.dual_sq;
-                    n += res.entries;
+                    primal_m = primal_m.max(res.primal_m);
+                    dual = dual.max(res.dual);
+                    any = true;
                 }
             }
-            if n > 0 {
+            if any {
                 residuals.push(Residual {
                     iteration: t as u32 + 1,
-                    primal_m: (p / n as f64).sqrt(),
-                    dual: (d / n as f64).sqrt(),
+                    primal_m,
+                    dual,
                 });
             }
         }

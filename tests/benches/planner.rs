@@ -1,0 +1,195 @@
+//! Planner speed: one MPC call in a receding-horizon flight simulated on the planning model
+//! (the previous plan warm-starts the next call, as in the live console), for the cases the
+//! issue names, centralised and distributed (wall time and each agent's own compute), plus
+//! one-shot N = 100 plans of the seed's configuration 1.
+//!
+//! `cargo bench --bench planner` prints criterion's estimates, then a table of median and p99
+//! per call over a fixed run of calls (criterion does not report percentiles).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use cfswarm::plan::{
+    AgentRequest, OfflineOptions, PlanModel, PlanRequest, Planner, Scenario, SolverKind,
+    offline::Stats, run_offline,
+};
+use criterion::{Criterion, criterion_group};
+use nalgebra::DVector;
+
+/// A planner flying a scenario in simulation, one call at a time.
+struct Flight {
+    scenario: Scenario,
+    model: PlanModel,
+    planner: Planner,
+    states: Vec<DVector<f64>>,
+    applied: Vec<[f64; 2]>,
+    steps: usize,
+}
+
+/// Restart the flight after this many periods, so calls stay in the interesting phase.
+const RESTART_STEPS: usize = 60;
+
+impl Flight {
+    fn new(file: &str, solver: SolverKind, horizon: usize) -> Self {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+        let scenario = Scenario::load(&path).expect("scenario");
+        let mut config = scenario.mpc.clone();
+        config.solver = solver;
+        config.horizon = horizon;
+        // Measure the work; never let the budget cut a call short.
+        config.time_budget_ms = 60_000.0;
+        let model = scenario.build_model(config.period_s).expect("model");
+        let planner = Planner::new(&config, model.clone(), scenario.agents.len()).expect("planner");
+        let mut f = Self {
+            states: Vec::new(),
+            applied: Vec::new(),
+            scenario,
+            model,
+            planner,
+            steps: 0,
+        };
+        f.restart();
+        f
+    }
+
+    fn restart(&mut self) {
+        self.states = self
+            .scenario
+            .agents
+            .iter()
+            .map(|a| self.model.rest_state(a.start_m))
+            .collect();
+        self.applied = vec![[0.0; 2]; self.states.len()];
+        self.steps = 0;
+        self.planner.reset();
+    }
+
+    /// One call; returns (wall time, the slowest agent's compute time or the wall time).
+    fn call(&mut self) -> (Duration, Duration) {
+        if self.steps == RESTART_STEPS {
+            self.restart();
+        }
+        let req = PlanRequest {
+            agents: self
+                .scenario
+                .agents
+                .iter()
+                .zip(&self.states)
+                .zip(&self.applied)
+                .map(|((a, s), u)| AgentRequest {
+                    state: s.iter().copied().collect(),
+                    target_m: a.target_m,
+                    applied_input: *u,
+                })
+                .collect(),
+            delta_m: self.scenario.delta_m,
+        };
+        let t = Instant::now();
+        let out = self.planner.plan(&req).expect("request fits");
+        let wall = t.elapsed();
+        let agent_ms = out
+            .timings
+            .per_agent
+            .iter()
+            .map(|a| a.compute_ms)
+            .fold(0.0, f64::max);
+        let per_agent = if out.timings.per_agent.is_empty() {
+            wall
+        } else {
+            Duration::from_secs_f64(agent_ms * 1e-3)
+        };
+        let commands = out.commands();
+        for (i, s) in self.states.iter_mut().enumerate() {
+            let u = DVector::from_column_slice(&self.applied[i]);
+            *s = self.model.propagate(s, &u);
+            self.applied[i] = commands[i];
+        }
+        self.steps += 1;
+        (wall, per_agent)
+    }
+}
+
+const CASES: [(&str, &str, usize); 4] = [
+    ("m3_n10", "profiles/scenario-seed-1.toml", 10),
+    ("m3_n20", "profiles/scenario-seed-1.toml", 20),
+    ("m10_n20", "tests/scenarios/ring-10.toml", 20),
+    ("m25_n10", "tests/scenarios/ring-25.toml", 10),
+];
+
+fn mpc_calls(c: &mut Criterion) {
+    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        let mut group = c.benchmark_group(format!("mpc_call/{solver}"));
+        group.sample_size(10).warm_up_time(Duration::from_secs(1));
+        for (name, file, horizon) in CASES {
+            let mut flight = Flight::new(file, solver, horizon);
+            group.bench_function(format!("{name}/wall"), |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| flight.call().0).sum())
+            });
+            if solver == SolverKind::Distributed {
+                let mut flight = Flight::new(file, solver, horizon);
+                group.bench_function(format!("{name}/per_agent"), |b| {
+                    b.iter_custom(|iters| (0..iters).map(|_| flight.call().1).sum())
+                });
+            }
+        }
+        group.finish();
+    }
+}
+
+fn one_shot(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/scenario-seed-1.toml");
+    let scenario = Scenario::load(&path).expect("scenario");
+    let mut group = c.benchmark_group("one_shot_n100_m3");
+    group.sample_size(10);
+    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        let options = OfflineOptions {
+            solver: Some(solver),
+            ..OfflineOptions::default()
+        };
+        group.bench_function(solver.to_string(), |b| {
+            b.iter(|| run_offline(&scenario, &options).expect("runs"))
+        });
+    }
+    group.finish();
+}
+
+/// Median and p99 per call over fixed runs, which criterion does not report.
+fn percentiles() {
+    println!(
+        "\nper-call percentiles (ms) over 200 calls of a simulated flight, restarted every {RESTART_STEPS}:"
+    );
+    println!(
+        "{:<14} {:<12} {:>9} {:>9} {:>9} {:>9}",
+        "case", "solver", "median", "p99", "max", "mean"
+    );
+    for (name, file, horizon) in CASES {
+        for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+            let mut flight = Flight::new(file, solver, horizon);
+            let calls = if name == "m25_n10" { 60 } else { 200 };
+            let (wall, agent): (Vec<f64>, Vec<f64>) = (0..calls)
+                .map(|_| {
+                    let (w, a) = flight.call();
+                    (w.as_secs_f64() * 1e3, a.as_secs_f64() * 1e3)
+                })
+                .unzip();
+            let row = |label: &str, s: Stats| {
+                println!(
+                    "{:<14} {:<12} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+                    name, label, s.median, s.p99, s.max, s.mean
+                )
+            };
+            row(&format!("{solver}"), Stats::of(&wall));
+            if solver == SolverKind::Distributed {
+                row("  per agent", Stats::of(&agent));
+            }
+        }
+    }
+}
+
+criterion_group!(benches, mpc_calls, one_shot);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    percentiles();
+}

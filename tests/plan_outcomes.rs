@@ -1,0 +1,231 @@
+//! Outcomes as data: infeasible starts, late calls and bad requests give a status and a
+//! fallback for every agent, never a panic; delay compensation and arena bounds do what they
+//! say.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use cfswarm::plan::{
+    AgentRequest, ArenaBounds, Clock, FallbackKind, MpcConfig, PlanModel, PlanRequest, PlanStatus,
+    Planner, SolverKind,
+};
+use nalgebra::DVector;
+
+/// Tests check outcomes, not speed: a budget no machine misses (the budget has its own test
+/// on a scripted clock).
+fn config(solver: SolverKind) -> MpcConfig {
+    MpcConfig {
+        solver,
+        time_budget_ms: 60_000.0,
+        ..MpcConfig::default()
+    }
+}
+
+fn model() -> PlanModel {
+    PlanModel::crazyflie(&Default::default(), &Default::default(), 0.1).expect("model")
+}
+
+fn request(m: &PlanModel, starts: &[[f64; 2]], targets: &[[f64; 2]], delta_m: f64) -> PlanRequest {
+    PlanRequest {
+        agents: starts
+            .iter()
+            .zip(targets)
+            .map(|(s, t)| AgentRequest {
+                state: m.rest_state(*s).iter().copied().collect(),
+                target_m: *t,
+                applied_input: [0.0; 2],
+            })
+            .collect(),
+        delta_m,
+    }
+}
+
+#[test]
+fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
+    let m = model();
+    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        let mut planner = Planner::new(&config(solver), m.clone(), 3).expect("planner");
+        // Agents 0 and 1 start 0.1 m apart (Δ = 0.35 m) and agent 2 on top of agent 1.
+        let req = request(
+            &m,
+            &[[0.0, 0.0], [0.1, 0.0], [0.1, 0.0]],
+            &[[1.0, 0.0], [-1.0, 0.0], [0.1, 1.0]],
+            0.35,
+        );
+        let out = planner.plan(&req).expect("well-formed request");
+        println!("{solver}: {:?} — {:?}", out.status, out.reason);
+        assert!(!out.is_usable(), "{solver}: {:?}", out.status);
+        assert!(
+            matches!(
+                out.status,
+                PlanStatus::Infeasible | PlanStatus::SeparationViolated | PlanStatus::SolverFailed
+            ),
+            "{:?}",
+            out.status
+        );
+        assert!(out.reason.is_some());
+        assert_eq!(out.fallback.kind, FallbackKind::HoldPosition);
+        assert_eq!(out.commands(), vec![[0.0; 2]; 3]);
+        // The planner keeps working once the agents are apart.
+        let ok = planner
+            .plan(&request(
+                &m,
+                &[[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]],
+                &[[0.5, 0.0], [2.5, 0.0], [4.5, 0.0]],
+                0.35,
+            ))
+            .expect("request");
+        assert!(ok.is_usable(), "{solver}: {:?}", ok.status);
+    }
+}
+
+/// A clock that advances `step_s` every time it is read.
+struct ScriptedClock {
+    ticks: Arc<AtomicU64>,
+    step_s: f64,
+}
+
+impl Clock for ScriptedClock {
+    fn now_s(&self) -> f64 {
+        self.ticks.fetch_add(1, Ordering::SeqCst) as f64 * self.step_s
+    }
+}
+
+#[test]
+fn a_late_call_is_not_used_and_the_shifted_plan_is_the_fallback() {
+    let m = model();
+    let ticks = Arc::new(AtomicU64::new(0));
+    let config = MpcConfig::default();
+    let mut planner = Planner::new(&config, m.clone(), 2)
+        .expect("planner")
+        .with_clock(Box::new(ScriptedClock {
+            ticks: ticks.clone(),
+            step_s: 1e-6,
+        }));
+    let starts = [[0.0, 0.0], [3.0, 0.0]];
+    let targets = [[1.0, 0.5], [2.0, 0.5]];
+    let first = planner
+        .plan(&request(&m, &starts, &targets, 0.35))
+        .expect("request");
+    assert!(first.is_usable(), "{:?}", first.status);
+    assert_eq!(first.fallback.kind, FallbackKind::HoldPosition);
+
+    // One period later the agents are still at rest (the committed input was zero) and the
+    // first plan's u(0) is committed for the coming period. Every clock read now costs 1 s,
+    // so the call is late.
+    let mut req = request(&m, &starts, &targets, 0.35);
+    for (i, a) in req.agents.iter_mut().enumerate() {
+        a.applied_input = first.agents[i].inputs[0];
+    }
+    let mut planner = planner.with_clock(Box::new(ScriptedClock { ticks, step_s: 1.0 }));
+    let late = planner.plan(&req).expect("request");
+    assert_eq!(
+        late.status,
+        PlanStatus::TimeBudgetExceeded,
+        "{:?}",
+        late.reason
+    );
+    assert!(!late.is_usable());
+    assert_eq!(
+        late.fallback.kind,
+        FallbackKind::ShiftedPlan { age_steps: 1 }
+    );
+    // This call plans from one period ahead (after the committed u(0)), so the first plan's
+    // u(1) is what the agents should fly next.
+    let expected: Vec<[f64; 2]> = first.agents.iter().map(|a| a.inputs[1]).collect();
+    assert_eq!(late.commands(), expected);
+}
+
+#[test]
+fn delay_compensation_plans_from_the_predicted_state() {
+    let m = model();
+    for on in [true, false] {
+        let config = MpcConfig {
+            delay_compensation: on,
+            ..config(SolverKind::Centralised)
+        };
+        let mut planner = Planner::new(&config, m.clone(), 1).expect("planner");
+        let mut req = request(&m, &[[0.0, 0.0]], &[[1.0, 0.0]], 0.35);
+        req.agents[0].applied_input = [0.8, -0.2];
+        let out = planner.plan(&req).expect("request");
+        let s = DVector::from_column_slice(&req.agents[0].state);
+        let want = if on {
+            m.propagate(&s, &DVector::from_vec(vec![0.8, -0.2]))
+        } else {
+            s
+        };
+        let got = DVector::from_column_slice(&out.agents[0].states[0]);
+        assert!((got - want).amax() < 1e-12);
+        assert_eq!(out.delay_compensated, on);
+    }
+}
+
+#[test]
+fn plans_stay_inside_the_arena() {
+    let m = model();
+    let arena = ArenaBounds {
+        x_m: [-0.5, 1.0],
+        y_m: [-0.5, 0.5],
+    };
+    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        let config = MpcConfig {
+            arena: Some(arena),
+            ..config(solver)
+        };
+        let mut planner = Planner::new(&config, m.clone(), 2).expect("planner");
+        // Targets outside the arena: the plan must stop at the wall.
+        let mut req = request(
+            &m,
+            &[[0.5, 0.0], [0.0, 0.0]],
+            &[[3.0, 0.0], [0.0, -3.0]],
+            0.35,
+        );
+        req.agents[0].state[m.velocity_index()[0]] = 0.8;
+        let out = planner.plan(&req).expect("request");
+        assert!(
+            out.is_usable(),
+            "{solver}: {:?} {:?}",
+            out.status,
+            out.reason
+        );
+        for a in &out.agents {
+            for p in &a.positions_m[1..] {
+                assert!(arena.contains(*p, 1e-6), "{solver}: {p:?} outside");
+            }
+        }
+    }
+}
+
+#[test]
+fn malformed_requests_are_errors_not_panics() {
+    let m = model();
+    let mut planner =
+        Planner::new(&config(SolverKind::Centralised), m.clone(), 2).expect("planner");
+    let good = request(
+        &m,
+        &[[0.0, 0.0], [2.0, 0.0]],
+        &[[1.0, 0.0], [3.0, 0.0]],
+        0.35,
+    );
+    let mut wrong_count = good.clone();
+    wrong_count.agents.pop();
+    let mut nan = good.clone();
+    nan.agents[1].state[0] = f64::NAN;
+    let mut short = good.clone();
+    short.agents[0].state.truncate(3);
+    let mut no_delta = good.clone();
+    no_delta.delta_m = 0.0;
+    for (what, req) in [
+        ("count", wrong_count),
+        ("nan", nan),
+        ("short", short),
+        ("delta", no_delta),
+    ] {
+        let err = planner.plan(&req).expect_err(what);
+        assert!(err.to_string().starts_with("plan request"), "{what}: {err}");
+    }
+    assert!(planner.plan(&good).expect("good").is_usable());
+    // A model step that disagrees with the configured period is refused up front.
+    let fast = PlanModel::double_integrator(0.05).expect("model");
+    assert!(Planner::new(&MpcConfig::default(), fast, 2).is_err());
+}
