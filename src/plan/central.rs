@@ -1,8 +1,9 @@
 //! The centralised problem (6.12)/(6.26) solved by successive linearisation (Section 6.1):
 //! linearise the separation around a nominal (the shifted previous plan, or the solution
 //! without separation rows), solve, re-linearise around the new solution, and stop when the
-//! objective changes by less than ε of its value, at the linearisation cap, or when another
-//! QP would not fit in the time budget.
+//! objective changes by less than ε of its value, when no separation row binds (then the QP
+//! solution is the optimum without separation and keeps it, so it is globally optimal), at
+//! the linearisation cap, or when another QP would not fit in the time budget.
 //!
 //! Only (pair, step) rows whose agents can meet at that step get coefficients
 //! ([`collision::may_meet`] on the free responses with the model's exact reach); the QP's
@@ -24,6 +25,9 @@ use super::qp::QpStatus;
 const PATTERN_MARGIN_M: f64 = 1.0;
 /// A solution this close to its nominal is a fixed point of the linearisation, m.
 const FIXED_POINT_M: f64 = 1e-6;
+/// A separation row with more slack than this at the solution does not bind, m (interior-point
+/// solutions of binding rows sit within ~1e-8 of them).
+const SLACK_M: f64 = 1e-4;
 
 /// The result of one centralised solve.
 pub(crate) struct CentralRun {
@@ -76,11 +80,6 @@ impl CentralSolver {
             reach_m,
             built: None,
         }
-    }
-
-    /// Variables and rows of the current QP.
-    pub(crate) fn size(&self) -> Option<(usize, usize)> {
-        self.built.as_ref().map(|b| b.qp.size())
     }
 
     /// Solves from the start states `s0` towards the reference states `refs`. `nominal` is
@@ -242,12 +241,15 @@ impl CentralSolver {
                 break;
             }
             // (6.5)/(6.6)/(6.20) around the nominal, for the rows that are needed.
+            let mut rows_set = Vec::new();
             for (p, &(i, j)) in built.pairs.iter().enumerate() {
                 let rows = linearise_pair(&nominal[i][1..], &nominal[j][1..], delta_m, i, j);
                 for k in 1..=n_h {
-                    built
-                        .qp
-                        .set_separation(p, k, active[p][k].then_some(rows[k - 1]));
+                    let row = active[p][k].then_some(rows[k - 1]);
+                    built.qp.set_separation(p, k, row);
+                    if let Some(row) = row {
+                        rows_set.push((i, j, k, row));
+                    }
                 }
             }
             let t_solve = clock.now_s();
@@ -284,13 +286,19 @@ impl CentralSolver {
             run.history.push(objective);
             let new_nominal = positions(&self.model, &trajs);
             let moved = max_deviation(&nominal, &new_nominal);
+            // No separation row binds: the solution is the optimum without them, and (rows
+            // being conservative) it keeps the true separation, so it is globally optimal.
+            let binding = rows_set.iter().any(|&(i, j, k, row)| {
+                let (a, b) = (new_nominal[i][k], new_nominal[j][k]);
+                row.eta[0] * (a[0] - b[0]) + row.eta[1] * (a[1] - b[1]) - row.l < SLACK_M
+            });
             run.objective = Some(objective);
             run.trajectories = trajs;
             last_iteration_s = clock.now_s() - t_iter;
             let converged = previous_objective.is_some_and(|prev| {
                 (objective - prev).abs() <= self.config.epsilon * objective.abs()
             });
-            if converged || moved <= FIXED_POINT_M {
+            if converged || !binding || moved <= FIXED_POINT_M {
                 run.status = if last_status == QpStatus::Inaccurate {
                     PlanStatus::SolvedInaccurate
                 } else {

@@ -215,9 +215,9 @@ impl CondensedQp {
         if let Some(arena) = self.shape.arena {
             let b = self.qp.b_mut();
             let mut row = self.first_arena_row + i * 4 * n_h;
-            for k in 1..=n_h {
+            for f_k in &free[1..=n_h] {
                 for (axis, [lo, hi]) in [arena.x_m, arena.y_m].into_iter().enumerate() {
-                    let f = free[k][pos[axis]];
+                    let f = f_k[pos[axis]];
                     b[row] = hi - f;
                     b[row + 1] = f - lo;
                     row += 2;
@@ -328,9 +328,5 @@ impl HorizonQp for CondensedQp {
             states.push(next);
         }
         Trajectory { states, inputs }
-    }
-
-    fn size(&self) -> (usize, usize) {
-        (self.qp.q().len(), self.qp.a().m)
     }
 }

@@ -61,8 +61,6 @@ pub(crate) trait HorizonQp: Send {
     fn solve(&mut self) -> Result<QpSolve, PlanError>;
     /// The trajectory of `agent` from the last solve.
     fn trajectory(&self, agent: usize) -> Trajectory;
-    /// Number of variables and constraint rows (for reports).
-    fn size(&self) -> (usize, usize);
 }
 
 /// Data both formulations keep between solves.

@@ -241,7 +241,7 @@ pub fn run_offline(
                 start_m: a.start_m,
                 target_m: a.target_m,
                 final_distance_m: p.last().map_or(f64::NAN, dist),
-                reached_at_s: (reached < p.len()).then(|| reached as f64 * config.period_s),
+                reached_at_s: (reached < p.len()).then_some(reached as f64 * config.period_s),
                 positions_m: p,
                 inputs: u,
             }

@@ -253,13 +253,13 @@ impl Planner {
                 inputs: t.inputs.iter().map(|u| [u[0], u[1]]).collect(),
             })
             .collect();
-        if outcome.status == PlanStatus::Infeasible {
-            if let Some(close) = closest_start(&s0, &self.model).filter(|c| c.0 < req.delta_m) {
-                outcome.reason = Some(format!(
-                    "agents {} and {} start {:.3} m apart, closer than Δ = {} m",
-                    close.1, close.2, close.0, req.delta_m
-                ));
-            }
+        if outcome.status == PlanStatus::Infeasible
+            && let Some(close) = closest_start(&s0, &self.model).filter(|c| c.0 < req.delta_m)
+        {
+            outcome.reason = Some(format!(
+                "agents {} and {} start {:.3} m apart, closer than Δ = {} m",
+                close.1, close.2, close.0, req.delta_m
+            ));
         }
         let total_s = self.clock.now_s() - t_start;
         outcome.timings.total_ms = total_s * 1e3;

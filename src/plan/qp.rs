@@ -10,7 +10,6 @@
 //! clarabel is an interior-point method: every solve starts from its own initial point, so
 //! "warm start" happens at the level of nominal trajectories and ADMM variables, not here.
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
 };
@@ -44,12 +43,6 @@ impl QpStatus {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct QpSolve {
     pub status: QpStatus,
-    /// Interior-point iterations.
-    pub iterations: u32,
-    /// ½ xᵀPx + qᵀx at the solution.
-    pub objective: f64,
-    /// Wall time of `solve`, s (clarabel's own measurement).
-    pub solve_s: f64,
 }
 
 /// A QP whose data can be changed between solves.
@@ -133,15 +126,6 @@ impl Qp {
         self.dirty[3] = true;
         &mut self.b
     }
-    /// Current q.
-    pub(crate) fn q(&self) -> &[f64] {
-        &self.q
-    }
-    /// Current A (values as of the last solve or refresh).
-    pub(crate) fn a(&self) -> &CscMatrix<f64> {
-        self.a.csc()
-    }
-
     /// Pushes changed data into clarabel and solves.
     pub(crate) fn solve(&mut self) -> Result<QpSolve, PlanError> {
         let setup = |e: clarabel::solver::DataUpdateError| PlanError::Setup(e.to_string());
@@ -175,12 +159,7 @@ impl Qp {
             SolverStatus::MaxTime => QpStatus::OutOfTime,
             _ => QpStatus::Failed,
         };
-        Ok(QpSolve {
-            status,
-            iterations: sol.iterations,
-            objective: sol.obj_val,
-            solve_s: sol.solve_time,
-        })
+        Ok(QpSolve { status })
     }
 
     /// The primal solution of the last solve.

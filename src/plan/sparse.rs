@@ -302,8 +302,4 @@ impl HorizonQp for SparseQp {
             .collect();
         Trajectory { states, inputs }
     }
-
-    fn size(&self) -> (usize, usize) {
-        (self.qp.q().len(), self.qp.a().m)
-    }
 }

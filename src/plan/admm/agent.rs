@@ -242,13 +242,15 @@ impl Agent {
             self.prediction
                 .set_position_weight(0, rho * (1 + n_peers) as f64 / 2.0);
             for k in 0..n_h {
-                let mut l = [0.0; 2];
-                for axis in 0..2 {
-                    l[axis] = self.lambda_self[k][axis] - rho * self.w_self[k][axis];
-                    for peer in self.peers.values() {
-                        l[axis] += peer.lambda_in[k][axis] - rho * peer.w_in[k][axis];
-                    }
-                }
+                let l: [f64; 2] = std::array::from_fn(|axis| {
+                    let own = self.lambda_self[k][axis] - rho * self.w_self[k][axis];
+                    let proposed: f64 = self
+                        .peers
+                        .values()
+                        .map(|peer| peer.lambda_in[k][axis] - rho * peer.w_in[k][axis])
+                        .sum();
+                    own + proposed
+                });
                 self.prediction.set_position_linear(0, k + 1, l);
             }
             let p_i = self.predict(clocks)?;

@@ -14,7 +14,6 @@ use super::super::qp::{Qp, QpSolve};
 
 pub(crate) struct CoordinationQp {
     horizon: usize,
-    slots: usize,
     qp: Qp,
     /// A slots per (neighbour slot, k − 1): η on w_i, η on w_{i→j}.
     sep_slots: Vec<Vec<[Slot; 4]>>,
@@ -57,7 +56,6 @@ impl CoordinationQp {
         let qp = Qp::new(p, vec![0.0; n], a, vec![1.0; m], 0, time_limit_s)?;
         Ok(Self {
             horizon,
-            slots,
             qp,
             sep_slots,
         })
@@ -103,10 +101,5 @@ impl CoordinationQp {
         (0..self.horizon)
             .map(|k| [x[base + 2 * k], x[base + 2 * k + 1]])
             .collect()
-    }
-
-    /// Number of neighbour slots.
-    pub(crate) fn slots(&self) -> usize {
-        self.slots
     }
 }

@@ -211,12 +211,12 @@ impl AdmmNetwork {
             reports.into_iter().filter_map(|r| r.trajectory).collect();
         run.objective = Some(super::central::total_cost(&self.cost, &trajectories, refs));
         let last_primal = run.residuals.last().map_or(0.0, |r| r.primal_m);
-        if stops.iter().any(|s| *s == StopReason::Budget) {
+        if stops.contains(&StopReason::Budget) {
             run.status = PlanStatus::IterationCap;
             run.reason = Some(format!(
                 "stopped after {iterations} ADMM iterations to stay within the time budget"
             ));
-        } else if stops.iter().any(|s| *s == StopReason::Cap) {
+        } else if stops.contains(&StopReason::Cap) {
             run.status = PlanStatus::IterationCap;
             run.reason = Some(format!(
                 "ADMM iteration cap {} reached, primal residual {last_primal:.4} m",
@@ -224,15 +224,15 @@ impl AdmmNetwork {
             ));
         }
         let positions = super::central::positions(&self.model, &trajectories);
-        if let Some(sep) = min_separation(&positions) {
-            if sep.distance_m < delta_m - SEPARATION_SLACK_M {
-                run.status = PlanStatus::SeparationViolated;
-                run.reason = Some(format!(
-                    "no collision-free consensus after {iterations} ADMM iterations: agents {} and {} \
-                     are predicted {:.3} m apart at step {} (Δ = {delta_m} m)",
-                    sep.agents.0, sep.agents.1, sep.distance_m, sep.step
-                ));
-            }
+        if let Some(sep) = min_separation(&positions)
+            && sep.distance_m < delta_m - SEPARATION_SLACK_M
+        {
+            run.status = PlanStatus::SeparationViolated;
+            run.reason = Some(format!(
+                "no collision-free consensus after {iterations} ADMM iterations: agents {} and {} \
+                 are predicted {:.3} m apart at step {} (Δ = {delta_m} m)",
+                sep.agents.0, sep.agents.1, sep.distance_m, sep.step
+            ));
         }
         run.trajectories = trajectories;
         run
