@@ -229,3 +229,25 @@ fn malformed_requests_are_errors_not_panics() {
     let fast = PlanModel::double_integrator(0.05).expect("model");
     assert!(Planner::new(&MpcConfig::default(), fast, 2).is_err());
 }
+
+#[test]
+fn the_planner_can_move_to_its_own_thread() {
+    fn assert_send<T: Send + 'static>() {}
+    assert_send::<Planner>();
+    assert_send::<cfswarm::plan::PlanOutcome>();
+    let m = model();
+    let mut planner =
+        Planner::new(&config(SolverKind::Distributed), m.clone(), 2).expect("planner");
+    let req = request(
+        &m,
+        &[[0.0, 0.0], [0.5, 0.0]],
+        &[[0.0, 0.5], [0.5, 0.5]],
+        0.35,
+    );
+    let out = std::thread::spawn(move || planner.plan(&req))
+        .join()
+        .expect("planner thread")
+        .expect("request");
+    assert!(out.is_usable(), "{:?}", out.status);
+    assert_eq!(out.timings.per_agent.len(), 2);
+}

@@ -206,3 +206,17 @@ fn shipped_scenarios_parse() {
     }
     assert!(count >= 4, "found {count} scenarios");
 }
+
+#[test]
+fn a_head_on_swap_neither_deadlocks_nor_loses_separation() {
+    let s = scenario("tests/scenarios/swap-2.toml");
+    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        let r = run(&s, solver, None, Some(100));
+        println!("{r}");
+        let sep = r.min_separation.expect("pair");
+        assert!(sep.distance_m >= s.delta_m - 1e-6, "{solver}: {sep:?}");
+        for (i, a) in r.agents.iter().enumerate() {
+            assert!(a.reached_at_s.is_some(), "{solver}: agent {i} stuck {:.3} m away", a.final_distance_m);
+        }
+    }
+}

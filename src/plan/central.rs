@@ -13,7 +13,7 @@
 use nalgebra::DVector;
 
 use super::PlanError;
-use super::collision::{linearise_pair, may_meet};
+use super::collision::{PairGeometry, linearise_pair, may_meet};
 use super::config::MpcConfig;
 use super::horizon::{self, HorizonQp, HorizonShape, Trajectory};
 use super::model::{PlanCost, PlanModel};
@@ -243,7 +243,13 @@ impl CentralSolver {
             // (6.5)/(6.6)/(6.20) around the nominal, for the rows that are needed.
             let mut rows_set = Vec::new();
             for (p, &(i, j)) in built.pairs.iter().enumerate() {
-                let rows = linearise_pair(&nominal[i][1..], &nominal[j][1..], delta_m, i, j);
+                let (ri, rj) = (self.model.position(&refs[i]), self.model.position(&refs[j]));
+                let geometry = PairGeometry {
+                    delta_m,
+                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
+                    reach_m: &self.reach_m[1..],
+                };
+                let rows = linearise_pair(&nominal[i][1..], &nominal[j][1..], &geometry, i, j);
                 for k in 1..=n_h {
                     let row = active[p][k].then_some(rows[k - 1]);
                     built.qp.set_separation(p, k, row);

@@ -54,26 +54,53 @@ pub(crate) fn pair_direction(i: usize, j: usize) -> [f64; 2] {
     [sign * angle.cos(), sign * angle.sin()]
 }
 
+/// What the linearisation of one pair needs besides the nominal positions.
+pub(crate) struct PairGeometry<'a> {
+    pub delta_m: f64,
+    /// r_i − r_j, where the pair wants to end up relative to each other, m.
+    pub goal_m: [f64; 2],
+    /// u_max·L(k) for k = 1..N at index k − 1: how far one agent can move off its free
+    /// response by step k, m ([`super::PlanModel::reach_per_unit_input`]).
+    pub reach_m: &'a [f64],
+}
+
+/// Within this distance beyond Δ, a pair whose goal lies straight through the other agent is
+/// blocked, m.
+const BLOCK_RANGE_M: f64 = 0.3;
+/// … where "straight through" means within this angle, rad (30°).
+const BLOCK_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_6;
+/// The largest turn given to a blocked pair's η, rad (45°).
+const TURN_MAX_RAD: f64 = std::f64::consts::FRAC_PI_4;
+
 /// The separation rows of one pair for k = 1..N around nominal positions `p_i`, `p_j`
-/// (index k − 1 holds step k).
+/// (index k − 1 holds step k). Any unit η keeps ‖d‖ ≥ ηᵀd ≥ l = Δ, so each choice below is
+/// safe; they differ in what the next plan can do. All three are antisymmetric in (i, j)
+/// (the rows of (j, i) are those of (i, j) with η negated), so both agents of an ADMM pair
+/// agree.
 ///
-/// Normally (6.6): η(k) = d̄(k)/‖d̄(k)‖ with d̄ = p̄_i − p̄_j. When the nominal paths pass
-/// through each other (closest nominal distance below Δ/2), that η flips sign across the
-/// crossing and the rows on either side demand that the agents swap sides within a step or
-/// two, which no bounded input can do. Then the side is fixed first: n is the part of d̄ at
-/// the closest approach perpendicular to the relative motion (keep the side the nominal
-/// passes on), or the relative motion turned +90° for an exact head-on pass, or, with no
-/// relative motion, d̄(1) / [`pair_direction`]; and η(k) = (d̄(k) + Δn)/‖d̄(k) + Δn‖, which
-/// turns smoothly around the other agent. Any unit η keeps ‖d‖ ≥ ηᵀd ≥ l = Δ, so every
-/// choice is safe; the next linearisation, around a separated solution, is the plain (6.6).
-/// The construction is antisymmetric in (i, j), so both agents of an ADMM pair agree.
+/// - Plain (6.6): η(k) = d̄(k)/‖d̄(k)‖ with d̄ = p̄_i − p̄_j.
+/// - Crossing nominals (closest nominal distance below Δ/2): that η flips sign across the
+///   crossing, and the rows on either side demand that the agents swap sides within a step or
+///   two, which no bounded input can do. The side is fixed first: n is the part of d̄ at the
+///   closest approach perpendicular to the relative motion (keep the side the nominal passes
+///   on), or the relative motion turned +90° for an exact head-on pass, or, with no relative
+///   motion, d̄(1) / [`pair_direction`]; then η(k) = (d̄(k) + Δn)/‖d̄(k) + Δn‖, which turns
+///   smoothly around the other agent. The next linearisation, around a separated solution,
+///   is plain again.
+/// - Blocked pairs (close, their relative goal farther apart than Δ, and it lies within 30°
+///   of straight through the other agent):
+///   the plain tangent rows give the cost no reason to slide sideways, and a head-on pair
+///   stops Δ apart for good (a saddle of the nonconvex problem). η(k) is turned towards the
+///   goal side (counter-clockwise for an exact head-on) by θ(k) = min(45°, the angle the pair
+///   can still meet by step k: cos θ ≥ (Δ − u_max·L(k))/‖d̄(k)‖), so the pair circles round.
 pub(crate) fn linearise_pair(
     p_i: &[[f64; 2]],
     p_j: &[[f64; 2]],
-    delta_m: f64,
+    g: &PairGeometry,
     i: usize,
     j: usize,
 ) -> Vec<HalfPlane> {
+    let delta_m = g.delta_m;
     let d: Vec<[f64; 2]> = p_i
         .iter()
         .zip(p_j)
@@ -94,9 +121,22 @@ pub(crate) fn linearise_pair(
         pair_direction(i, j)
     };
     if d_min >= 0.5 * delta_m {
+        let turn = blocked_turn(d[0], g);
         return d
             .iter()
-            .map(|&v| linearise(v, [0.0; 2], delta_m, fallback))
+            .enumerate()
+            .map(|(k, &v)| {
+                let mut h = linearise(v, [0.0; 2], delta_m, fallback);
+                if let Some(sense) = turn {
+                    let reach = g.reach_m.get(k).copied().unwrap_or(0.0);
+                    let cos_min = ((delta_m - reach) / norm(v).max(DEGENERATE_M)).clamp(-1.0, 1.0);
+                    let theta = sense * cos_min.acos().min(TURN_MAX_RAD);
+                    let (sn, cs) = theta.sin_cos();
+                    h.eta = [cs * h.eta[0] - sn * h.eta[1], sn * h.eta[0] + cs * h.eta[1]];
+                    h.l = delta_m;
+                }
+                h
+            })
             .collect();
     }
     let before = d[k_min.saturating_sub(1)];
@@ -110,7 +150,8 @@ pub(crate) fn linearise_pair(
             unit_or_default(perp)
         } else {
             // Head-on: pass keeping right of the relative motion (antisymmetric in i, j
-            // because the relative motion of (j, i) is the opposite one).
+            // because the relative motion of (j, i) is the opposite one); d̄ then turns
+            // counter-clockwise, as for a blocked head-on pair.
             [v[1], -v[0]]
         }
     } else {
@@ -125,6 +166,30 @@ pub(crate) fn linearise_pair(
             }
         })
         .collect()
+}
+
+/// For a blocked pair (see [`linearise_pair`]) at relative position `d0`, the sense of the
+/// turn (+1 counter-clockwise, −1 clockwise); `None` if the pair is not blocked.
+fn blocked_turn(d0: [f64; 2], g: &PairGeometry) -> Option<f64> {
+    let r = d0[0].hypot(d0[1]);
+    let m = [g.goal_m[0] - d0[0], g.goal_m[1] - d0[1]];
+    let m_norm = m[0].hypot(m[1]);
+    // Goals closer than Δ (a shared target) cannot both be reached; passing does not help.
+    let goal_beyond = g.goal_m[0].hypot(g.goal_m[1]) > g.delta_m;
+    if r <= DEGENERATE_M || r > g.delta_m + BLOCK_RANGE_M || m_norm <= 1e-6 || !goal_beyond {
+        return None;
+    }
+    // Angle between the needed relative motion and the direction towards the other agent.
+    let cos = -(m[0] * d0[0] + m[1] * d0[1]) / (m_norm * r);
+    if cos < BLOCK_ANGLE_RAD.cos() {
+        return None;
+    }
+    let cross = d0[0] * m[1] - d0[1] * m[0];
+    Some(if cross.abs() <= 1e-3 * r * m_norm {
+        1.0
+    } else {
+        cross.signum()
+    })
 }
 
 /// True if agents whose free responses (zero-input predictions) at step k are `f_i` and
@@ -176,8 +241,18 @@ mod tests {
         // Agents swap places along x through the same point: the plain η flips at k = 5.
         let p_i: Vec<[f64; 2]> = (1..=10).map(|k| [1.0 - 0.2 * k as f64, 0.0]).collect();
         let p_j: Vec<[f64; 2]> = p_i.iter().map(|p| [-p[0], 0.0]).collect();
-        let rows = linearise_pair(&p_i, &p_j, 0.35, 0, 1);
-        let back = linearise_pair(&p_j, &p_i, 0.35, 1, 0);
+        let reach = vec![0.1; 10];
+        let g = PairGeometry {
+            delta_m: 0.35,
+            goal_m: [-2.0, 0.0],
+            reach_m: &reach,
+        };
+        let g_back = PairGeometry {
+            goal_m: [2.0, 0.0],
+            ..g
+        };
+        let rows = linearise_pair(&p_i, &p_j, &g, 0, 1);
+        let back = linearise_pair(&p_j, &p_i, &g_back, 1, 0);
         for (k, (a, b)) in rows.iter().zip(&back).enumerate() {
             assert!((a.eta[0] + b.eta[0]).abs() < 1e-12 && (a.eta[1] + b.eta[1]).abs() < 1e-12);
             assert!((a.eta[0].hypot(a.eta[1]) - 1.0).abs() < 1e-12);
@@ -186,9 +261,59 @@ mod tests {
         }
         // Separated nominals keep the plain (6.6).
         let q_j: Vec<[f64; 2]> = p_i.iter().map(|p| [p[0], 1.0]).collect();
-        for row in linearise_pair(&p_i, &q_j, 0.35, 0, 1) {
+        for row in linearise_pair(&p_i, &q_j, &g, 0, 1) {
             assert_eq!(row.eta, [0.0, -1.0]);
         }
+    }
+
+    #[test]
+    fn blocked_head_on_pairs_turn_counter_clockwise_as_far_as_they_can_reach() {
+        // Stopped 0.36 m apart on the x axis, each wanting to get past the other.
+        let p_i = vec![[0.36, 0.0]; 10];
+        let p_j = vec![[0.0, 0.0]; 10];
+        let reach: Vec<f64> = (1..=10).map(|k| 0.01 * (k * k) as f64).collect();
+        let g = PairGeometry {
+            delta_m: 0.35,
+            goal_m: [-2.0, 0.0],
+            reach_m: &reach,
+        };
+        let rows = linearise_pair(&p_i, &p_j, &g, 0, 1);
+        let back = linearise_pair(
+            &p_j,
+            &p_i,
+            &PairGeometry {
+                goal_m: [2.0, 0.0],
+                ..g
+            },
+            1,
+            0,
+        );
+        let mut last = 0.0;
+        for (k, (a, b)) in rows.iter().zip(&back).enumerate() {
+            let angle = a.eta[1].atan2(a.eta[0]);
+            assert!(
+                angle >= last - 1e-12 && angle <= TURN_MAX_RAD + 1e-12,
+                "step {k}: {angle}"
+            );
+            // The row can be met within the step's reach.
+            assert!(0.35 - 0.36 * angle.cos() <= reach[k] + 1e-12);
+            assert!((a.eta[0] + b.eta[0]).abs() < 1e-12 && (a.eta[1] + b.eta[1]).abs() < 1e-12);
+            last = angle;
+        }
+        assert!(
+            (last - TURN_MAX_RAD).abs() < 1e-12,
+            "turns fully by the end: {last}"
+        );
+        // A goal off to the side is not blocked: plain rows.
+        let side = PairGeometry {
+            goal_m: [0.0, 2.0],
+            ..g
+        };
+        assert!(
+            linearise_pair(&p_i, &p_j, &side, 0, 1)
+                .iter()
+                .all(|r| r.eta == [1.0, 0.0])
+        );
     }
 
     #[test]

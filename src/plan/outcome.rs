@@ -127,8 +127,9 @@ pub struct Separation {
 pub enum FallbackKind {
     /// Zero velocity reference: every agent brakes and holds where it is.
     HoldPosition,
-    /// The last usable plan, shifted by `age_steps` periods: still collision-free if all
-    /// agents keep following it, and every agent is still near where it predicted.
+    /// The last usable plan, shifted by `age_steps` periods (at most N/2): still
+    /// collision-free if all agents keep following it, and every agent is still near where it
+    /// predicted.
     ShiftedPlan { age_steps: usize },
 }
 

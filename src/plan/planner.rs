@@ -7,8 +7,9 @@
 //! and its u(0) is the command for the period after that; (2) the previous usable plan,
 //! shifted by the periods elapsed, is the nominal for the first linearisation; (3) the
 //! centralised or distributed solver runs within the time budget; (4) a fallback is always
-//! attached: the previous plan shifted, if every agent is still near where it predicted,
-//! else hold position (zero velocity references).
+//! attached: the previous usable plan shifted, while at most half of its horizon is used up
+//! and every agent is still near where it predicted, else hold position (zero velocity
+//! references: the firmware's fastest stop).
 //!
 //! Units: SI; states in the planning model's order; times measured on a [`Clock`].
 
@@ -319,10 +320,17 @@ impl Planner {
     }
 
     fn fallback(&self, s0: &[DVector<f64>]) -> Fallback {
-        let Some((prev, shift)) = self.previous_shift() else {
+        // A plan only promises separation over its horizon, and nothing about where it leaves
+        // the agents; once half of it is used up, braking now is the safer command.
+        let max_shift = self.config.horizon / 2;
+        let Some((prev, shift)) = self.previous_shift().filter(|(_, s)| *s <= max_shift) else {
             let why = match &self.previous {
                 None => "no previous plan".to_string(),
-                Some(p) => format!("the previous plan is {} periods old", p.age_calls + 1),
+                Some(p) => format!(
+                    "the previous plan is {} periods old (at most {max_shift} of its {} steps are used)",
+                    p.age_calls + 1,
+                    self.config.horizon
+                ),
             };
             return Fallback::hold(self.agents, why);
         };

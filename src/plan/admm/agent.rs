@@ -16,7 +16,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::mpsc::{Receiver, Sender};
 use std::time::Instant;
 
-use super::super::collision::linearise_pair;
+use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::config::MpcConfig;
 use super::super::horizon::{self, HorizonQp, HorizonShape};
 use super::super::model::{PlanCost, PlanModel};
@@ -39,6 +39,8 @@ struct PeerState {
     w_in: Path,
     /// p_j, j's latest predicted positions.
     p: Path,
+    /// j's target, m.
+    target_m: [f64; 2],
     frozen: bool,
     converged: bool,
 }
@@ -49,6 +51,8 @@ pub(crate) struct Agent {
     config: MpcConfig,
     prediction: Box<dyn HorizonQp>,
     coordination: HashMap<usize, CoordinationQp>,
+    /// u_max·L(k), k = 1..N.
+    reach_m: Vec<f64>,
     lambda_self: Path,
     w_self: Path,
     peers: BTreeMap<usize, PeerState>,
@@ -92,6 +96,10 @@ impl Agent {
             config: config.clone(),
             prediction,
             coordination: HashMap::new(),
+            reach_m: model.reach_per_unit_input(n_h)[1..]
+                .iter()
+                .map(|l| l * config.u_max_mps)
+                .collect(),
             lambda_self: vec![[0.0; 2]; n_h],
             w_self: vec![[0.0; 2]; n_h],
             peers: BTreeMap::new(),
@@ -220,6 +228,7 @@ impl Agent {
                 lambda_in: vec![[0.0; 2]; n_h],
                 w_in: self.w_self.clone(),
                 p: vec![[0.0; 2]; n_h],
+                target_m: [0.0; 2],
                 frozen: false,
                 converged: false,
             });
@@ -257,10 +266,17 @@ impl Agent {
 
             // 2. communication I.
             let sent = p_i.clone();
-            self.broadcast(t, || PeerBody::Positions(sent.clone()));
+            let target_m = setup.target_m;
+            self.broadcast(t, || PeerBody::Positions {
+                p: sent.clone(),
+                target_m,
+            });
             for (j, body) in self.gather(t, true, clocks) {
-                if let (Some(peer), PeerBody::Positions(p)) = (self.peers.get_mut(&j), body) {
+                if let (Some(peer), PeerBody::Positions { p, target_m }) =
+                    (self.peers.get_mut(&j), body)
+                {
                     peer.p = p;
+                    peer.target_m = target_m;
                 }
             }
 
@@ -278,7 +294,15 @@ impl Agent {
             qp.set_target(0, &self.lambda_self, &p_i, rho);
             for (s, (&j, peer)) in self.peers.iter().enumerate() {
                 qp.set_target(s + 1, &peer.lambda_out, &peer.p, rho);
-                let rows = linearise_pair(&p_i, &peer.p, delta_c, self.id, j);
+                let geometry = PairGeometry {
+                    delta_m: delta_c,
+                    goal_m: [
+                        setup.target_m[0] - peer.target_m[0],
+                        setup.target_m[1] - peer.target_m[1],
+                    ],
+                    reach_m: &self.reach_m,
+                };
+                let rows = linearise_pair(&p_i, &peer.p, &geometry, self.id, j);
                 for (k, row) in rows.into_iter().enumerate() {
                     qp.set_separation(s, k + 1, row);
                 }
@@ -408,7 +432,7 @@ impl Agent {
             m.call == call
                 && match m.body {
                     PeerBody::Final => true,
-                    PeerBody::Positions(_) => first && m.iteration == t,
+                    PeerBody::Positions { .. } => first && m.iteration == t,
                     PeerBody::Proposal { .. } => !first && m.iteration == t,
                 }
         };

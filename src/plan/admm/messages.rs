@@ -26,6 +26,8 @@ pub(crate) struct CallSetup {
     pub call: u64,
     pub s0: DVector<f64>,
     pub reference: DVector<f64>,
+    /// The agent's target position (announced to neighbours), m.
+    pub target_m: [f64; 2],
     /// Neighbour ids, ascending.
     pub neighbours: Vec<usize>,
     pub delta_m: f64,
@@ -44,8 +46,8 @@ pub(crate) struct PeerMsg {
 }
 
 pub(crate) enum PeerBody {
-    /// Communication I: the sender's predicted positions p_j.
-    Positions(Path),
+    /// Communication I: the sender's predicted positions p_j, and its target.
+    Positions { p: Path, target_m: [f64; 2] },
     /// Communication II: the sender's proposal for the receiver w_{j→i} with its multiplier
     /// λ_{j→i}, and the sender's local residuals (for the stop criterion).
     Proposal {

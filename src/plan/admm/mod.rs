@@ -115,6 +115,7 @@ impl AdmmNetwork {
                 call: self.call,
                 s0: s0[i].clone(),
                 reference: refs[i].clone(),
+                target_m: self.model.position(&refs[i]),
                 neighbours,
                 delta_m,
                 budget_s,
