@@ -133,6 +133,8 @@ fn validate(
     raw.ladder.validate(&mut problems);
     raw.lqr.validate("lqr", &mut problems);
     raw.record.validate("record", &mut problems);
+    raw.mpc.validate("mpc", &mut problems);
+    raw.sim.validate("sim", &mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -231,6 +233,9 @@ fn validate(
                 format!("{key}.start_yaw_rad"),
                 format!("{} rad: expected −π ..= π", d.start_yaw_rad),
             ));
+        }
+        if let Some(f) = &d.faults {
+            f.validate(&format!("{key}.faults"), &mut problems);
         }
         if let (Some(uri), Some(start)) = (uri, start) {
             drones.push(DroneConfig {

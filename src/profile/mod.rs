@@ -23,6 +23,8 @@ pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
 use crate::control::LqrConfig;
+use crate::plan::MpcConfig;
+use crate::sim::{FaultConfig, SimConfig};
 pub use crate::record::RecordConfig;
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
@@ -81,11 +83,11 @@ pub(crate) struct ProfileFile {
     #[serde(default)]
     pub record: RecordConfig,
     #[serde(default)]
-    pub mpc: Option<toml::Table>,
+    pub mpc: MpcConfig,
     #[serde(default)]
     pub lqr: LqrConfig,
     #[serde(default)]
-    pub sim: Option<toml::Table>,
+    pub sim: SimConfig,
 }
 
 /// One `[[drone]]` entry as written.
@@ -99,7 +101,7 @@ pub(crate) struct DroneFile {
     #[serde(default)]
     pub start_yaw_rad: f64,
     #[serde(default)]
-    pub faults: Option<toml::Table>,
+    pub faults: Option<FaultConfig>,
 }
 
 /// One `[[formation]]` entry as written.
@@ -227,8 +229,9 @@ pub struct DroneConfig {
     /// Start position on the floor, m (world frame): the drone's Kalman origin.
     pub start_m: [f64; 3],
     pub start_yaw_rad: f64,
-    /// Simulator faults for this drone (only used by virtual Crazyflies).
-    pub faults: Option<toml::Table>,
+    /// Simulator faults for this drone (only used by virtual Crazyflies; `None`: the
+    /// profile's `[sim] default_faults`).
+    pub faults: Option<FaultConfig>,
 }
 
 /// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
@@ -257,9 +260,9 @@ pub struct Profile {
     pub firmware: FirmwareGains,
     pub ladder: LadderConfig,
     pub record: RecordConfig,
-    pub mpc: Option<toml::Table>,
+    pub mpc: MpcConfig,
     pub lqr: LqrConfig,
-    pub sim: Option<toml::Table>,
+    pub sim: SimConfig,
 }
 
 impl Profile {
