@@ -23,6 +23,9 @@ pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
 use crate::control::LqrConfig;
+use crate::plan::MpcConfig;
+use crate::sim::{FaultConfig, SimConfig};
+pub use crate::record::RecordConfig;
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
 /// The profile `cargo run --release` and `cfswarm fly` use when none is given: three virtual
@@ -80,11 +83,11 @@ pub(crate) struct ProfileFile {
     #[serde(default)]
     pub record: RecordConfig,
     #[serde(default)]
-    pub mpc: Option<toml::Table>,
+    pub mpc: MpcConfig,
     #[serde(default)]
     pub lqr: LqrConfig,
     #[serde(default)]
-    pub sim: Option<toml::Table>,
+    pub sim: SimConfig,
 }
 
 /// One `[[drone]]` entry as written.
@@ -98,7 +101,7 @@ pub(crate) struct DroneFile {
     #[serde(default)]
     pub start_yaw_rad: f64,
     #[serde(default)]
-    pub faults: Option<toml::Table>,
+    pub faults: Option<FaultConfig>,
 }
 
 /// One `[[formation]]` entry as written.
@@ -218,24 +221,6 @@ impl Default for LadderConfig {
     }
 }
 
-/// `[record]`: flight recording.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecordConfig {
-    pub enabled: bool,
-    /// Directory for `<UTC time>-<profile>.mcap` files (relative to the working directory).
-    pub dir: PathBuf,
-}
-
-impl Default for RecordConfig {
-    fn default() -> Self {
-        Self {
-            enabled: true,
-            dir: PathBuf::from("logs"),
-        }
-    }
-}
-
 /// One drone, validated.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DroneConfig {
@@ -244,8 +229,9 @@ pub struct DroneConfig {
     /// Start position on the floor, m (world frame): the drone's Kalman origin.
     pub start_m: [f64; 3],
     pub start_yaw_rad: f64,
-    /// Simulator faults for this drone (only used by virtual Crazyflies).
-    pub faults: Option<toml::Table>,
+    /// Simulator faults for this drone (only used by virtual Crazyflies; `None`: the
+    /// profile's `[sim] default_faults`).
+    pub faults: Option<FaultConfig>,
 }
 
 /// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
@@ -274,9 +260,9 @@ pub struct Profile {
     pub firmware: FirmwareGains,
     pub ladder: LadderConfig,
     pub record: RecordConfig,
-    pub mpc: Option<toml::Table>,
+    pub mpc: MpcConfig,
     pub lqr: LqrConfig,
-    pub sim: Option<toml::Table>,
+    pub sim: SimConfig,
 }
 
 impl Profile {
