@@ -4,7 +4,10 @@
 //! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
 
 pub mod bringup;
+pub mod planning;
 pub mod predict;
+pub mod separation;
+pub mod simfleet;
 pub mod snapshot;
 pub mod step_metrics;
 pub mod telemetry;

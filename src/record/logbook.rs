@@ -20,8 +20,13 @@ pub struct Logbook {
 impl Logbook {
     /// A logbook for `run`; `recorder` is `None` when recording is off.
     pub fn new(run: RunInfo, recorder: Option<Recorder>) -> Self {
+        Self::with_stats(run, recorder, StatsConfig::default())
+    }
+
+    /// A logbook whose statistics use `stats` (e.g. the profile's reach tolerance).
+    pub fn with_stats(run: RunInfo, recorder: Option<Recorder>, stats: StatsConfig) -> Self {
         Self {
-            stats: FlightStats::new(run, StatsConfig::default()),
+            stats: FlightStats::new(run, stats),
             recorder,
         }
     }

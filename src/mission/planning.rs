@@ -1,0 +1,221 @@
+//! The live planner link: builds a [`PlanRequest`] each period from the drones' latest
+//! estimates and targets, runs the MPC on its own thread ([`super::worker::Worker`], latest
+//! wins), and turns each outcome into the velocity references flown during the next period.
+//!
+//! One-step delay compensation (seed Section 9.1): the request made at tick k carries the
+//! command flown during [t_k, t_k+T] (computed at tick k−1); the planner predicts the state at
+//! t_k+T and plans from there, so its first input is exactly what is flown from tick k+1. A
+//! result that is not back by tick k+1 is a missed deadline: the drones hold (zero velocity)
+//! for that period. In virtual time the mission waits for the result instead, so a solve takes
+//! no simulated time.
+//!
+//! Units: m, m/s, ms for timings; world frame.
+
+use std::time::Duration;
+
+use crate::plan::{
+    AgentRequest, MpcConfig, PlanError, PlanModel, PlanOutcome, PlanRequest, Planner, SolverKind,
+};
+
+use super::worker::Worker;
+
+type Job = Result<PlanOutcome, PlanError>;
+
+/// One agent's input to a planning call.
+#[derive(Clone, Debug)]
+pub struct AgentInput {
+    /// Index of the drone in the profile.
+    pub drone: usize,
+    /// Planning state (model order: x, y, vx, vy, pitch, roll).
+    pub state: Vec<f64>,
+    pub target_m: [f64; 2],
+}
+
+/// What the mission gets back at a planner tick.
+#[derive(Debug)]
+pub struct TickResult {
+    /// Velocity reference per agent for the coming period, m/s (drone index, command).
+    pub commands: Vec<(usize, [f64; 2])>,
+    /// The outcome that produced them, if one came back in time.
+    pub outcome: Option<PlanOutcome>,
+    /// True if the result was late (or the planner failed): the commands are a hold.
+    pub deadline_missed: bool,
+    /// A planning error (bad request), in words.
+    pub error: Option<String>,
+}
+
+/// The planner, its thread and its bookkeeping.
+pub struct PlannerLink {
+    config: MpcConfig,
+    model: PlanModel,
+    worker: Option<Worker<PlanRequest, Job>>,
+    /// Drone indices of the agents of the current planner, in agent order.
+    agents: Vec<usize>,
+    pending: Option<u64>,
+    /// The command each agent flies during the coming period.
+    applied: Vec<[f64; 2]>,
+    solve_ms: Vec<f64>,
+    pub calls: u64,
+    pub deadline_misses: u64,
+    virtual_time: bool,
+}
+
+impl PlannerLink {
+    /// A link for `config` (its solver may be switched later) and the planning `model`.
+    pub fn new(config: MpcConfig, model: PlanModel, virtual_time: bool) -> Self {
+        Self {
+            config,
+            model,
+            worker: None,
+            agents: Vec::new(),
+            pending: None,
+            applied: Vec::new(),
+            solve_ms: Vec::new(),
+            calls: 0,
+            deadline_misses: 0,
+            virtual_time,
+        }
+    }
+
+    pub fn config(&self) -> &MpcConfig {
+        &self.config
+    }
+
+    pub fn solver(&self) -> SolverKind {
+        self.config.solver
+    }
+
+    /// Switch the solver; the next tick builds a new planner.
+    pub fn set_solver(&mut self, solver: SolverKind) {
+        if self.config.solver != solver {
+            self.config.solver = solver;
+            self.stop();
+        }
+    }
+
+    /// Forget the planner (stopped, or the agent set changed).
+    pub fn stop(&mut self) {
+        self.worker = None;
+        self.agents.clear();
+        self.pending = None;
+        self.applied.clear();
+    }
+
+    pub fn is_running(&self) -> bool {
+        self.worker.is_some()
+    }
+
+    /// Period T, s.
+    pub fn period_s(&self) -> f64 {
+        self.config.period_s
+    }
+
+    /// Solve-time percentiles so far (p50, p99), ms.
+    pub fn percentiles(&self) -> (f64, f64) {
+        let mut v = self.solve_ms.clone();
+        if v.is_empty() {
+            return (0.0, 0.0);
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        (at(0.5), at(0.99))
+    }
+
+    /// One planner tick with the current `inputs` (one per active agent). Returns the
+    /// commands for the coming period and submits the next request.
+    pub fn tick(&mut self, inputs: &[AgentInput], delta_m: f64) -> TickResult {
+        let drones: Vec<usize> = inputs.iter().map(|a| a.drone).collect();
+        let mut error = None;
+        if drones != self.agents || self.worker.is_none() {
+            // New agent set: a fresh planner (its shape depends on the number of agents).
+            self.stop();
+            match Planner::new(&self.config, self.model.clone(), drones.len()) {
+                Ok(planner) => {
+                    let mut planner = planner;
+                    self.worker = Some(Worker::spawn("cfswarm-planner", move |req| {
+                        planner.plan(&req)
+                    }));
+                    self.agents = drones.clone();
+                    self.applied = vec![[0.0; 2]; drones.len()];
+                }
+                Err(e) => {
+                    return TickResult {
+                        commands: drones.iter().map(|d| (*d, [0.0; 2])).collect(),
+                        outcome: None,
+                        deadline_missed: false,
+                        error: Some(e.to_string()),
+                    };
+                }
+            }
+        }
+
+        // Collect the result of the request made one period ago.
+        let mut outcome = None;
+        let mut missed = false;
+        if let (Some(id), Some(worker)) = (self.pending.take(), self.worker.as_ref()) {
+            let got = if self.virtual_time {
+                worker.wait_for(id, Duration::from_secs(30))
+            } else {
+                match worker.try_take() {
+                    Some((rid, out)) if rid == id => Some(out),
+                    _ => None,
+                }
+            };
+            match got {
+                Some(Ok(o)) => outcome = Some(o),
+                Some(Err(e)) => {
+                    error = Some(e.to_string());
+                    missed = true;
+                }
+                None => missed = true,
+            }
+            self.calls += 1;
+        }
+        let commands: Vec<[f64; 2]> = match &outcome {
+            Some(o) => {
+                self.solve_ms.push(o.timings.total_ms);
+                let c = o.commands();
+                if c.len() == self.agents.len() {
+                    c
+                } else {
+                    vec![[0.0; 2]; self.agents.len()]
+                }
+            }
+            // First tick (nothing pending yet) or a late result: hold this period.
+            None => vec![[0.0; 2]; self.agents.len()],
+        };
+        if missed {
+            self.deadline_misses += 1;
+        }
+        self.applied = commands.clone();
+
+        // Submit the next request: plan from the state one period ahead, given what is
+        // flown until then.
+        let req = PlanRequest {
+            agents: inputs
+                .iter()
+                .zip(&self.applied)
+                .map(|(a, u)| AgentRequest {
+                    state: a.state.clone(),
+                    target_m: a.target_m,
+                    applied_input: *u,
+                })
+                .collect(),
+            delta_m,
+        };
+        if let Some(w) = self.worker.as_mut() {
+            if w.is_alive() {
+                self.pending = Some(w.submit(req));
+            } else {
+                error = Some("the planner thread stopped (a solver panic); holding".into());
+                self.worker = None;
+            }
+        }
+        TickResult {
+            commands: self.agents.iter().copied().zip(commands).collect(),
+            outcome,
+            deadline_missed: missed,
+            error,
+        }
+    }
+}
