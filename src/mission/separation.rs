@@ -116,13 +116,25 @@ mod tests {
         let mut m = SeparationMonitor::new(0.33, 0.05);
         let far = [Some([0.0, 0.0, 0.5]), Some([1.0, 0.0, 0.5]), None];
         assert_eq!(m.update(0.0, &far), None);
-        assert_eq!(m.view().pairs.len(), 1, "a drone without a position has no pairs");
-        let warn = [Some([0.0, 0.0, 0.5]), Some([0.36, 0.0, 0.5]), Some([2.0, 0.0, 0.5])];
+        assert_eq!(
+            m.view().pairs.len(),
+            1,
+            "a drone without a position has no pairs"
+        );
+        let warn = [
+            Some([0.0, 0.0, 0.5]),
+            Some([0.36, 0.0, 0.5]),
+            Some([2.0, 0.0, 0.5]),
+        ];
         let c = m.update(1.0, &warn).unwrap();
         assert_eq!((c.from, c.to), (AlarmLevel::Clear, AlarmLevel::Warning));
         assert_eq!(m.view().pairs[0].0, 0);
         assert_eq!(m.view().pairs[0].1, 1, "closest pair first");
-        let viol = [Some([0.0, 0.0, 0.5]), Some([0.2, 0.0, 0.5]), Some([2.0, 0.0, 0.5])];
+        let viol = [
+            Some([0.0, 0.0, 0.5]),
+            Some([0.2, 0.0, 0.5]),
+            Some([2.0, 0.0, 0.5]),
+        ];
         assert_eq!(m.update(2.0, &viol).unwrap().to, AlarmLevel::Violation);
         assert_eq!(m.update(3.0, &viol), None, "no repeated change");
         assert_eq!(m.update(4.0, &far).unwrap().to, AlarmLevel::Clear);

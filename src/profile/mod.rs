@@ -24,8 +24,8 @@ pub use uri::LinkUri;
 use crate::config::{ConfigProblem, check_range};
 use crate::control::LqrConfig;
 use crate::plan::MpcConfig;
-use crate::sim::{FaultConfig, SimConfig};
 pub use crate::record::RecordConfig;
+use crate::sim::{FaultConfig, SimConfig};
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
 /// The profile `cargo run --release` and `cfswarm fly` use when none is given: three virtual

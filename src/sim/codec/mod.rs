@@ -253,6 +253,9 @@ mod tests {
     }
 
     proptest! {
+        // Regressions live next to this file, not in a folder at the top of the repository.
+        #![proptest_config(ProptestConfig { failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::WithSource("proptest-regressions"))), ..ProptestConfig::default() })]
+
         #[test]
         fn decoder_never_panics(header in any::<u8>(), data in proptest::collection::vec(any::<u8>(), 0..40)) {
             let mut wire = vec![header];
