@@ -56,13 +56,13 @@ pub enum Command {
 }
 
 /// Which profile a command uses.
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, Default)]
 pub struct ProfileArg {
     /// Profile file (TOML). Default: the embedded `profiles/sim-3.toml` (three virtual drones).
     pub profile: Option<PathBuf>,
 }
 
-#[derive(Debug, Args)]
+#[derive(Debug, Args, Default)]
 pub struct FlyArgs {
     #[command(flatten)]
     pub profile: ProfileArg,
@@ -70,6 +70,22 @@ pub struct FlyArgs {
     /// progress and a summary; exit non-zero if separation was lost or a drone failed.
     #[arg(long)]
     pub headless: bool,
+    /// Fly virtual drones on simulated time, as fast as the machine allows (headless; every
+    /// drone must be sim://).
+    #[arg(long)]
+    pub fast: bool,
+    /// Override the profile's mode.
+    #[arg(long, value_parser = ["onboard", "offboard"])]
+    pub mode: Option<String>,
+    /// Override the profile's planner.
+    #[arg(long, value_parser = ["centralised", "distributed"])]
+    pub solver: Option<String>,
+    /// Write the MCAP recording into this directory (default: the profile's [record] dir).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// Do not record.
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 #[derive(Debug, Args)]
@@ -99,10 +115,7 @@ pub fn load_profile(path: Option<&Path>) -> Result<Profile, profile::ProfileErro
 /// Entry point used by `src/main.rs`.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let command = cli.command.unwrap_or(Command::Fly(FlyArgs {
-        profile: ProfileArg { profile: None },
-        headless: false,
-    }));
+    let command = cli.command.unwrap_or(Command::Fly(FlyArgs::default()));
     match run(command) {
         Ok(code) => code,
         Err(e) => {
@@ -132,10 +145,136 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Fly(_) | Command::Sim(_) => {
-            anyhow::bail!("this command is not built yet in this version")
-        }
+        Command::Fly(args) => fly(args),
+        Command::Sim(args) => serve_sim(args),
     }
+}
+
+fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
+    use crate::mission::runner::MissionOptions;
+    use std::io::IsTerminal;
+
+    let profile = load_profile(args.profile.profile.as_deref())?;
+    let mut opts = MissionOptions::from_profile(&profile);
+    if let Some(m) = &args.mode {
+        opts.mode = if m == "offboard" {
+            crate::profile::FlightMode::Offboard
+        } else {
+            crate::profile::FlightMode::Onboard
+        };
+    }
+    if let Some(s) = &args.solver {
+        opts.solver = s.parse().map_err(anyhow::Error::msg)?;
+    }
+    if let Some(dir) = &args.log_dir {
+        opts.record_dir = dir.clone();
+    }
+    if args.no_record {
+        opts.record = false;
+    }
+    if args.fast && !profile.drones.iter().all(|d| d.uri.is_sim()) {
+        anyhow::bail!(
+            "--fast flies on simulated time, which only virtual drones (sim://) can follow; \
+             {} has real links",
+            profile.name
+        );
+    }
+    let mut headless = args.headless || args.fast;
+    if !headless && !std::io::stdout().is_terminal() {
+        eprintln!("cfswarm: stdout is not a terminal; flying headless (use --headless to say so)");
+        headless = true;
+    }
+    opts.virtual_time = args.fast;
+    opts.run_kind = if headless {
+        "headless".into()
+    } else {
+        "fly".into()
+    };
+    let runtime = if args.fast {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .start_paused(true)
+            .build()?
+    } else {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?
+    };
+    if headless {
+        let outcome = runtime.block_on(crate::mission::headless::fly(profile, opts, true));
+        Ok(if outcome.failures.is_empty() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        })
+    } else {
+        runtime.block_on(crate::mission::console::fly(profile, opts))
+    }
+}
+
+fn serve_sim(args: SimArgs) -> anyhow::Result<ExitCode> {
+    use crate::sim::VirtualParams;
+
+    if args.count == 0 || args.count > 64 {
+        anyhow::bail!("--count {}: expected 1 ..= 64 drones", args.count);
+    }
+    let profile = load_profile(args.profile.as_deref())?;
+    let params: Vec<VirtualParams> = (0..args.count)
+        .map(|i| {
+            let (name, start, yaw, faults) = match profile.drones.get(i) {
+                Some(d) => (
+                    d.name.clone(),
+                    d.start_m,
+                    d.start_yaw_rad,
+                    d.faults
+                        .clone()
+                        .unwrap_or_else(|| profile.sim.default_faults.clone()),
+                ),
+                // More drones than the profile names: a row along y, 0.5 m apart.
+                None => (
+                    format!("cf{}", i + 1),
+                    [0.0, 0.5 * i as f64, 0.0],
+                    0.0,
+                    profile.sim.default_faults.clone(),
+                ),
+            };
+            VirtualParams {
+                name,
+                vehicle: profile.vehicle.clone(),
+                gains: profile.firmware.clone(),
+                sim: profile.sim.clone(),
+                faults,
+                start_position_m: start,
+                start_yaw_rad: yaw,
+            }
+        })
+        .collect();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let server =
+            crate::link::server::SimServer::start(&args.host, args.base_port, params).await?;
+        for (h, addr) in &server.drones {
+            let t = h.truth_now();
+            println!(
+                "{}: udp://{addr}  start ({:.2}, {:.2}) m",
+                h.name(),
+                t.position_m[0],
+                t.position_m[1]
+            );
+        }
+        println!(
+            "serving {} virtual Crazyflie(s); Ctrl-C to stop",
+            server.drones.len()
+        );
+        tokio::signal::ctrl_c().await?;
+        server.shutdown();
+        println!("stopped");
+        Ok::<_, anyhow::Error>(ExitCode::SUCCESS)
+    })
 }
 
 /// Print a report to stdout; a closed pipe (`cfswarm model | head`) is not an error.

@@ -9,6 +9,7 @@
 //! [`connect`] bounds it with a timeout and fails fast when the link itself ends.
 
 pub mod observe;
+pub mod server;
 pub mod sim;
 pub mod udp;
 

@@ -4,11 +4,18 @@
 //! [`snapshot::Snapshot`]s; the UI sends [`snapshot::Action`]s.
 
 pub mod bringup;
+pub mod console;
+pub mod control;
+pub mod fleet;
+pub mod guard;
+pub mod headless;
 pub mod planning;
 pub mod predict;
+pub mod runner;
 pub mod separation;
 pub mod simfleet;
 pub mod snapshot;
 pub mod step_metrics;
 pub mod telemetry;
+mod view;
 pub mod worker;

@@ -128,6 +128,9 @@ pub struct FlightConfig {
     pub safety_radius_m: f64,
     /// Alarm margin above Δ, m: separations below Δ + margin raise a warning.
     pub alarm_margin_m: f64,
+    /// The planner keeps the drones Δ + this apart in its plans, m: a buffer for tracking
+    /// and estimation error, so the flown separation stays at or above Δ.
+    pub plan_margin_m: f64,
     /// Flight height for take-off and formations, m.
     pub height_m: f64,
     /// Take-off duration (floor → height), s.
@@ -151,6 +154,7 @@ impl Default for FlightConfig {
         Self {
             safety_radius_m: 0.33,
             alarm_margin_m: 0.05,
+            plan_margin_m: 0.03,
             height_m: 0.5,
             takeoff_s: 2.5,
             land_s: 2.5,

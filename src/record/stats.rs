@@ -83,6 +83,11 @@ impl FlightStats {
         s
     }
 
+    /// Records observed so far (all topics).
+    pub fn messages(&self) -> u64 {
+        self.per_topic.values().sum()
+    }
+
     /// Set the recorder's drop count (from [`super::RecordingReport::dropped`] or the file).
     pub fn set_dropped(&mut self, dropped: u64) {
         self.dropped = dropped;

@@ -1,0 +1,199 @@
+//! The mission's view of each drone: its link, telemetry, flight phase, targets and what it
+//! is being sent. Owned by the mission task alone (no locks); the screen sees copies in
+//! snapshots.
+//!
+//! Units: m, m/s, rad, V; mission time in seconds since the run's start.
+
+use std::collections::VecDeque;
+
+use crate::control::OffboardLqr;
+use crate::profile::DroneConfig;
+
+use super::bringup::DroneLink;
+use super::snapshot::{EstimatorView, LinkState};
+use super::telemetry::{StateSample, StatusSample};
+
+/// Trail length kept for the map, samples (at the 20 Hz snapshot rate: 10 s).
+pub const TRAIL_LEN: usize = 200;
+/// A state estimate older than this is stale: the drone is flown on its own (failsafe), s.
+pub const STALE_STATE_S: f64 = 0.5;
+
+/// Where a drone is in its flight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DroneFlight {
+    /// On the floor, motors off.
+    Idle,
+    /// Off-board: switching the firmware to rate mode before take-off.
+    Preparing,
+    /// Climbing from `from_z_m` (at mission time `t0_s`).
+    TakingOff {
+        t0_s: f64,
+        from_z_m: f64,
+    },
+    Flying,
+    /// Descending from `from_z_m` (since `t0_s`).
+    Landing {
+        t0_s: f64,
+        from_z_m: f64,
+    },
+    /// Down, motors off.
+    Landed,
+    /// Emergency-stopped (motors cut, firmware locked).
+    Stopped,
+}
+
+impl DroneFlight {
+    /// True while the drone may be in the air.
+    pub fn airborne(self) -> bool {
+        matches!(
+            self,
+            Self::TakingOff { .. } | Self::Flying | Self::Landing { .. }
+        )
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Idle => "idle",
+            Self::Preparing => "preparing",
+            Self::TakingOff { .. } => "takeoff",
+            Self::Flying => "flying",
+            Self::Landing { .. } => "landing",
+            Self::Landed => "landed",
+            Self::Stopped => "stopped",
+        }
+    }
+}
+
+/// One drone as the mission knows it.
+pub struct DroneSlot {
+    pub cfg: DroneConfig,
+    pub link: Option<DroneLink>,
+    pub link_state: LinkState,
+    /// Bring-up running (no second one may start).
+    pub connecting: bool,
+    pub excluded: bool,
+    pub estimator: EstimatorView,
+    pub state: Option<StateSample>,
+    /// Mission time of the latest state, s.
+    pub state_t_s: f64,
+    pub status: Option<StatusSample>,
+    /// Recent echo results (round trip ms, or `None` when lost), newest last.
+    pub pings: VecDeque<Option<f64>>,
+    /// Packet counters at the last rate computation, and the rates, packets/s.
+    pub counters_at: (f64, u64, u64),
+    pub pps: (f64, f64),
+    pub flight: DroneFlight,
+    /// Where the drone holds when no plan drives it, m.
+    pub hold_m: [f64; 2],
+    /// Where the drone is sent, m (formation or manual).
+    pub target_m: [f64; 2],
+    /// The planner's velocity reference for this period, m/s.
+    pub plan_cmd: Option<[f64; 2]>,
+    /// The last plan's positions (p(0) at mission time `plan_t0_s`), m.
+    pub plan_m: Vec<[f64; 2]>,
+    pub plan_t0_s: f64,
+    pub command: String,
+    pub trail: VecDeque<[f64; 2]>,
+    /// Off-board controller (present while flying off-board).
+    pub lqr: Option<OffboardLqr>,
+    /// Off-board drone handed to the firmware's own controller (stale telemetry).
+    pub takeover: bool,
+    /// Mission time of the last setpoint sent, s.
+    pub last_setpoint_s: f64,
+    /// Warned about low battery already.
+    pub battery_warned: bool,
+}
+
+impl DroneSlot {
+    pub fn new(cfg: DroneConfig) -> Self {
+        let start = [cfg.start_m[0], cfg.start_m[1]];
+        Self {
+            cfg,
+            link: None,
+            link_state: LinkState::Idle,
+            connecting: false,
+            excluded: false,
+            estimator: EstimatorView::Unknown,
+            state: None,
+            state_t_s: f64::NEG_INFINITY,
+            status: None,
+            pings: VecDeque::new(),
+            counters_at: (0.0, 0, 0),
+            pps: (0.0, 0.0),
+            flight: DroneFlight::Idle,
+            hold_m: start,
+            target_m: start,
+            plan_cmd: None,
+            plan_m: Vec::new(),
+            plan_t0_s: 0.0,
+            command: String::new(),
+            trail: VecDeque::new(),
+            lqr: None,
+            takeover: false,
+            last_setpoint_s: f64::NEG_INFINITY,
+            battery_warned: false,
+        }
+    }
+
+    /// Connected and not left out.
+    pub fn active(&self) -> bool {
+        self.link.is_some() && !self.excluded && self.link_state == LinkState::Connected
+    }
+
+    /// The latest state if it is fresh at `now_s`.
+    pub fn fresh_state(&self, now_s: f64) -> Option<&StateSample> {
+        self.state
+            .as_ref()
+            .filter(|_| now_s - self.state_t_s <= STALE_STATE_S)
+    }
+
+    /// Estimated position, m.
+    pub fn position(&self) -> Option<[f64; 3]> {
+        self.state.map(|s| s.position_m)
+    }
+
+    /// Fraction of the recent echoes that came back.
+    pub fn ack_rate(&self) -> Option<f64> {
+        (!self.pings.is_empty()).then(|| {
+            self.pings.iter().filter(|p| p.is_some()).count() as f64 / self.pings.len() as f64
+        })
+    }
+
+    /// Mean round trip of the recent echoes, ms.
+    pub fn latency_ms(&self) -> Option<f64> {
+        let ok: Vec<f64> = self.pings.iter().flatten().copied().collect();
+        (!ok.is_empty()).then(|| ok.iter().sum::<f64>() / ok.len() as f64)
+    }
+}
+
+/// Supervisor state in words from the `supervisor.info` bits.
+pub fn supervisor_name(bits: u16) -> &'static str {
+    let bit = |n: u16| bits & (1 << n) != 0;
+    if bit(6) {
+        "locked"
+    } else if bit(7) {
+        "crashed"
+    } else if bit(5) {
+        "tumbled"
+    } else if bit(4) {
+        "flying"
+    } else if bit(3) {
+        "ready"
+    } else if bit(1) {
+        "armed"
+    } else {
+        "not ready"
+    }
+}
+
+/// Battery state in words from `pm.state`.
+pub fn battery_name(state: i8) -> &'static str {
+    match state {
+        0 => "ok",
+        1 => "charging",
+        2 => "charged",
+        3 => "low",
+        4 => "shut down",
+        _ => "unknown",
+    }
+}
