@@ -46,6 +46,12 @@ pub(super) struct DroneAcc {
     link: Option<LinkAcc>,
 }
 
+/// True for targets the drone is sent to fly to (formation, manual, ladder, …), false for
+/// the take-off and landing transitions.
+pub fn is_goal(source: &str) -> bool {
+    !matches!(source, "takeoff" | "land")
+}
+
 pub(super) fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
@@ -180,14 +186,16 @@ impl DroneAcc {
             down_pps_mean: l.down_sum / l.samples.max(1) as f64,
             lost_total: l.lost_max,
         });
+        // Take-off and landing targets are transitions (the drone is still climbing or is on
+        // the floor when they end): only the targets it was sent to fly to count as goals.
+        let goals = || segments.iter().filter(|s| is_goal(&s.source));
         DroneSummary {
             name: name.to_string(),
             state_samples: d.states,
             path_length_m: d.path_m,
-            targets_reached: segments.iter().filter(|s| s.reached).count() as u64,
-            targets_total: segments.len() as u64,
-            worst_final_error_m: segments
-                .iter()
+            targets_reached: goals().filter(|s| s.reached).count() as u64,
+            targets_total: goals().count() as u64,
+            worst_final_error_m: goals()
                 .filter_map(|s| s.final_error_m)
                 .max_by(f64::total_cmp),
             settled_rms_m: (n > 0).then(|| (sq / n as f64).sqrt()),

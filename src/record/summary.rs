@@ -209,7 +209,7 @@ impl fmt::Display for FlightSummary {
         }
         writeln!(
             f,
-            "Tracking (reached = final error ≤ {:.3} m):",
+            "Tracking (goal targets; reached = final error ≤ {:.3} m):",
             self.reach_tolerance_m
         )?;
         writeln!(
