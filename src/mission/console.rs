@@ -28,6 +28,7 @@ pub async fn fly(profile: Profile, opts: MissionOptions) -> anyhow::Result<ExitC
         MissionIo {
             actions: action_rx,
             snapshots: snap_tx,
+            fleet: None,
         },
         guard.clone(),
     ));

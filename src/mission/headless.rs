@@ -30,6 +30,16 @@ pub struct HeadlessOutcome {
 
 /// Fly `profile` headless. `print` writes progress lines and the summary to stdout.
 pub async fn fly(profile: Profile, opts: MissionOptions, print: bool) -> HeadlessOutcome {
+    fly_with(profile, opts, print, None).await
+}
+
+/// [`fly`], handing the booted virtual drones to `fleet` (tests sample their true states).
+pub async fn fly_with(
+    profile: Profile,
+    opts: MissionOptions,
+    print: bool,
+    fleet: Option<tokio::sync::oneshot::Sender<super::simfleet::SimFleet>>,
+) -> HeadlessOutcome {
     let (action_tx, action_rx) = mpsc::channel(64);
     let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
     let guard = FleetGuard::new();
@@ -40,6 +50,7 @@ pub async fn fly(profile: Profile, opts: MissionOptions, print: bool) -> Headles
         MissionIo {
             actions: action_rx,
             snapshots: snap_tx,
+            fleet,
         },
         guard.clone(),
     ));

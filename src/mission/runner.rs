@@ -106,6 +106,8 @@ pub struct MissionReport {
 pub struct MissionIo {
     pub actions: mpsc::Receiver<Action>,
     pub snapshots: watch::Sender<Snapshot>,
+    /// Receives the virtual drones once they are booted (tests watch their true states).
+    pub fleet: Option<tokio::sync::oneshot::Sender<SimFleet>>,
 }
 
 pub(super) struct Mission {
@@ -148,6 +150,9 @@ pub async fn run(
 ) -> MissionReport {
     let clock = RunClock::start_now();
     let sim = SimFleet::boot(&profile);
+    if let Some(tx) = io.fleet.take() {
+        let _ = tx.send(sim.clone());
+    }
     let env = if sim.is_empty() {
         LinkEnv::default()
     } else {

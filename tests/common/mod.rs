@@ -1,0 +1,105 @@
+//! Shared helpers for the flight tests: fly a profile headless on tokio's paused clock (virtual
+//! time: a 25 s flight takes a second or two) while sampling the simulator's true states.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use cfswarm::mission::headless::{self, HeadlessOutcome};
+use cfswarm::mission::runner::MissionOptions;
+use cfswarm::profile::{self, Profile};
+use cfswarm::sim::TruthState;
+
+/// What the truth sampler saw during a flight.
+#[derive(Default, Debug)]
+pub struct TruthLog {
+    /// Smallest true 3-D distance between any two drones, m.
+    pub min_separation_m: f64,
+    /// Every sample: (t s, per drone truth).
+    pub samples: Vec<(f64, Vec<TruthState>)>,
+}
+
+pub fn profile_path(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name)
+}
+
+pub fn load(name: &str) -> Profile {
+    profile::load_file(&profile_path(name)).expect("profile loads")
+}
+
+/// A fresh temporary directory under the target dir (kept for inspection after a failure).
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!(
+        "{tag}-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    ));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Fly `profile` headless on virtual time, sampling the true states of its virtual drones
+/// every 20 ms.
+pub fn fly_virtual(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome, TruthLog) {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(true)
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let truth = Arc::new(Mutex::new(TruthLog {
+            min_separation_m: f64::INFINITY,
+            samples: Vec::new(),
+        }));
+        let names: Vec<String> = profile
+            .drones
+            .iter()
+            .filter_map(|d| match &d.uri {
+                profile::LinkUri::Sim { name } => Some(name.clone()),
+                _ => None,
+            })
+            .collect();
+        let (fleet_tx, fleet_rx) = tokio::sync::oneshot::channel();
+        let mut opts = opts;
+        opts.virtual_time = true;
+        let flight = tokio::spawn(headless::fly_with(profile, opts, false, Some(fleet_tx)));
+        // Sample the truth as the flight goes.
+        let fleet = fleet_rx
+            .await
+            .expect("the mission hands over its virtual fleet");
+        let t2 = truth.clone();
+        let start = tokio::time::Instant::now();
+        let sampler = tokio::spawn(async move {
+            loop {
+                let states: Vec<TruthState> = names.iter().filter_map(|n| fleet.truth(n)).collect();
+                let mut min = f64::INFINITY;
+                for i in 0..states.len() {
+                    for j in i + 1..states.len() {
+                        let (a, b) = (states[i].position_m, states[j].position_m);
+                        let d =
+                            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2))
+                                .sqrt();
+                        min = min.min(d);
+                    }
+                }
+                {
+                    let mut t = t2.lock().unwrap();
+                    t.min_separation_m = t.min_separation_m.min(min);
+                    t.samples.push((start.elapsed().as_secs_f64(), states));
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        });
+        let outcome = flight.await.expect("the flight task completes");
+        // Keep watching for a second: motors stop a few centimetres above the floor.
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        sampler.abort();
+        let truth = std::mem::take(&mut *truth.lock().unwrap());
+        (outcome, truth)
+    })
+}

@@ -1,0 +1,115 @@
+//! Headless swarm flights of `profiles/sim-3.toml` through crazyflie-lib on virtual
+//! Crazyflies with sensor noise on: take off, swap the three drones across the arena (all
+//! paths cross the centre), fly home, land — with the centralised MPC and with the
+//! decentralised ADMM. Checks the separation (estimated and true), that every drone reached
+//! every formation target, that every drone is down with its motors off, and that the MCAP
+//! log reads back with the same figures the flight printed.
+
+mod common;
+
+use cfswarm::mission::runner::MissionOptions;
+use cfswarm::plan::SolverKind;
+use cfswarm::record;
+
+fn fly_sim3(solver: SolverKind, tag: &str) {
+    let profile = common::load("profiles/sim-3.toml");
+    assert!(
+        profile.sim.noise.position_std_m > 0.0,
+        "the flight must be noisy"
+    );
+    let delta = profile.flight.safety_radius_m;
+    let formations = profile.formations.clone();
+    let dir = common::temp_dir(tag);
+    let mut opts = MissionOptions::from_profile(&profile);
+    opts.solver = solver;
+    opts.record = true;
+    opts.record_dir = dir.clone();
+    let (out, truth) = common::fly_virtual(profile, opts);
+    let report = &out.report;
+    assert!(out.failures.is_empty(), "flight failed: {:?}", out.failures);
+
+    // Separation: the console's estimate-based minimum and the simulator's truth.
+    let (_, a, b, est_min) = report.min_separation.clone().expect("three drones flew");
+    assert!(
+        est_min >= 0.95 * delta,
+        "estimated separation {est_min:.3} m ({a}–{b}) below 0.95 Δ = {:.3} m",
+        0.95 * delta
+    );
+    assert!(
+        truth.min_separation_m >= 0.95 * delta,
+        "true separation {:.3} m below 0.95 Δ",
+        truth.min_separation_m
+    );
+
+    // Every drone reached every formation target within 5 cm.
+    for d in &report.summary.drones {
+        let goals: Vec<_> = d
+            .segments
+            .iter()
+            .filter(|s| s.source == "formation")
+            .collect();
+        assert_eq!(goals.len(), formations.len(), "{}: {goals:?}", d.name);
+        for (k, s) in goals.iter().enumerate() {
+            let e = s.final_error_m.expect("state samples in the segment");
+            assert!(
+                e <= 0.05,
+                "{} missed formation {k} target {:?} by {e:.3} m",
+                d.name,
+                s.target_m
+            );
+        }
+    }
+
+    // Down at the end: on the floor, motors off (true state).
+    let (_, last) = truth.samples.last().expect("truth samples");
+    for t in last {
+        assert!(
+            t.on_ground,
+            "{} is not on the floor: {:?}",
+            t.name, t.position_m
+        );
+        assert_eq!(t.motor_cmd, [0; 4], "{} motors still commanded", t.name);
+    }
+
+    // The log: the review summary reads back the figures the flight printed.
+    let rec = report
+        .recording
+        .as_ref()
+        .expect("recording on")
+        .as_ref()
+        .expect("recording finished");
+    assert_eq!(rec.dropped, 0);
+    let log = record::open(&rec.path).expect("the log opens");
+    assert!(log.is_complete(), "warnings: {:?}", log.warnings());
+    let from_file = log.summary();
+    let live = &report.summary;
+    let (sf, sl) = (
+        from_file.separation.as_ref().unwrap(),
+        live.separation.as_ref().unwrap(),
+    );
+    assert_eq!(sf.min_distance_m, sl.min_distance_m);
+    assert_eq!(
+        (sf.a.as_str(), sf.b.as_str()),
+        (sl.a.as_str(), sl.b.as_str())
+    );
+    assert!(
+        (sl.min_distance_m - est_min).abs() < 1e-9,
+        "printed minimum = logged minimum"
+    );
+    for (f, l) in from_file.drones.iter().zip(&live.drones) {
+        assert_eq!(f.worst_final_error_m, l.worst_final_error_m, "{}", l.name);
+        assert_eq!(f.settled_rms_m, l.settled_rms_m, "{}", l.name);
+        assert_eq!(f.path_length_m, l.path_length_m, "{}", l.name);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn sim3_swap_centralised_onboard() {
+    fly_sim3(SolverKind::Centralised, "sim3-central");
+}
+
+#[test]
+fn sim3_swap_distributed_onboard() {
+    fly_sim3(SolverKind::Distributed, "sim3-admm");
+}
