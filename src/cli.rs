@@ -29,6 +29,14 @@ pub struct Cli {
 pub enum Command {
     /// Open the flight console and fly a profile (default: the embedded sim-3 profile).
     Fly(FlyArgs),
+    /// Run the height ladder step test of the off-board LQR (and/or on-board PID) on one drone.
+    ///
+    /// Takes off, steps the height reference through `[ladder] heights_m` (default 0.3 → 0.5 →
+    /// 0.7 → 0.9 → 0.5 m, `hold_s` each), lands, and prints per-step metrics (rise time,
+    /// overshoot, settling time, steady-state error, max error after settling), the model's
+    /// predicted response next to the measured one, and a chart. Default profile: the
+    /// embedded `profiles/ladder.toml` (one virtual drone).
+    Ladder(LadderArgs),
     /// Serve virtual Crazyflies over UDP (one port each) for cflib, cfclient or another cfswarm.
     Sim(SimArgs),
     /// Print the linearised models (A, B, C; discrete A_d, B_d), eigenvalues and LQR gains.
@@ -80,6 +88,33 @@ pub struct FlyArgs {
     /// Override the profile's planner.
     #[arg(long, value_parser = ["centralised", "distributed"])]
     pub solver: Option<String>,
+    /// Write the MCAP recording into this directory (default: the profile's [record] dir).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// Do not record.
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct LadderArgs {
+    #[command(flatten)]
+    pub profile: ProfileArg,
+    /// No live chart: print progress lines and the results only.
+    #[arg(long)]
+    pub headless: bool,
+    /// Print the results as JSON (implies --headless; progress goes to stderr).
+    #[arg(long)]
+    pub json: bool,
+    /// Fly a virtual drone on simulated time (as fast as the machine allows).
+    #[arg(long)]
+    pub fast: bool,
+    /// Override `[ladder] mode`.
+    #[arg(long, value_parser = ["offboard", "onboard", "both"])]
+    pub mode: Option<String>,
+    /// Off-board: plain LQR (no integral action), as in the seed.
+    #[arg(long)]
+    pub no_integral: bool,
     /// Write the MCAP recording into this directory (default: the profile's [record] dir).
     #[arg(long)]
     pub log_dir: Option<PathBuf>,
@@ -147,6 +182,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Fly(args) => fly(args),
         Command::Sim(args) => serve_sim(args),
+        Command::Ladder(args) => ladder(args),
     }
 }
 
@@ -211,6 +247,79 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
     } else {
         runtime.block_on(crate::mission::console::fly(profile, opts))
     }
+}
+
+fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
+    use crate::mission::ladder::{self, LadderOptions};
+    use crate::profile::LadderMode;
+
+    let mut profile = match args.profile.profile.as_deref() {
+        Some(p) => profile::load_file(p)?,
+        None => Profile::embedded_ladder()?,
+    };
+    if let Some(m) = &args.mode {
+        profile.ladder.mode = match m.as_str() {
+            "onboard" => LadderMode::Onboard,
+            "both" => LadderMode::Both,
+            _ => LadderMode::Offboard,
+        };
+    }
+    if args.no_integral {
+        profile.lqr.integral = false;
+    }
+    let drone = profile
+        .ladder
+        .drone
+        .as_ref()
+        .and_then(|n| profile.drone_index(n))
+        .unwrap_or(0);
+    if args.fast && !profile.drones[drone].uri.is_sim() {
+        anyhow::bail!(
+            "--fast flies on simulated time, which only a virtual drone (sim://) can follow"
+        );
+    }
+    let opts = LadderOptions {
+        virtual_time: args.fast,
+        record: profile.record.enabled && !args.no_record,
+        record_dir: args
+            .log_dir
+            .clone()
+            .unwrap_or_else(|| profile.record.dir.clone()),
+        print: !args.json,
+    };
+    let runtime = if args.fast {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .start_paused(true)
+            .build()?
+    } else {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?
+    };
+    let reports = runtime.block_on(ladder::run(&profile, &opts));
+    let failed = reports.iter().any(|r| !r.failures.is_empty());
+    if args.json {
+        out(&serde_json::to_string_pretty(&reports)?);
+    } else {
+        for r in &reports {
+            out("");
+            out(&r.to_string());
+            if !r.trace.is_empty() {
+                let title = format!(
+                    " {} ladder, {}: reference / model / measured ",
+                    r.drone, r.mode
+                );
+                out(&crate::ui::ladder_chart::render(&r.trace, &title, 100, 24));
+            }
+        }
+    }
+    Ok(if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn serve_sim(args: SimArgs) -> anyhow::Result<ExitCode> {

@@ -55,6 +55,8 @@ fn list(problems: &[ConfigProblem]) -> String {
 /// A connection to a virtual Crazyflie.
 pub struct SimConnection {
     handle: VirtualHandle,
+    /// This connection's ownership ticket of the drone's downlink.
+    ticket: u64,
     status_tx: watch::Sender<ConnectionStatus>,
     status_rx: watch::Receiver<ConnectionStatus>,
     watchdog: JoinHandle<()>,
@@ -65,8 +67,10 @@ impl SimConnection {
     pub fn new(handle: VirtualHandle) -> Self {
         let (status_tx, status_rx) = watch::channel(ConnectionStatus::Connected);
         let watchdog = tokio::spawn(watch_acks(handle.clone(), status_tx.clone()));
+        let ticket = handle.attach();
         Self {
             handle,
+            ticket,
             status_tx,
             status_rx,
             watchdog,
@@ -169,7 +173,13 @@ impl ConnectionTrait for SimConnection {
         let mut status = self.status_rx.clone();
         tokio::select! {
             biased;
-            pk = self.handle.recv() => pk.ok_or(crazyflie_link::Error::Timeout),
+            pk = self.handle.recv_attached(self.ticket) => match pk {
+                Some(pk) => Ok(pk),
+                None => {
+                    self.set_disconnected("another connection to this drone was opened");
+                    Err(crazyflie_link::Error::Timeout)
+                }
+            },
             _ = status.wait_for(|s| matches!(s, ConnectionStatus::Disconnected(_))) => {
                 Err(crazyflie_link::Error::Timeout)
             }

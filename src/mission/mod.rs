@@ -9,6 +9,7 @@ pub mod control;
 pub mod fleet;
 pub mod guard;
 pub mod headless;
+pub mod ladder;
 pub mod planning;
 pub mod predict;
 pub mod runner;

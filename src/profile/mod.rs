@@ -33,6 +33,8 @@ use crate::vehicle::{FirmwareGains, VehicleParams};
 pub const DEFAULT_PROFILE_NAME: &str = "sim-3";
 /// Text of `profiles/sim-3.toml`, embedded at build time.
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/sim-3.toml");
+/// Text of `profiles/ladder.toml` (the default of `cfswarm ladder`), embedded at build time.
+pub const LADDER_PROFILE_TOML: &str = include_str!("../../profiles/ladder.toml");
 
 /// Who closes the outer loop.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default, serde::Serialize)]
@@ -273,6 +275,14 @@ impl Profile {
     /// The embedded default profile (`profiles/sim-3.toml`).
     pub fn embedded_default() -> Result<Self, ProfileError> {
         load_str(DEFAULT_PROFILE_TOML, "profiles/sim-3.toml (embedded)", None)
+    }
+
+    /// The embedded ladder profile (`profiles/ladder.toml`).
+    pub fn embedded_ladder() -> Result<Self, ProfileError> {
+        load_str(LADDER_PROFILE_TOML, "profiles/ladder.toml (embedded)", None).map(|mut p| {
+            p.name = "ladder".into();
+            p
+        })
     }
 
     /// Index of the drone called `name`.

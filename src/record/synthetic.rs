@@ -396,6 +396,7 @@ impl SyntheticFlight {
                             overshoot_pct: 0.0,
                             settling_time_s: Some(2.4),
                             steady_state_error_m: 0.004,
+                            max_error_after_settling_m: 0.004,
                             model_rms_error_m: Some(0.002),
                         }),
                     }),

@@ -280,6 +280,9 @@ pub struct LadderStepMetrics {
     pub settling_time_s: Option<f64>,
     #[serde(deserialize_with = "nan_if_null")]
     pub steady_state_error_m: f64,
+    /// Largest |measured − reference| after settling, m (the seed's "maximum height error").
+    #[serde(deserialize_with = "nan_if_null")]
+    pub max_error_after_settling_m: f64,
     /// RMS of measured − predicted over the step, m.
     pub model_rms_error_m: Option<f64>,
 }

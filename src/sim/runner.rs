@@ -57,6 +57,8 @@ struct Inner {
     control: mpsc::UnboundedSender<SimControl>,
     truth: watch::Receiver<TruthState>,
     stats: Arc<Mutex<LinkStats>>,
+    /// Which host connection currently owns the downlink (see [`VirtualHandle::attach`]).
+    attached: watch::Sender<u64>,
 }
 
 /// The host's handle on a running virtual Crazyflie. See the module documentation.
@@ -105,6 +107,7 @@ pub fn spawn(params: VirtualParams) -> VirtualHandle {
             control: ctl_tx,
             truth: truth_rx,
             stats,
+            attached: watch::channel(0).0,
         }),
     }
 }
@@ -128,6 +131,39 @@ impl VirtualHandle {
     /// Cancel-safe (a dropped call loses no packet).
     pub async fn recv(&self) -> Option<Packet> {
         self.inner.downlink.lock().await.recv().await
+    }
+
+    /// Make a new host connection the owner of the downlink and return its ticket. A
+    /// connection that was attached before stops receiving at once ([`Self::recv_attached`]
+    /// returns `None` for it), so a dropped connection whose tasks are still winding down
+    /// cannot swallow the replies meant for its successor — as a real drone talks to whoever
+    /// holds the radio link now.
+    pub fn attach(&self) -> u64 {
+        let mut ticket = 0;
+        self.inner.attached.send_modify(|t| {
+            *t += 1;
+            ticket = *t;
+        });
+        ticket
+    }
+
+    /// Receive the next Crazyflie → host packet for the connection holding `ticket`;
+    /// `None` once another connection has attached or the drone has shut down. Cancel-safe.
+    pub async fn recv_attached(&self, ticket: u64) -> Option<Packet> {
+        let mut owner = self.inner.attached.subscribe();
+        if *owner.borrow_and_update() != ticket {
+            return None;
+        }
+        let mut rx = tokio::select! {
+            biased;
+            _ = owner.wait_for(|t| *t != ticket) => return None,
+            rx = self.inner.downlink.lock() => rx,
+        };
+        tokio::select! {
+            biased;
+            _ = owner.wait_for(|t| *t != ticket) => None,
+            pk = rx.recv() => pk,
+        }
     }
 
     /// A received packet if one is waiting (never waits).

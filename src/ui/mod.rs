@@ -22,6 +22,7 @@ mod heights;
 mod help;
 mod key_tables;
 pub mod keys;
+pub mod ladder_chart;
 mod layout;
 mod map;
 mod map_labels;
