@@ -26,6 +26,7 @@ mod layout;
 mod map;
 mod map_labels;
 mod planner;
+pub mod review;
 mod run;
 mod separations;
 mod state;
