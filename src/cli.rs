@@ -47,6 +47,11 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Review a recorded flight: the review screen, or its summary, JSON or CSV.
+    ///
+    /// A file cut short (or with corrupt chunks) is read as far as it is valid; what was lost
+    /// is printed on stderr first. Without a terminal on stdout, prints the summary.
+    Review(ReviewArgs),
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
@@ -86,6 +91,24 @@ pub struct SimArgs {
     /// Profile whose [vehicle] and [sim] settings (and drone start positions) the drones use.
     #[arg(long)]
     pub profile: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ReviewArgs {
+    /// The recording (`.mcap`).
+    pub file: PathBuf,
+    /// Print the flight summary instead of opening the review screen.
+    #[arg(long, conflicts_with = "json")]
+    pub summary: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Export every topic to CSV files in DIR (one file per topic).
+    #[arg(long, value_name = "DIR")]
+    pub csv: Option<PathBuf>,
+    /// Review screen frame rate, Hz.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
 }
 
 /// Load the profile named on the command line, or the embedded default.
@@ -132,6 +155,13 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Review(a) => crate::ui::review::run_command(&crate::ui::review::ReviewRequest {
+            file: a.file,
+            summary: a.summary,
+            json: a.json,
+            csv: a.csv,
+            frame_rate_hz: a.fps,
+        }),
         Command::Fly(_) | Command::Sim(_) => {
             anyhow::bail!("this command is not built yet in this version")
         }
