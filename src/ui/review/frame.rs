@@ -172,7 +172,7 @@ impl LogIndex {
         let last = r.end - 1;
         let picks = r.clone().step_by(stride).chain(
             // Always end at the newest state.
-            ((last - r.start) % stride != 0).then_some(last),
+            (!(last - r.start).is_multiple_of(stride)).then_some(last),
         );
         picks
             .filter_map(|k| match rec(d.state.idx[k]) {
@@ -225,7 +225,10 @@ impl LogIndex {
         let (Some(pos), Some((t, Record::Planner(p)))) = (self.planner.pos_at(t_ns), call) else {
             return PlannerView::default();
         };
-        let period_ms = finite(p.deadline_ms).filter(|&d| d > 0.0).unwrap_or(0.0);
+        let period_ms = finite(p.deadline_ms)
+            .filter(|&d| d > 0.0)
+            .or(finite(self.facts.planner_period_ms).filter(|&d| d > 0.0))
+            .unwrap_or(0.0);
         let running_window_s = if period_ms > 0.0 {
             2.0 * period_ms * 1e-3 + 0.05
         } else {

@@ -40,6 +40,8 @@ pub struct RunFacts {
     pub alarm_margin_m: f64,
     pub flight_height_m: f64,
     pub arena: Option<Arena>,
+    /// The profile's planning period (`[mpc] period_s`), ms; 0 when unknown.
+    pub planner_period_ms: f64,
 }
 
 /// See the module docs.
@@ -185,7 +187,7 @@ impl LogIndex {
                         .min_distance_m
                         .filter(|m| m.is_finite())
                         .unwrap_or(f64::NAN);
-                    if !min.is_nan() && !(min >= lowest) {
+                    if !min.is_nan() && (lowest.is_nan() || min < lowest) {
                         lowest = min;
                     }
                     if level != AlarmLevel::Clear && last_level == AlarmLevel::Clear {
@@ -255,6 +257,7 @@ impl LogIndex {
                 .map(|p| p.flight.height_m)
                 .or(first_target_z.filter(|z| z.is_finite()))
                 .unwrap_or(0.0),
+            planner_period_ms: profile.as_ref().map_or(0.0, |p| p.mpc.period_s * 1e3),
             arena: profile.and_then(|p| p.arena),
         };
         ix
