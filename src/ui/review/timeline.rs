@@ -6,8 +6,8 @@
 //! - Phase: `connecting` until every drone has connected, failed or sent a state (`ready`);
 //!   a `takeoff` event → `taking off`; a `formation` event, or a drone status reporting
 //!   `flying` while taking off → `flying`; a `land` event → `landing`; while landing, every
-//!   drone's status `landed`/`idle` → `landed`; while airborne, every drone that was sent
-//!   setpoints last sent `stop` → `landed` if it was landing, `STOPPED` otherwise.
+//!   drone's status `landed`/`idle` → `landed`; while airborne, every connected drone that
+//!   was sent setpoints last sent `stop` → `landed` if it was landing, `STOPPED` otherwise.
 //! - Link: `connect` events (messages `<drone>: …`) → connected; `disconnect` → lost (or
 //!   failed, before the drone ever connected), with the message as the reason. A drone with no
 //!   link events counts as connected from its first state.
@@ -187,13 +187,14 @@ impl Tracker {
                 self.mode_seen = true;
             }
         }
-        if stop
-            && self.airborne()
-            && self
-                .facts
-                .iter()
-                .all(|f| f.last_setpoint_stop != Some(false))
-        {
+        // Drones whose link is gone cannot be sent anything: they do not hold up the rule.
+        let all_stopped = self
+            .facts
+            .iter()
+            .zip(&self.links)
+            .filter(|(_, l)| *l.current() == LinkState::Connected)
+            .all(|(f, _)| f.last_setpoint_stop != Some(false));
+        if stop && self.airborne() && all_stopped {
             let next = if *self.phase.current() == Phase::Landing {
                 Phase::Landed
             } else {
