@@ -1,7 +1,8 @@
 //! One review frame: the [`Snapshot`] a log implies at log time t, from a [`LogIndex`] — per
 //! drone the newest state, target, plan, setpoint, link figures and status at or before t
-//! plus a trail of the last [`TRAIL_S`] seconds; separations, planner figures over the calls
-//! up to t, the newest events, and the header fields. Everything is a lookup; the work per
+//! plus a trail of the last [`TRAIL_S`] seconds; separations (the chart over the last
+//! [`HISTORY_S`], as on the live console; the lowest so far over the whole flight up to t),
+//! planner figures over the calls up to t, the newest events, and the header fields. Everything is a lookup; the work per
 //! frame is bounded by the drone count, the trail and chart sizes, not by the log's length.
 //!
 //! Units: metres, m/s, radians, seconds (`t_s` = log time since the run clock's epoch), ms
@@ -21,6 +22,8 @@ use super::index::{DroneIndex, LogIndex};
 pub const TRAIL_S: f64 = 5.0;
 /// At most this many trail points (the trail is thinned evenly beyond it).
 pub const TRAIL_POINTS: usize = 50;
+/// The separation chart covers the last this many seconds, as on the live console.
+pub const HISTORY_S: f64 = crate::mission::separation::HISTORY_S;
 /// At most about this many points of separation history for the chart.
 pub const HISTORY_POINTS: usize = 300;
 /// The newest event lines a frame carries.
@@ -201,7 +204,13 @@ impl LogIndex {
             min_so_far_m: self.sep_lowest_m.get(pos).copied().and_then(finite),
             history: self
                 .sep_pyramid
-                .prefix_blocks(pos + 1, HISTORY_POINTS)
+                .range_blocks(
+                    self.separation
+                        .range(t_ns.saturating_sub(ns_of(HISTORY_S)), t_ns)
+                        .start,
+                    pos + 1,
+                    HISTORY_POINTS,
+                )
                 .into_iter()
                 .filter(|b| !b.1.is_nan())
                 .map(|(k, m)| (s_of(self.separation.t_ns[k]), m))

@@ -14,7 +14,7 @@ use crate::record::{EventKind, FlightLog, Record};
 use crate::time::Nanos;
 
 use super::series::{MinPyramid, Series, prefix_quantiles};
-use super::timeline::{Timeline, Tracker, event_drone};
+use super::timeline::{Timeline, Tracker, event_drone, mode_named};
 
 /// One drone's series.
 #[derive(Clone, Debug, Default)]
@@ -56,8 +56,8 @@ pub struct LogIndex {
     pub sep_min_m: Vec<f64>,
     pub sep_lowest_m: Vec<f64>,
     pub sep_pyramid: MinPyramid,
-    /// When an alarm came on: a separation warning/violation starting, or an alarm or
-    /// failsafe event; sorted, distinct.
+    /// When an alarm came on: a separation sample's level rising from clear, or a warning or
+    /// error `alarm` event (the console's separation monitor); sorted, distinct.
     pub alarm_onsets_ns: Vec<Nanos>,
     pub planner: Series,
     /// Per call: deadline misses and finite solve times up to and including it.
@@ -121,7 +121,16 @@ impl LogIndex {
                 ..Default::default()
             })
             .collect();
-        let mode = profile.as_ref().map(|p| p.mode).unwrap_or_default();
+        // `fly on-board`, `headless off-board`: the run's kind and its flight mode.
+        let run_mode = log
+            .run()
+            .mode
+            .split_whitespace()
+            .last()
+            .and_then(mode_named);
+        let mode = run_mode
+            .or(profile.as_ref().map(|p| p.mode))
+            .unwrap_or_default();
         let mut tracker = Tracker::new(names.len(), mode);
         let mut ix = Self {
             facts: RunFacts::default(),
@@ -217,7 +226,8 @@ impl LogIndex {
                         message: l.message.clone(),
                     };
                     tracker.on_event(&e, event_drone(&e, &names));
-                    if matches!(e.kind, Some(EventKind::Alarm | EventKind::Failsafe)) {
+                    // The separation monitor's own events (a "separation clear" is info).
+                    if e.kind == Some(EventKind::Alarm) && e.level >= LogLevel::Warning {
                         ix.alarm_onsets_ns.push(t);
                     }
                     if ix.event_times_ns.last() != Some(&t) {

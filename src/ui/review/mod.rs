@@ -25,7 +25,7 @@ mod timeline;
 pub use command::{ReviewRequest, run_command};
 pub use describe::command as describe_setpoint;
 pub use driver::drive;
-pub use frame::{HISTORY_POINTS, MAX_EVENTS, STALE_S, TRAIL_POINTS, TRAIL_S};
+pub use frame::{HISTORY_POINTS, HISTORY_S, MAX_EVENTS, STALE_S, TRAIL_POINTS, TRAIL_S};
 pub use index::{DroneIndex, LogIndex, RunFacts, level_of};
 pub use playback::{Playback, SPEEDS, STEP_S};
 pub use player::Player;

@@ -87,28 +87,39 @@ impl MinPyramid {
         Self { levels }
     }
 
-    /// The first `n` samples as at most about `max_points` (position, minimum) pairs: each
-    /// pair is the minimum over a block of consecutive samples, and its position is the
-    /// block's first sample. Dips are never lost to decimation.
-    pub fn prefix_blocks(&self, n: usize, max_points: usize) -> Vec<(usize, f64)> {
+    /// Samples `a..b` as at most about `max_points` (position, minimum) pairs: each pair is
+    /// the minimum over a block of consecutive samples, and its position is the block's
+    /// first sample. Dips are never lost to decimation. O(`max_points`).
+    pub fn range_blocks(&self, a: usize, b: usize, max_points: usize) -> Vec<(usize, f64)> {
         let Some(base) = self.levels.first() else {
             return Vec::new();
         };
-        let n = n.min(base.len());
+        let b = b.min(base.len());
+        if a >= b {
+            return Vec::new();
+        }
+        let n = b - a;
         let max_points = max_points.max(1);
         let mut level = 0;
         while level + 1 < self.levels.len() && (n >> level) > max_points {
             level += 1;
         }
         let block = 1usize << level;
-        let full = n / block;
-        let mut out: Vec<(usize, f64)> = (0..full)
-            .map(|k| (k * block, self.levels[level][k]))
-            .collect();
-        let tail = full * block..n;
-        if !tail.is_empty() {
-            let m = base[tail.clone()].iter().copied().fold(f64::NAN, nan_min);
-            out.push((tail.start, m));
+        let min_of = |r: std::ops::Range<usize>| base[r].iter().copied().fold(f64::NAN, nan_min);
+        let mut out = Vec::with_capacity(n / block + 2);
+        let mut pos = a;
+        let aligned = a.div_ceil(block) * block;
+        if aligned > a {
+            let end = aligned.min(b);
+            out.push((a, min_of(a..end)));
+            pos = end;
+        }
+        while pos + block <= b {
+            out.push((pos, self.levels[level][pos / block]));
+            pos += block;
+        }
+        if pos < b {
+            out.push((pos, min_of(pos..b)));
         }
         out
     }
@@ -218,13 +229,24 @@ mod tests {
         v[613] = 0.1;
         v[5] = f64::NAN;
         let p = MinPyramid::new(v.clone());
-        let all = p.prefix_blocks(1000, 100);
-        assert!(all.len() <= 101, "{}", all.len());
-        let lowest = all.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
-        assert_eq!(lowest, 0.1);
-        let before = p.prefix_blocks(600, 100);
-        assert!(before.iter().all(|b| b.1 >= 1.0));
-        assert_eq!(p.prefix_blocks(3, 100), vec![(0, 1.0), (1, 2.0), (2, 3.0)]);
-        assert!(p.prefix_blocks(0, 10).is_empty());
+        for (a, b) in [(0, 1000), (3, 1000), (37, 777), (600, 614), (0, 600)] {
+            let blocks = p.range_blocks(a, b, 100);
+            assert!(blocks.len() <= 102, "{a}..{b}: {}", blocks.len());
+            assert_eq!(blocks[0].0, a);
+            assert!(blocks.windows(2).all(|w| w[0].0 < w[1].0));
+            let lowest = blocks.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
+            let want = v[a..b]
+                .iter()
+                .copied()
+                .filter(|x| !x.is_nan())
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(lowest, want, "{a}..{b}");
+        }
+        assert_eq!(
+            p.range_blocks(0, 3, 100),
+            vec![(0, 1.0), (1, 2.0), (2, 3.0)]
+        );
+        assert!(p.range_blocks(0, 0, 10).is_empty());
+        assert!(p.range_blocks(900, 2000, 10).len() <= 12);
     }
 }

@@ -1,23 +1,31 @@
 //! What a log implies about states it does not record directly, as timelines of changes
 //! built in one pass over the messages in log-time order: the mission [`Phase`], each drone's
-//! [`LinkState`] and the [`FlightMode`] in use.
+//! [`LinkState`] and the [`FlightMode`] in use. The rules read the console's own event
+//! vocabulary (`crate::mission` logs an event at each phase change) and fall back on the
+//! drones' statuses and setpoints where an event is missing.
 //!
-//! Rules (the recorder logs events and telemetry, not the mission's state machine):
-//! - Phase: `connecting` until every drone has connected, failed or sent a state (`ready`);
-//!   a `takeoff` event → `taking off`; a `formation` event, or a drone status reporting
-//!   `flying` while taking off → `flying`; a `land` event → `landing`; while landing, every
-//!   drone's status `landed`/`idle` → `landed`; while airborne, every connected drone that
-//!   was sent setpoints last sent `stop` → `landed` if it was landing, `STOPPED` otherwise.
-//! - Link: `connect` events (messages `<drone>: …`) → connected; `disconnect` → lost (or
-//!   failed, before the drone ever connected), with the message as the reason. A drone with no
-//!   link events counts as connected from its first state.
-//! - Mode: off-board while the newest non-stop setpoint is a rates setpoint, on-board for the
-//!   other setpoint kinds.
+//! - Phase: `connecting` until a fleet `connect` event ("N of M drones connected") or until
+//!   every drone has connected, failed or sent a state (`ready`). Fleet `takeoff` events at
+//!   info level: from the floor → `taking off`, in the air ("airborne and holding") →
+//!   `flying`. Fleet `land` events at info level: "all drones down" → `landed`, others in the
+//!   air → `landing`. A fleet `failsafe` "STOP ALL" → `STOPPED` (final). Fallbacks on the
+//!   connected drones' statuses (`flight_phase`): taking off and one `flying` → `flying`;
+//!   landing and all `landed`/`idle`/`stopped` → `landed`; in the air and all `stopped` →
+//!   `STOPPED`; and on setpoints: in the air and every connected drone last sent `stop` →
+//!   `landed` if landing, else `STOPPED`.
+//! - Link, from per-drone events (`<drone>: text`): `connect` "connected…" → connected,
+//!   another info `connect` ("retrying") → connecting, a warning/error `connect` → failed;
+//!   `disconnect` → lost (failed if it never connected). Every drone starts `connecting` (a
+//!   recording starts with the mission); one with no link events counts as connected from its
+//!   first state.
+//! - Mode: the run's metadata (`fly on-board`), a `mode` event (`mode: off-board`), and the
+//!   setpoints sent (rates → off-board, the others → on-board).
 //!
 //! Times are run-clock [`Nanos`].
 
 use crate::mission::snapshot::{LinkState, Phase};
 use crate::profile::FlightMode;
+use crate::record::foxglove::LogLevel;
 use crate::record::types::{DroneStatus, SetpointCommand};
 use crate::record::{EventEntry, EventKind};
 use crate::time::Nanos;
@@ -75,6 +83,13 @@ struct DroneFacts {
     status_phase: String,
 }
 
+/// The mode a `FlightMode` display word names (`on-board`, `off-board`).
+pub fn mode_named(word: &str) -> Option<FlightMode> {
+    [FlightMode::Onboard, FlightMode::Offboard]
+        .into_iter()
+        .find(|m| m.to_string() == word.trim())
+}
+
 /// Builds the timelines; feed it the log's messages in time order.
 #[derive(Clone, Debug)]
 pub struct Tracker {
@@ -89,7 +104,8 @@ impl Tracker {
     pub fn new(drones: usize, mode: FlightMode) -> Self {
         Self {
             phase: Timeline::new(Phase::Connecting),
-            links: vec![Timeline::new(LinkState::Idle); drones],
+            // A recording starts with the mission, which starts by connecting every drone.
+            links: vec![Timeline::new(LinkState::Connecting("connecting".into())); drones],
             mode: Timeline::new(mode),
             facts: vec![DroneFacts::default(); drones],
             mode_seen: false,
@@ -103,18 +119,53 @@ impl Tracker {
         )
     }
 
-    fn check_ready(&mut self, t_ns: Nanos) {
-        if *self.phase.current() == Phase::Connecting && self.facts.iter().all(|f| f.heard) {
-            self.phase.set(t_ns, Phase::Ready);
+    fn set_phase(&mut self, t_ns: Nanos, phase: Phase) {
+        // An emergency stop is final: the drones are locked until rebooted.
+        if *self.phase.current() != Phase::Stopped {
+            self.phase.set(t_ns, phase);
         }
     }
 
-    /// An `/events` entry about drone `drone` (if it names one).
+    fn check_ready(&mut self, t_ns: Nanos) {
+        if *self.phase.current() == Phase::Connecting && self.facts.iter().all(|f| f.heard) {
+            self.set_phase(t_ns, Phase::Ready);
+        }
+    }
+
+    /// The facts of the drones whose link is up.
+    fn connected(&self) -> impl Iterator<Item = &DroneFacts> {
+        self.facts
+            .iter()
+            .zip(&self.links)
+            .filter(|(_, l)| *l.current() == LinkState::Connected)
+            .map(|(f, _)| f)
+    }
+
+    /// True when there is a connected drone and every connected drone's status says one of
+    /// `phases`.
+    fn all_status(&self, phases: &[&str]) -> bool {
+        let mut any = false;
+        let all = self.connected().all(|f| {
+            any = true;
+            phases.contains(&f.status_phase.as_str())
+        });
+        any && all
+    }
+
+    /// An `/events` entry; `drone` is the drone it names, if any, and the rest of its text.
     pub fn on_event(&mut self, e: &EventEntry, drone: Option<(usize, &str)>) {
         let t = e.t_ns;
+        let info = e.level <= LogLevel::Info;
         match (e.kind, drone) {
-            (Some(EventKind::Connect), Some((i, _))) => {
-                self.links[i].set(t, LinkState::Connected);
+            (Some(EventKind::Connect), Some((i, text))) => {
+                let state = if !info {
+                    LinkState::Failed(text.strip_prefix("failed: ").unwrap_or(text).into())
+                } else if text.starts_with("connected") {
+                    LinkState::Connected
+                } else {
+                    LinkState::Connecting(text.into())
+                };
+                self.links[i].set(t, state);
                 self.facts[i].heard = true;
             }
             (Some(EventKind::Disconnect), Some((i, why))) => {
@@ -122,21 +173,41 @@ impl Tracker {
                     .first_time(|l| *l == LinkState::Connected)
                     .is_some();
                 let why = why.to_string();
-                self.links[i].set(
-                    t,
-                    if was_up {
-                        LinkState::Lost(why)
-                    } else {
-                        LinkState::Failed(why)
-                    },
-                );
+                let state = if was_up {
+                    LinkState::Lost(why)
+                } else {
+                    LinkState::Failed(why)
+                };
+                self.links[i].set(t, state);
                 self.facts[i].heard = true;
             }
-            (Some(EventKind::Takeoff), None) => self.phase.set(t, Phase::TakingOff),
-            (Some(EventKind::Formation), None) if self.airborne() => {
-                self.phase.set(t, Phase::Flying)
+            (Some(EventKind::Connect), None)
+                if info && *self.phase.current() == Phase::Connecting =>
+            {
+                self.set_phase(t, Phase::Ready);
             }
-            (Some(EventKind::Land), None) if self.airborne() => self.phase.set(t, Phase::Landing),
+            (Some(EventKind::Takeoff), None) if info => {
+                let next = match self.phase.current() {
+                    Phase::Connecting | Phase::Ready | Phase::Landed => Phase::TakingOff,
+                    _ => Phase::Flying,
+                };
+                self.set_phase(t, next);
+            }
+            (Some(EventKind::Land), None) if info => {
+                if e.message.starts_with("all drones down") {
+                    self.set_phase(t, Phase::Landed);
+                } else if self.airborne() {
+                    self.set_phase(t, Phase::Landing);
+                }
+            }
+            (Some(EventKind::Failsafe), None) if e.message.starts_with("STOP ALL") => {
+                self.set_phase(t, Phase::Stopped);
+            }
+            (Some(EventKind::Mode), None) if info => {
+                if let Some(m) = e.message.strip_prefix("mode: ").and_then(mode_named) {
+                    self.mode.set(t, m);
+                }
+            }
             _ => {}
         }
         self.check_ready(t);
@@ -146,9 +217,8 @@ impl Tracker {
     pub fn on_state(&mut self, t_ns: Nanos, i: usize) {
         if !self.facts[i].heard {
             self.facts[i].heard = true;
-            if *self.links[i].current() == LinkState::Idle {
-                self.links[i].set(t_ns, LinkState::Connected);
-            }
+            // No link events for this drone: its telemetry says it is connected.
+            self.links[i].set(t_ns, LinkState::Connected);
             self.check_ready(t_ns);
         }
     }
@@ -156,17 +226,15 @@ impl Tracker {
     /// A status of drone `i`.
     pub fn on_status(&mut self, t_ns: Nanos, i: usize, s: &DroneStatus) {
         self.facts[i].status_phase = s.flight_phase.clone();
-        let phase = *self.phase.current();
-        if phase == Phase::TakingOff && s.flight_phase == "flying" {
-            self.phase.set(t_ns, Phase::Flying);
+        match self.phase.current() {
+            Phase::TakingOff if s.flight_phase == "flying" => self.set_phase(t_ns, Phase::Flying),
+            Phase::Landing if self.all_status(&["landed", "idle", "stopped"]) => {
+                self.set_phase(t_ns, Phase::Landed)
+            }
+            _ => {}
         }
-        if phase == Phase::Landing
-            && self
-                .facts
-                .iter()
-                .all(|f| matches!(f.status_phase.as_str(), "landed" | "idle"))
-        {
-            self.phase.set(t_ns, Phase::Landed);
+        if self.airborne() && self.all_status(&["stopped"]) {
+            self.set_phase(t_ns, Phase::Stopped);
         }
     }
 
@@ -179,28 +247,25 @@ impl Tracker {
                 SetpointCommand::Rates { .. } => FlightMode::Offboard,
                 _ => FlightMode::Onboard,
             };
-            if self.mode_seen {
-                self.mode.set(t_ns, mode);
-            } else {
+            if !self.mode_seen && self.mode.changes.is_empty() {
                 // The first setpoint says what the run started in.
                 self.mode = Timeline::new(mode);
-                self.mode_seen = true;
+            } else {
+                self.mode.set(t_ns, mode);
             }
+            self.mode_seen = true;
         }
         // Drones whose link is gone cannot be sent anything: they do not hold up the rule.
         let all_stopped = self
-            .facts
-            .iter()
-            .zip(&self.links)
-            .filter(|(_, l)| *l.current() == LinkState::Connected)
-            .all(|(f, _)| f.last_setpoint_stop != Some(false));
+            .connected()
+            .all(|f| f.last_setpoint_stop != Some(false));
         if stop && self.airborne() && all_stopped {
             let next = if *self.phase.current() == Phase::Landing {
                 Phase::Landed
             } else {
                 Phase::Stopped
             };
-            self.phase.set(t_ns, next);
+            self.set_phase(t_ns, next);
         }
     }
 }
@@ -208,7 +273,6 @@ impl Tracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::foxglove::LogLevel;
 
     fn ev(t_ns: Nanos, kind: EventKind, message: &str) -> EventEntry {
         EventEntry {
@@ -239,7 +303,11 @@ mod tests {
         assert_eq!(*tr.phase.at(2), Phase::Ready);
         assert_eq!(*tr.links[1].at(2), LinkState::Failed("timeout".into()));
         feed(&mut tr, ev(3, EventKind::Takeoff, "take-off"), &names);
-        feed(&mut tr, ev(4, EventKind::Formation, "formation 1"), &names);
+        feed(
+            &mut tr,
+            ev(4, EventKind::Takeoff, "airborne and holding"),
+            &names,
+        );
         let hover = SetpointCommand::Stop;
         let rates = SetpointCommand::Rates {
             roll_rate_rad_s: 0.0,
@@ -258,7 +326,10 @@ mod tests {
             FlightMode::Offboard,
             "the first setpoint's mode"
         );
-        assert_eq!(*tr.links[0].at(0), LinkState::Idle);
+        assert_eq!(
+            *tr.links[0].at(0),
+            LinkState::Connecting("connecting".into())
+        );
     }
 
     #[test]
@@ -266,7 +337,11 @@ mod tests {
         let names = vec!["cf1".to_string(), "cf2".to_string()];
         let mut tr = Tracker::new(2, FlightMode::Onboard);
         tr.on_state(10, 1);
-        feed(&mut tr, ev(11, EventKind::Connect, "cf1: ok"), &names);
+        feed(
+            &mut tr,
+            ev(11, EventKind::Connect, "cf1: connected on sim://cf1"),
+            &names,
+        );
         feed(
             &mut tr,
             ev(20, EventKind::Disconnect, "cf1: no acks"),
@@ -276,5 +351,84 @@ mod tests {
         assert_eq!(*tr.links[0].at(20), LinkState::Lost("no acks".into()));
         assert_eq!(*tr.phase.at(11), Phase::Ready);
         assert_eq!(tr.phase.first_time(|p| *p == Phase::Ready), Some(11));
+    }
+
+    #[test]
+    fn the_consoles_own_event_vocabulary_drives_links_phases_and_mode() {
+        let names = vec!["cf1".to_string(), "cf2".to_string()];
+        let mut tr = Tracker::new(2, FlightMode::Onboard);
+        let mut failed = ev(1, EventKind::Connect, "cf2: failed: no answer on sim://cf2");
+        failed.level = LogLevel::Error;
+        feed(&mut tr, failed, &names);
+        assert_eq!(
+            *tr.links[1].at(1),
+            LinkState::Failed("no answer on sim://cf2".into())
+        );
+        feed(&mut tr, ev(2, EventKind::Connect, "cf2: retrying"), &names);
+        assert_eq!(*tr.links[1].at(2), LinkState::Connecting("retrying".into()));
+        feed(
+            &mut tr,
+            ev(3, EventKind::Connect, "2 of 2 drones connected and ready"),
+            &names,
+        );
+        assert_eq!(*tr.phase.at(3), Phase::Ready);
+        feed(&mut tr, ev(4, EventKind::Mode, "mode: off-board"), &names);
+        assert_eq!(*tr.mode.at(4), FlightMode::Offboard);
+        assert_eq!(*tr.mode.at(3), FlightMode::Onboard);
+        let mut refused = ev(5, EventKind::Takeoff, "cannot take off while connecting");
+        refused.level = LogLevel::Warning;
+        feed(&mut tr, refused, &names);
+        assert_eq!(
+            *tr.phase.at(5),
+            Phase::Ready,
+            "a refused take-off changes nothing"
+        );
+        feed(
+            &mut tr,
+            ev(6, EventKind::Takeoff, "take-off of 2 drones"),
+            &names,
+        );
+        feed(
+            &mut tr,
+            ev(7, EventKind::Takeoff, "airborne and holding"),
+            &names,
+        );
+        feed(
+            &mut tr,
+            ev(8, EventKind::Land, "quit: landing first"),
+            &names,
+        );
+        feed(&mut tr, ev(8, EventKind::Land, "landing 2 drones"), &names);
+        feed(&mut tr, ev(9, EventKind::Land, "all drones down"), &names);
+        let phases: Vec<Phase> = (5..=9).map(|t| *tr.phase.at(t)).collect();
+        assert_eq!(
+            phases,
+            [
+                Phase::Ready,
+                Phase::TakingOff,
+                Phase::Flying,
+                Phase::Landing,
+                Phase::Landed
+            ]
+        );
+        feed(
+            &mut tr,
+            ev(10, EventKind::Takeoff, "take-off of 2 drones"),
+            &names,
+        );
+        feed(
+            &mut tr,
+            ev(11, EventKind::Failsafe, "STOP ALL: emergency stop sent"),
+            &names,
+        );
+        feed(
+            &mut tr,
+            ev(12, EventKind::Takeoff, "take-off of 2 drones"),
+            &names,
+        );
+        assert_eq!(*tr.phase.at(10), Phase::TakingOff);
+        assert_eq!(*tr.phase.at(12), Phase::Stopped, "a stop is final");
+        assert_eq!(mode_named("on-board"), Some(FlightMode::Onboard));
+        assert_eq!(mode_named("sideways"), None);
     }
 }
