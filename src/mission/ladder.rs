@@ -402,7 +402,9 @@ async fn run_one(
             .filter(|(t, ..)| *t >= ts && *t < te)
             .map(|(t, _, z, _)| (*t, *z))
             .collect();
-        let Some(m) = step_metrics(&samples, ts, from, h, lp.settle_band_m) else {
+        // The take-off's settled hover counts from the end of its ramp.
+        let steady_after = lp.steady_after_s + if k == 0 { takeoff_s } else { 0.0 };
+        let Some(m) = step_metrics(&samples, ts, from, h, lp.settle_band_m, steady_after) else {
             continue;
         };
         let pred: Vec<f64> = report

@@ -20,7 +20,9 @@ pub struct StepMetrics {
     pub settling_time_s: Option<f64>,
     /// Mean error (measured − reference) over the last second of the step, m.
     pub steady_state_error_m: f64,
-    /// Largest |error| after settling (or over the last second if it never settled), m.
+    /// Largest |error| in the settled hover: from `steady_after_s` after the step to its end,
+    /// m. A time window, not the band: measured after the band's settling time it could never
+    /// exceed the band. (The seed's "maximum height error … never more than 2 cm".)
     pub max_error_after_settling_m: f64,
 }
 
@@ -28,13 +30,15 @@ pub struct StepMetrics {
 pub const STEADY_WINDOW_S: f64 = 1.0;
 
 /// Compute the metrics of a step from `from_m` to `to_m` starting at `t0_s`.
-/// `samples` are (t, measured) in time order, all at or after `t0_s`.
+/// `samples` are (t, measured) in time order, all at or after `t0_s`; the settled hover
+/// starts `steady_after_s` after the step.
 pub fn step_metrics(
     samples: &[(f64, f64)],
     t0_s: f64,
     from_m: f64,
     to_m: f64,
     band_m: f64,
+    steady_after_s: f64,
 ) -> Option<StepMetrics> {
     let (&(_, _), &(t_end, _)) = (samples.first()?, samples.last()?);
     let step = to_m - from_m;
@@ -91,11 +95,11 @@ pub fn step_metrics(
         .collect();
     let steady_state_error_m = steady.iter().sum::<f64>() / steady.len().max(1) as f64;
 
-    let after: Vec<f64> = match settle_index {
-        Some(i) => samples[i..].iter().map(|(_, y)| (y - to_m).abs()).collect(),
-        None => steady.iter().map(|e| e.abs()).collect(),
-    };
-    let max_error_after_settling_m = after.iter().cloned().fold(0.0, f64::max);
+    let max_error_after_settling_m = samples
+        .iter()
+        .filter(|(t, _)| *t >= t0_s + steady_after_s)
+        .map(|(_, y)| (y - to_m).abs())
+        .fold(0.0, f64::max);
 
     Some(StepMetrics {
         from_m,
@@ -125,7 +129,7 @@ mod tests {
     #[test]
     fn first_order_step_matches_theory() {
         let tau = 0.5;
-        let m = step_metrics(&first_order(0.3, 0.5, tau, 6.0), 0.0, 0.3, 0.5, 0.02).unwrap();
+        let m = step_metrics(&first_order(0.3, 0.5, tau, 6.0), 0.0, 0.3, 0.5, 0.02, 3.0).unwrap();
         // 10–90 % rise time of a first-order lag is τ·ln 9.
         let rise = m.rise_time_s.unwrap();
         assert!((rise - tau * 9f64.ln()).abs() < 0.02, "rise {rise}");
@@ -134,7 +138,8 @@ mod tests {
         let ts = m.settling_time_s.unwrap();
         assert!((ts - tau * 10f64.ln()).abs() < 0.02, "settling {ts}");
         assert!(m.steady_state_error_m.abs() < 1e-4);
-        assert!(m.max_error_after_settling_m <= 0.02);
+        // From 3 s on the error is 0.2·e^(−6) ≈ 0.5 mm.
+        assert!((m.max_error_after_settling_m - 0.2 * (-6.0f64).exp()).abs() < 1e-4);
     }
 
     #[test]
@@ -147,7 +152,7 @@ mod tests {
                 (t, 0.51 + 0.39 * (-2.0 * t).exp() * (6.0 * t).cos())
             })
             .collect();
-        let m = step_metrics(&samples, 0.0, 0.9, 0.5, 0.02).unwrap();
+        let m = step_metrics(&samples, 0.0, 0.9, 0.5, 0.02, 3.0).unwrap();
         assert!((m.overshoot_pct - 32.0).abs() < 2.0, "{m:?}");
         assert!((m.steady_state_error_m - 0.01).abs() < 1e-3, "{m:?}");
         assert!(m.rise_time_s.is_some());
@@ -156,10 +161,10 @@ mod tests {
     #[test]
     fn never_settling_is_reported() {
         let samples: Vec<(f64, f64)> = (0..300).map(|k| (k as f64 * 0.01, 0.3)).collect();
-        let m = step_metrics(&samples, 0.0, 0.3, 0.5, 0.02).unwrap();
+        let m = step_metrics(&samples, 0.0, 0.3, 0.5, 0.02, 1.0).unwrap();
         assert_eq!(m.settling_time_s, None);
         assert_eq!(m.rise_time_s, None);
         assert!((m.max_error_after_settling_m - 0.2).abs() < 1e-12);
-        assert!(step_metrics(&[], 0.0, 0.3, 0.5, 0.02).is_none());
+        assert!(step_metrics(&[], 0.0, 0.3, 0.5, 0.02, 1.0).is_none());
     }
 }

@@ -211,8 +211,11 @@ pub struct LadderConfig {
     /// Hold time of each step, s.
     pub hold_s: f64,
     pub mode: LadderMode,
-    /// Settling band for the metrics, m (the seed's figure: 2 cm).
+    /// Settling band for the settling-time metric, m.
     pub settle_band_m: f64,
+    /// The settled hover of a step starts this long after the step, s: the maximum height
+    /// error is taken from there to the next step (the seed's "max error ≤ 2 cm").
+    pub steady_after_s: f64,
 }
 
 impl Default for LadderConfig {
@@ -223,6 +226,7 @@ impl Default for LadderConfig {
             hold_s: 5.0,
             mode: LadderMode::Offboard,
             settle_band_m: 0.02,
+            steady_after_s: 3.0,
         }
     }
 }

@@ -33,8 +33,9 @@ pub fn render(
         .fold(0.1_f64, f64::max)
         * 1.1;
     let backend = TestBackend::new(width.max(40), height.max(12));
-    let Ok(mut terminal) = Terminal::new(backend) else {
-        return String::new();
+    let mut terminal = match Terminal::new(backend) {
+        Ok(t) => t,
+        Err(never) => match never {},
     };
     let _ = terminal.draw(|f| {
         let datasets = vec![
