@@ -5,7 +5,8 @@
 //! - [`planning`]: the reduced per-axis planning model (6.9)–(6.11) for the MPC;
 //! - [`c2d`] (ZOH discretisation), [`dare`] / [`care`] (Riccati, (6.31) and (4.12)),
 //!   [`simulate`] and small linear-algebra helpers;
-//! - [`report`]: everything above as one printable / JSON report (`cfswarm model`).
+//! - [`report`]: everything above as one printable / JSON report (`cfswarm model`);
+//! - [`validate`]: prediction error of (6.9) and (4.9) against a flown trace.
 //!
 //! Pure computation, no I/O. Units are SI and radians throughout (world frame x forward,
 //! y left, z up); the only firmware units are the gains in [`crate::vehicle::FirmwareGains`],
@@ -21,6 +22,7 @@ mod report;
 mod riccati;
 mod simulate;
 mod state_space;
+pub mod validate;
 
 pub use c2d::c2d;
 pub use error::ModelError;
