@@ -7,7 +7,10 @@
 //! sequences), each from a settled hover. For each experiment both models are simulated
 //! open loop from the state at its start under the references that were sent, and compared
 //! over 1 s and 3 s with what followed: from the true state against the truth (the model's
-//! own error) and from the estimate against the estimates (what the planner sees).
+//! own error) and from the estimate against the estimates (what the planner sees). The
+//! planner also predicts from moving, tilted states, so 1 s windows starting mid-experiment
+//! (every 0.5 s) are checked too ("flying starts"). Flights: noise off at yaw 0, noise off
+//! facing 1 rad (the world-frame tilt mapping of `state_from_measurement`), noise on.
 //! `cargo test --test validate_prediction -- --nocapture` prints the tables.
 
 mod validate_support;
@@ -58,18 +61,8 @@ struct Trace {
     inputs: Vec<[f64; 2]>,
 }
 
-async fn fly(noise: bool) -> Vec<Trace> {
-    let d: Drone = boot(params(
-        if noise {
-            "predict-noisy"
-        } else {
-            "predict-quiet"
-        },
-        noise,
-        [0.0, 0.0],
-        0.0,
-    ))
-    .await;
+async fn fly(noise: bool, yaw_rad: f64) -> Vec<Trace> {
+    let d: Drone = boot(params("predict", noise, [0.0, 0.0], yaw_rad)).await;
     d.onboard_takeoff(0.5, 2.0).await;
     let n = (EXPERIMENT_S / PERIOD_S).round() as usize;
     let mut traces = Vec::new();
@@ -92,41 +85,42 @@ async fn fly(noise: bool) -> Vec<Trace> {
     traces
 }
 
-/// Errors of one model from one source over [1 s, 3 s].
+/// Starts of the 1 s flying-start windows, samples (0 is the start from hover).
+const WINDOW_STARTS: [usize; 5] = [0, 50, 100, 150, 200];
+
+/// Errors of one model from one source over 1 s and 3 s.
 #[derive(Clone, Copy, Debug)]
 struct Row {
     one_s: PredictionError,
     three_s: PredictionError,
 }
 
-fn errors(pred: &[PlanarState], observed: &[PlanarState]) -> Row {
-    Row {
-        one_s: prediction_error(pred, observed, 1.0, PERIOD_S),
-        three_s: prediction_error(pred, observed, 3.0, PERIOD_S),
-    }
-}
-
-/// [reduced, full] × [truth → truth, estimate → estimates] for one trace.
-fn evaluate(pr: &Predictor, t: &Trace) -> [[Row; 2]; 2] {
-    let truth: Vec<PlanarState> = t
-        .samples
+/// [reduced, full] × [truth → truth, estimate → estimates] for the window of `t` starting
+/// at sample `k0`.
+fn evaluate(pr: &Predictor, t: &Trace, k0: usize) -> [[Row; 2]; 2] {
+    let samples = &t.samples[k0..];
+    let inputs = &t.inputs[k0..];
+    let truth: Vec<PlanarState> = samples
         .iter()
         .map(|s| (&s.observed_truth()).into())
         .collect();
-    let est: Vec<PlanarState> = t
-        .samples
+    let est: Vec<PlanarState> = samples
         .iter()
         .map(|s| (&s.observed_estimate()).into())
         .collect();
-    let x0_truth = t.samples[0].observed_truth();
-    let x0_est = t.samples[0].observed_estimate();
-    let red_t = pr.reduced(&x0_truth, &t.inputs).expect("reduced");
-    let red_e = pr.reduced(&x0_est, &t.inputs).expect("reduced");
-    let full_t = pr.full(&x0_truth, &t.inputs).expect("full");
-    let full_e = pr.full(&x0_est, &t.inputs).expect("full");
+    let (x0_truth, x0_est) = (samples[0].observed_truth(), samples[0].observed_estimate());
+    let errors = |pred: Vec<PlanarState>, observed: &[PlanarState]| Row {
+        one_s: prediction_error(&pred, observed, 1.0, PERIOD_S),
+        three_s: prediction_error(&pred, observed, 3.0, PERIOD_S),
+    };
+    let reduced = |x0| pr.reduced(x0, inputs).expect("reduced");
+    let full = |x0| pr.full(x0, inputs).expect("full");
     [
-        [errors(&red_t, &truth), errors(&red_e, &est)],
-        [errors(&full_t, &truth), errors(&full_e, &est)],
+        [
+            errors(reduced(&x0_truth), &truth),
+            errors(reduced(&x0_est), &est),
+        ],
+        [errors(full(&x0_truth), &truth), errors(full(&x0_est), &est)],
     ]
 }
 
@@ -243,10 +237,12 @@ fn budget(pr: &Predictor, reduced: bool) -> Budget {
     }
 }
 
-/// Summed size of the reference steps that act inside the first `horizon_s` (vector norm,
-/// from rest: the first input counts as a step from zero).
-fn steps_mps(inputs: &[[f64; 2]], horizon_s: f64) -> f64 {
-    let n = ((horizon_s / PERIOD_S).round() as usize).min(inputs.len());
+/// Summed size of the reference steps (vector norm, the first input a step from rest) from
+/// the experiment's start to the end of the 1 s window starting at sample `k0`. Steps
+/// before the window count too: their transients (and the lag error they leave in the
+/// unmodelled inner states) may still be under way when the model is restarted.
+fn steps_mps(inputs: &[[f64; 2]], k0: usize) -> f64 {
+    let n = (k0 + (1.0 / PERIOD_S).round() as usize).min(inputs.len());
     let mut prev = [0.0; 2];
     let mut sum = 0.0;
     for u in &inputs[..n] {
@@ -259,6 +255,9 @@ fn steps_mps(inputs: &[[f64; 2]], horizon_s: f64) -> f64 {
 fn mm(x: f64) -> String {
     format!("{:.2}", x * 1000.0)
 }
+
+const MODELS: [&str; 2] = ["reduced (6.9)", "full (4.9)"];
+const COMPARED: [&str; 2] = ["truth", "estimates"];
 
 #[tokio::test(start_paused = true)]
 async fn reduced_model_predicts_the_virtual_crazyflie_within_its_error_budget() {
@@ -278,28 +277,32 @@ async fn reduced_model_predicts_the_virtual_crazyflie_within_its_error_budget() 
         budgets[0].gain_velocity_s,
         budgets[0].gain_tilt_m
     );
-    let models = ["reduced (6.9)", "full (4.9)"];
-    let compared = ["truth", "estimates"];
-    // [noise][model][compared] → rows over the experiments.
-    let mut all: Vec<Vec<Vec<Vec<Row>>>> = Vec::new();
+    let flights = [
+        ("off", false, 0.0),
+        ("off, facing 1 rad", false, 1.0),
+        ("on (defaults)", true, 0.0),
+    ];
+    let mut summary = Vec::new();
     let mut failures = Vec::new();
-    for noisy in [false, true] {
+    for (label, noisy, yaw) in flights {
         let noise = if noisy {
             NoiseConfig::default()
         } else {
             NoiseConfig::zero()
         };
-        let traces = fly(noisy).await;
+        let traces = fly(noisy, yaw).await;
         println!(
-            "\nnoise {}: RMS prediction error over 1 s / 3 s — position mm, velocity mm/s",
-            if noisy { "on (defaults)" } else { "off" }
+            "\nnoise {label}: RMS prediction error from hover, over 1 s / 3 s — position mm, \
+             velocity mm/s"
         );
         println!(
             "| experiment | model | compared with | pos 1 s | pos 3 s | vel 1 s | vel 3 s | \
              bound 1 s |"
         );
         println!("|---|---|---|---:|---:|---:|---:|---:|");
-        let mut table = vec![vec![Vec::new(); 2]; 2];
+        // [model][compared] → (from-hover rows, worst flying-start 1 s error and its bound).
+        let mut hover_rows = vec![vec![Vec::new(); 2]; 2];
+        let mut flying = [[(0.0f64, 0.0f64); 2]; 2];
         for t in &traces {
             // Estimate and truth share the sample grid (the truth is the firmware tick after
             // the logged estimate's).
@@ -310,7 +313,6 @@ async fn reduced_model_predicts_the_virtual_crazyflie_within_its_error_budget() 
                     "truth {lag_ms} ms after the estimate"
                 );
             }
-            let s = steps_mps(&t.inputs, 1.0);
             // The bound discriminates: "the drone stays where it is" would break it.
             let truth: Vec<PlanarState> = t
                 .samples
@@ -319,65 +321,79 @@ async fn reduced_model_predicts_the_virtual_crazyflie_within_its_error_budget() 
                 .collect();
             let stay = vec![truth[0]; truth.len()];
             let still = prediction_error(&stay, &truth, 1.0, PERIOD_S).rms_position_m;
-            let b = bound_m(&budgets[0], s, &noise, false);
+            let b = bound_m(&budgets[0], steps_mps(&t.inputs, 0), &noise, false);
             assert!(
                 still > 3.0 * b,
                 "{}: staying put is off by only {still}",
                 t.name
             );
-            let rows = evaluate(&pr, t);
-            for m in 0..2 {
-                for c in 0..2 {
-                    let r = rows[m][c];
-                    let bound = bound_m(&budgets[m], s, &noise, c == 1);
-                    println!(
-                        "| {} | {} | {} | {} | {} | {} | {} | {} |",
-                        t.name,
-                        models[m],
-                        compared[c],
-                        mm(r.one_s.rms_position_m),
-                        mm(r.three_s.rms_position_m),
-                        mm(r.one_s.rms_velocity_mps),
-                        mm(r.three_s.rms_velocity_mps),
-                        mm(bound),
-                    );
-                    if r.one_s.rms_position_m >= bound {
-                        failures.push(format!(
-                            "noise {noisy}, {}, {} vs {}: {} mm ≥ {} mm",
-                            t.name,
-                            models[m],
-                            compared[c],
-                            mm(r.one_s.rms_position_m),
-                            mm(bound)
-                        ));
+            for k0 in WINDOW_STARTS {
+                let rows = evaluate(&pr, t, k0);
+                let s = steps_mps(&t.inputs, k0);
+                for m in 0..2 {
+                    for c in 0..2 {
+                        let r = rows[m][c];
+                        let bound = bound_m(&budgets[m], s, &noise, c == 1);
+                        let e = r.one_s.rms_position_m;
+                        if k0 == 0 {
+                            println!(
+                                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                                t.name,
+                                MODELS[m],
+                                COMPARED[c],
+                                mm(e),
+                                mm(r.three_s.rms_position_m),
+                                mm(r.one_s.rms_velocity_mps),
+                                mm(r.three_s.rms_velocity_mps),
+                                mm(bound),
+                            );
+                            hover_rows[m][c].push(r);
+                        } else if e > flying[m][c].0 {
+                            flying[m][c] = (e, bound);
+                        }
+                        // The assertion is on the reduced model, the planner's.
+                        if m == 0 && e >= bound {
+                            failures.push(format!(
+                                "noise {label}, {} from {:.1} s vs {}: {} mm ≥ {} mm",
+                                t.name,
+                                k0 as f64 * PERIOD_S,
+                                COMPARED[c],
+                                mm(e),
+                                mm(bound)
+                            ));
+                        }
                     }
-                    table[m][c].push(r);
                 }
             }
         }
-        all.push(table);
+        summary.push((label, hover_rows, flying));
     }
     println!("\nsummary: mean (worst) over the experiments, position mm, velocity mm/s");
-    println!("| noise | model | compared with | pos 1 s | pos 3 s | vel 1 s | vel 3 s |");
-    println!("|---|---|---|---:|---:|---:|---:|");
-    for (n, table) in all.iter().enumerate() {
+    println!(
+        "| noise | model | compared with | pos 1 s | pos 3 s | vel 1 s | vel 3 s | worst flying \
+         start, pos 1 s (its bound) |"
+    );
+    println!("|---|---|---|---:|---:|---:|---:|---:|");
+    for (label, rows, flying) in &summary {
         for m in 0..2 {
             for c in 0..2 {
-                let rows = &table[m][c];
+                let rows = &rows[m][c];
                 let stat = |f: fn(&Row) -> f64| {
                     let mean = rows.iter().map(f).sum::<f64>() / rows.len() as f64;
                     let worst = rows.iter().map(f).fold(0.0, f64::max);
                     format!("{} ({})", mm(mean), mm(worst))
                 };
+                let (worst, bound) = flying[m][c];
                 println!(
-                    "| {} | {} | {} | {} | {} | {} | {} |",
-                    ["off", "on"][n],
-                    models[m],
-                    compared[c],
+                    "| {label} | {} | {} | {} | {} | {} | {} | {} ({}) |",
+                    MODELS[m],
+                    COMPARED[c],
                     stat(|r| r.one_s.rms_position_m),
                     stat(|r| r.three_s.rms_position_m),
                     stat(|r| r.one_s.rms_velocity_mps),
                     stat(|r| r.three_s.rms_velocity_mps),
+                    mm(worst),
+                    mm(bound),
                 );
             }
         }
