@@ -166,7 +166,10 @@ struct Budget {
 ///    delays the velocity response, so the position falls behind by at most δ·S while the
 ///    velocity rises; the velocity loop (PI on velocity with two integrations to position:
 ///    type 2) then removes the offset, its low-frequency delay not depending on inner lags.
-///    So the RMS over 1 s stays below δ·S. Noise off: (ρ + δ)·S [7.7 mm for 0.3 m/s].
+///    So the RMS over 1 s stays below δ·S. Noise off: (ρ + δ)·S [8.0 mm for 0.3 m/s]. A
+///    flying start also counts the steps before the window (see [`steps_mps`]): the model
+///    restarts from the observed state, but the inner states their transients left behind
+///    are not observed.
 /// 3. **Estimator noise** ([`NoiseConfig`]), 3σ of independent terms per axis, root-sum-
 ///    squared over x and y:
 ///    - the firmware flies on its noisy velocity estimate (σ_v, redrawn every T = 10 ms), so
@@ -178,8 +181,9 @@ struct Budget {
 ///      the model's response to a unit initial error); the estimate's random-walk drift
 ///      since the window's start, mean square σ_d²·H/2.
 ///
-///    Bound = (ρ + δ)·S + 3·σ [noise on, one 0.3 m/s step: ≈ 11 mm against the truth,
-///    ≈ 28 mm against the estimates].
+///    Bound = (ρ + δ)·S + 3·σ [noise on, one 0.3 m/s step: 11 mm against the truth, 30 mm
+///    against the estimates; noise off against the estimates, from the log's resolution
+///    alone: 10 mm].
 fn bound_m(b: &Budget, steps_mps: f64, noise: &NoiseConfig, vs_estimates: bool) -> f64 {
     let horizon_s = 1.0;
     let mut var = noise.velocity_std_mps.powi(2) * PERIOD_S * horizon_s / 2.0;
