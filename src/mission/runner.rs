@@ -876,10 +876,10 @@ impl Mission {
         self.planner_on = false;
         self.planner.stop();
         for slot in &mut self.slots {
-            if slot.flight == DroneFlight::Flying {
-                if let Some(p) = slot.position() {
-                    slot.hold_m = [p[0], p[1]];
-                }
+            if slot.flight == DroneFlight::Flying
+                && let Some(p) = slot.position()
+            {
+                slot.hold_m = [p[0], p[1]];
             }
             slot.plan_cmd = None;
             slot.plan_m.clear();
@@ -1215,7 +1215,7 @@ impl Mission {
                     position_m: p_ref,
                     yaw_rad: slot.cfg.start_yaw_rad,
                 };
-                let map = self.thrust_map.clone();
+                let map = self.thrust_map;
                 let slot = &mut self.slots[i];
                 let Some(lqr) = slot.lqr.as_mut() else {
                     continue;

@@ -76,7 +76,7 @@ impl SeparationMonitor {
             Some((_, _, d)) if d < self.delta_m + self.margin_m => AlarmLevel::Warning,
             _ => AlarmLevel::Clear,
         };
-        let change = (level != self.level).then(|| AlarmChange {
+        let change = (level != self.level).then_some(AlarmChange {
             from: self.level,
             to: level,
             pair: min,
