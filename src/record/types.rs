@@ -22,10 +22,13 @@ pub struct DroneState {
     pub position_m: Vector3,
     pub velocity_mps: Vector3,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub roll_rad: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub pitch_rad: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub yaw_rad: f64,
 }
 
@@ -43,24 +46,32 @@ pub enum SetpointCommand {
     /// On-board velocity control in the world frame (`setpoint_velocity_world`).
     VelocityWorld {
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         vx_mps: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         vy_mps: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         vz_mps: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         yaw_rate_rad_s: f64,
         wire: VelocityWorldWire,
     },
     /// On-board hover: body-frame velocity at an absolute height (`setpoint_hover`).
     Hover {
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         vx_mps: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         vy_mps: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         yaw_rate_rad_s: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         z_m: f64,
         wire: HoverWire,
     },
@@ -68,18 +79,23 @@ pub enum SetpointCommand {
     Position {
         position_m: Vector3,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         yaw_rad: f64,
         wire: PositionWire,
     },
     /// Off-board: body rates and collective thrust (`setpoint_rpyt` in rate mode).
     Rates {
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         roll_rate_rad_s: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         pitch_rate_rad_s: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         yaw_rate_rad_s: f64,
         #[serde(deserialize_with = "nan_if_null")]
+        #[schemars(with = "Option<f64>")]
         thrust_n: f64,
         wire: RatesWire,
     },
@@ -91,12 +107,16 @@ pub enum SetpointCommand {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VelocityWorldWire {
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub vx: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub vy: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub vz: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub yawrate: f32,
 }
 
@@ -104,12 +124,16 @@ pub struct VelocityWorldWire {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct HoverWire {
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub vx: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub vy: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub yawrate: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub zdistance: f32,
 }
 
@@ -117,12 +141,16 @@ pub struct HoverWire {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PositionWire {
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub x: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub y: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub z: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub yaw: f32,
 }
 
@@ -130,10 +158,13 @@ pub struct PositionWire {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RatesWire {
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub roll: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub pitch: f32,
     #[serde(deserialize_with = "nan_if_null_f32")]
+    #[schemars(with = "Option<f32>")]
     pub yawrate: f32,
     pub thrust: u16,
 }
@@ -144,6 +175,7 @@ pub struct Target {
     pub timestamp: Time,
     pub position_m: Vector3,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub yaw_rad: f64,
     /// Where the target came from: `formation`, `manual`, `takeoff`, `land`, `ladder`, …
     pub source: String,
@@ -155,14 +187,17 @@ pub struct LinkStats {
     pub timestamp: Time,
     /// Fraction of uplink packets acknowledged, 0–1.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub ack_rate: f64,
     /// Round-trip latency (e.g. a link-service ping), ms; `None` if not measured.
     pub latency_ms: Option<f64>,
     /// Packets per second, console → drone.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub up_pps: f64,
     /// Packets per second, drone → console.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub down_pps: f64,
     /// Packets lost since the link was opened (cumulative).
     pub lost_total: u64,
@@ -175,6 +210,7 @@ pub struct LinkStats {
 pub struct DroneStatus {
     pub timestamp: Time,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub battery_v: f64,
     /// `pm.state`: battery, charging, charged, low_power, shut_down (or unknown).
     pub battery_state: String,
@@ -205,12 +241,16 @@ pub struct PlannerCall {
     pub objective: Option<f64>,
     pub iterations: u32,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub assemble_ms: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub solve_ms: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub total_ms: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub deadline_ms: f64,
     pub deadline_missed: bool,
     /// ADMM primal residual per iteration (empty for the centralised solver).
@@ -225,6 +265,7 @@ pub struct PairDistance {
     pub a: String,
     pub b: String,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub distance_m: f64,
 }
 
@@ -239,9 +280,11 @@ pub struct Separation {
     pub min_b: String,
     /// Minimum safe distance Δ, m (the collision constraint's radius).
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub delta_m: f64,
     /// The alarm fires when the minimum is below Δ + this margin, m.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub alarm_margin_m: f64,
     /// `min_distance_m - delta_m`, m (negative: Δ violated).
     pub clearance_m: Option<f64>,
@@ -255,8 +298,10 @@ pub struct LadderSample {
     pub drone: String,
     pub step_index: u32,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub reference_m: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub measured_m: f64,
     /// The linear model's prediction for this instant, m.
     pub predicted_m: Option<f64>,
@@ -269,19 +314,24 @@ pub struct LadderSample {
 pub struct LadderStepMetrics {
     pub step_index: u32,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub from_m: f64,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub to_m: f64,
     /// 10–90 % rise time, s.
     pub rise_time_s: Option<f64>,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub overshoot_pct: f64,
     /// Time to stay within the settling band, s.
     pub settling_time_s: Option<f64>,
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub steady_state_error_m: f64,
     /// Largest |measured − reference| after settling, m (the seed's "maximum height error").
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub max_error_after_settling_m: f64,
     /// RMS of measured − predicted over the step, m.
     pub model_rms_error_m: Option<f64>,

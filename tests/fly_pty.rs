@@ -1,0 +1,75 @@
+//! The real console on a pseudo-terminal: `cfswarm fly profiles/sim-3.toml` connects three
+//! virtual Crazyflies, takes off on `t`, flies a formation change on `n`, and on `q` lands
+//! every drone, restores the terminal and exits cleanly. The recording proves the landings.
+//! Real time (~20 s): the console and its drones run as they would for an operator.
+
+mod common;
+
+use std::time::Duration;
+
+use cfswarm::record;
+use common::pty::Pty;
+
+#[test]
+fn fly_takeoff_formation_quit_lands_and_restores_the_terminal() {
+    let logs = common::temp_dir("fly-pty");
+    let profile = common::profile_path("profiles/sim-3.toml");
+    let mut pty = Pty::spawn(
+        &[
+            "fly",
+            profile.to_str().unwrap(),
+            "--log-dir",
+            logs.to_str().unwrap(),
+        ],
+        40,
+        140,
+    );
+    pty.wait_for("READY");
+    assert!(
+        pty.parser.screen().alternate_screen(),
+        "the console uses the alternate screen"
+    );
+    assert!(
+        pty.screen().contains("ON-BOARD"),
+        "mode shown:\n{}",
+        pty.screen()
+    );
+    pty.press(b"t");
+    pty.wait_for_within("FLYING", Duration::from_secs(30));
+    pty.press(b"n");
+    pty.wait_for("formation 1/2");
+    std::thread::sleep(Duration::from_secs(4));
+    pty.press(b"q");
+    assert!(
+        pty.wait_exit_within(Duration::from_secs(30)),
+        "exit status; screen:\n{}",
+        pty.screen()
+    );
+    let screen = pty.parser.screen();
+    assert!(!screen.alternate_screen(), "the alternate screen is left");
+    assert!(!screen.hide_cursor(), "the cursor is shown again");
+
+    // The log: each drone landed with its motors off, nobody was emergency-stopped.
+    let file = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a recording");
+    let log = record::open(&file).expect("the recording opens");
+    assert!(log.is_complete(), "finished file: {:?}", log.warnings());
+    let texts: Vec<String> = log.events().iter().map(|e| e.message.clone()).collect();
+    for d in ["cf1", "cf2", "cf3"] {
+        assert!(
+            texts
+                .iter()
+                .any(|t| t == &format!("{d}: landed; motors off")),
+            "{d} landing missing from {texts:#?}"
+        );
+    }
+    assert!(
+        texts.iter().any(|t| t.contains("formation 1/2")),
+        "{texts:#?}"
+    );
+    assert!(!texts.iter().any(|t| t.contains("STOP ALL")), "{texts:#?}");
+    let _ = std::fs::remove_dir_all(logs);
+}
