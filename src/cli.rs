@@ -17,7 +17,8 @@ use crate::profile::{self, Profile};
 /// collision avoidance, or decentralised ADMM) in on-board (velocity setpoints) or off-board
 /// (host LQR over rates and thrust) mode. Every flight is recorded to an MCAP file.
 ///
-/// Without a subcommand, `cfswarm` flies the embedded default profile (three virtual drones).
+/// Without a subcommand, `cfswarm` is `cfswarm fly --auto`: the console flies the embedded
+/// default profile (three virtual drones swap across the arena and back) by itself.
 #[derive(Debug, Parser)]
 #[command(name = "cfswarm", version, about, long_about, propagate_version = true)]
 pub struct Cli {
@@ -87,6 +88,10 @@ pub struct FlyArgs {
     /// drone must be sim://).
     #[arg(long)]
     pub fast: bool,
+    /// Autopilot: the console flies the profile's mission script by itself (take off, each
+    /// formation for its hold time, land) while you watch; every key still works.
+    #[arg(long)]
+    pub auto: bool,
     /// Override the profile's mode.
     #[arg(long, value_parser = ["onboard", "offboard"])]
     pub mode: Option<String>,
@@ -173,7 +178,11 @@ pub fn load_profile(path: Option<&Path>) -> Result<Profile, profile::ProfileErro
 /// Entry point used by `src/main.rs`.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let command = cli.command.unwrap_or(Command::Fly(FlyArgs::default()));
+    // No subcommand: the demo — the default profile, flown by the autopilot in the console.
+    let command = cli.command.unwrap_or(Command::Fly(FlyArgs {
+        auto: true,
+        ..FlyArgs::default()
+    }));
     match run(command) {
         Ok(code) => code,
         Err(e) => {
@@ -275,7 +284,7 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
             ExitCode::FAILURE
         })
     } else {
-        runtime.block_on(crate::mission::console::fly(profile, opts))
+        runtime.block_on(crate::mission::console::fly(profile, opts, args.auto))
     }
 }
 

@@ -73,3 +73,39 @@ fn fly_takeoff_formation_quit_lands_and_restores_the_terminal() {
     assert!(!texts.iter().any(|t| t.contains("STOP ALL")), "{texts:#?}");
     let _ = std::fs::remove_dir_all(logs);
 }
+
+/// `cfswarm` with no arguments (what `cargo run --release` runs) is the demo: the console
+/// flies the embedded three-drone profile by itself — take off, swap, home, land — and exits
+/// when everyone is down.
+#[test]
+fn the_default_command_flies_the_embedded_swarm_by_itself() {
+    let dir = common::temp_dir("fly-pty-auto");
+    let mut pty = Pty::spawn_in(&dir, &[], 40, 140);
+    pty.wait_for("READY");
+    pty.wait_for_within("FLYING", Duration::from_secs(30));
+    pty.wait_for_within("formation 2/2", Duration::from_secs(30));
+    assert!(
+        pty.wait_exit_within(Duration::from_secs(40)),
+        "exit status; screen:\n{}",
+        pty.screen()
+    );
+    assert!(!pty.parser.screen().alternate_screen(), "terminal restored");
+    // It recorded into ./logs of its working directory, as documented.
+    let logs = dir.join("logs");
+    let file = std::fs::read_dir(&logs)
+        .expect("a logs directory")
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a recording");
+    let summary = record::open(&file).expect("opens").summary();
+    for d in &summary.drones {
+        assert_eq!(
+            (d.targets_reached, d.targets_total),
+            (2, 2),
+            "{} reached both formations: {:?}",
+            d.name,
+            d.segments
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

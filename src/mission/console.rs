@@ -16,12 +16,15 @@ use super::snapshot::{Action, Snapshot};
 /// Console frame rate, Hz (drawing is separate from the 100 Hz control loop).
 pub const FRAME_RATE_HZ: f64 = 20.0;
 
-/// Fly `profile` with the console until the operator quits and every drone is down.
-pub async fn fly(profile: Profile, opts: MissionOptions) -> anyhow::Result<ExitCode> {
+/// Fly `profile` with the console until the operator quits and every drone is down. With
+/// `auto`, the profile's mission script flies itself (take off, formations, land) while the
+/// operator watches; every key still works (space stops all, `l` lands, `q` quits).
+pub async fn fly(profile: Profile, opts: MissionOptions, auto: bool) -> anyhow::Result<ExitCode> {
     let (action_tx, action_rx) = mpsc::channel(64);
     let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
     let guard = FleetGuard::new();
     let land_s = profile.flight.land_s;
+    let profile_for_script = profile.clone();
     let mission = tokio::spawn(runner::run(
         profile,
         opts,
@@ -33,12 +36,23 @@ pub async fn fly(profile: Profile, opts: MissionOptions) -> anyhow::Result<ExitC
         guard.clone(),
     ));
     let signals = tokio::spawn(quit_on_signals(action_tx.clone()));
+    let autopilot = auto.then(|| {
+        tokio::spawn(super::headless::script(
+            profile_for_script,
+            snap_rx.clone(),
+            action_tx.clone(),
+            false,
+        ))
+    });
     let quit_tx = action_tx.clone();
     let ui = crate::ui::run(snap_rx, action_tx, FRAME_RATE_HZ).await;
     // The screen is gone (and the terminal restored): make sure the mission lands and ends.
     let _ = quit_tx.send(Action::Quit).await;
     drop(quit_tx);
     signals.abort();
+    if let Some(a) = autopilot {
+        a.abort();
+    }
     if let Err(e) = &ui {
         eprintln!("cfswarm: the console stopped: {e:#}");
     }

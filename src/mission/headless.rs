@@ -86,8 +86,9 @@ pub async fn fly_with(
     HeadlessOutcome { report, failures }
 }
 
-/// The mission script: act on the snapshots as an operator would.
-async fn script(
+/// The mission script: act on the snapshots as an operator would. Also the console's
+/// autopilot (`cfswarm fly --auto`), with `print` off.
+pub(super) async fn script(
     profile: Profile,
     mut snaps: watch::Receiver<Snapshot>,
     actions: mpsc::Sender<Action>,

@@ -21,6 +21,11 @@ pub struct Pty {
 impl Pty {
     /// Run `cfswarm ARGS` on a `rows` × `cols` terminal.
     pub fn spawn(args: &[&str], rows: u16, cols: u16) -> Self {
+        Self::spawn_in(&std::env::current_dir().expect("cwd"), args, rows, cols)
+    }
+
+    /// Run `cfswarm ARGS` in directory `cwd` on a `rows` × `cols` terminal.
+    pub fn spawn_in(cwd: &std::path::Path, args: &[&str], rows: u16, cols: u16) -> Self {
         let pair = native_pty_system()
             .openpty(PtySize {
                 rows,
@@ -32,6 +37,7 @@ impl Pty {
         let mut cmd = CommandBuilder::new(env!("CARGO_BIN_EXE_cfswarm"));
         cmd.args(args);
         cmd.env("TERM", "xterm-256color");
+        cmd.cwd(cwd);
         let child = pair.slave.spawn_command(cmd).expect("spawn");
         drop(pair.slave);
         let mut reader = pair.master.try_clone_reader().expect("reader");
