@@ -125,6 +125,12 @@ pub async fn connect_link(
     };
     match result {
         Ok(Ok(cf)) => Ok(cf),
+        // The lib only says `Disconnected` when the link ended under it (e.g. an ICMP
+        // "port unreachable" on udp://): the link's own reason says why.
+        Ok(Err(_)) if probe.closed.borrow().is_some() => Err(LinkError::Closed {
+            uri: text,
+            reason: probe.closed.borrow().clone().unwrap_or_default(),
+        }),
         Ok(Err(e)) => Err(LinkError::Protocol {
             uri: text,
             reason: e.to_string(),

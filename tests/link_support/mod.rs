@@ -1,0 +1,198 @@
+//! Shared helpers for the `link_*` tests: free UDP ports on localhost, a `cfswarm sim`
+//! child process that is killed when its guard drops (also when a test fails), and scratch
+//! directories. These tests run on real time: the server is a separate process.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Read};
+use std::net::UdpSocket;
+use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// The cflib scan range (`udpdriver.py`: 19850 + 0..9).
+pub const CFLIB_SCAN_PORTS: RangeInclusive<u16> = 19850..=19859;
+
+/// Ports the tests pick from when any port will do (away from the cflib/CrazySim defaults,
+/// which a developer's own `cfswarm sim` may be using).
+pub const TEST_PORTS: RangeInclusive<u16> = 30000..=59000;
+
+/// A base port `p` such that `p .. p + count` are all free for UDP on 127.0.0.1 right now,
+/// drawn from `range`, starting at a per-process offset so parallel test binaries spread out.
+pub fn free_ports(count: u16, range: RangeInclusive<u16>) -> Option<u16> {
+    let (lo, hi) = (*range.start(), *range.end());
+    let span = (hi - lo + 1).checked_sub(count)? + 1;
+    let seed = std::process::id() as u64 * 7919
+        + std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos() as u64)
+            .unwrap_or(0);
+    for k in 0..span as u64 {
+        let base = lo + ((seed + k) % span as u64) as u16;
+        let held: Vec<_> = (0..count)
+            .map_while(|i| UdpSocket::bind(("127.0.0.1", base + i)).ok())
+            .collect();
+        if held.len() == count as usize {
+            return Some(base);
+        }
+    }
+    None
+}
+
+/// A localhost UDP port with nothing listening on it (bound by the OS, then released).
+pub fn closed_port() -> u16 {
+    let s = UdpSocket::bind("127.0.0.1:0").expect("bind an ephemeral port");
+    s.local_addr().expect("local address").port()
+}
+
+/// A running `cfswarm sim`. Dropping it kills the process.
+pub struct SimProcess {
+    child: Child,
+    pub base_port: u16,
+    /// `(name, uri)` for every served drone, as printed by the server.
+    pub drones: Vec<(String, String)>,
+    /// Seconds from spawn to the "serving" line.
+    pub startup_s: f64,
+    stderr: mpsc::Receiver<String>,
+}
+
+impl SimProcess {
+    /// Start `cfswarm sim --count N` on free ports from `range` (retrying on a port race),
+    /// with `profile` if given, and wait for its "serving" line.
+    pub fn start(count: u16, profile: Option<&Path>, range: RangeInclusive<u16>) -> Self {
+        let mut last_err = String::new();
+        for _attempt in 0..5 {
+            let base = free_ports(count, range.clone())
+                .unwrap_or_else(|| panic!("no {count} free UDP ports in {range:?}"));
+            match Self::try_start(count, base, profile) {
+                Ok(p) => return p,
+                Err(e) => last_err = e,
+            }
+        }
+        panic!("cfswarm sim did not start: {last_err}");
+    }
+
+    fn try_start(count: u16, base: u16, profile: Option<&Path>) -> Result<Self, String> {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_cfswarm"));
+        cmd.args(["sim", "--count", &count.to_string()])
+            .args(["--base-port", &base.to_string()])
+            .args(["--host", "127.0.0.1"]);
+        if let Some(p) = profile {
+            cmd.arg("--profile").arg(p);
+        }
+        let t0 = Instant::now();
+        let mut child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot spawn cfswarm: {e}"))?;
+        let stdout = child.stdout.take().ok_or("no stdout")?;
+        let mut stderr = child.stderr.take().ok_or("no stderr")?;
+        let (err_tx, err_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = stderr.read_to_string(&mut s);
+            let _ = err_tx.send(s);
+        });
+        let (line_tx, line_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                if line_tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut this = Self {
+            child,
+            base_port: base,
+            drones: Vec::new(),
+            startup_s: 0.0,
+            stderr: err_rx,
+        };
+        let deadline = t0 + Duration::from_secs(30);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match line_rx.recv_timeout(left) {
+                Ok(line) if line.starts_with("serving ") => break,
+                Ok(line) => {
+                    // `cf1: udp://127.0.0.1:30000  start (0.00, 0.80) m`
+                    if let Some((name, rest)) = line.split_once(": ")
+                        && let Some(uri) = rest.split_whitespace().next()
+                    {
+                        this.drones.push((name.to_string(), uri.to_string()));
+                    }
+                }
+                Err(_) => {
+                    let _ = this.child.kill();
+                    let _ = this.child.wait();
+                    let err = this.stderr.recv_timeout(Duration::from_secs(2));
+                    return Err(format!(
+                        "no `serving` line from cfswarm sim on port {base}: {}",
+                        err.unwrap_or_default().trim()
+                    ));
+                }
+            }
+        }
+        this.startup_s = t0.elapsed().as_secs_f64();
+        // Keep draining stdout so the server never blocks on a full pipe.
+        std::thread::spawn(move || while line_rx.recv().is_ok() {});
+        if this.drones.len() != count as usize {
+            return Err(format!("expected {count} drones, got {:?}", this.drones));
+        }
+        Ok(this)
+    }
+
+    /// `udp://127.0.0.1:PORT` of drone `i`.
+    pub fn uri(&self, i: usize) -> String {
+        self.drones[i].1.clone()
+    }
+
+    pub fn port(&self, i: usize) -> u16 {
+        self.base_port + i as u16
+    }
+
+    /// Whether the server process is still running.
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// Kill the server now (a vanished simulator, as a crash would leave it).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// The server's stderr, once it has exited.
+    pub fn stderr_after_exit(&self) -> String {
+        self.stderr
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for SimProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A fresh scratch directory under the target dir (left for inspection after a failure).
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("{tag}-{}-{nanos}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("create scratch dir");
+    d
+}
+
+/// A repository file's path.
+pub fn repo_path(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
