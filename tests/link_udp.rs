@@ -300,3 +300,32 @@ async fn the_link_ends_with_a_reason_when_the_server_dies() {
     assert!(err.to_string().contains(&port));
     assert!(fail_s < 1.0);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_frozen_server_is_detected_by_unanswered_echoes() {
+    let server = SimProcess::start(1, None, TEST_PORTS);
+    let (cf, _) = connect(&server.uri(0)).await;
+    let rtt_ms = cf.link_service.ping().await.expect("echo");
+    println!("echo round trip {rtt_ms:.2} ms");
+    // Frozen, not dead: the port stays open, nothing comes back, no ICMP either.
+    server.signal("STOP");
+    let frozen = Instant::now();
+    let pinger = async {
+        loop {
+            let _ = cf.link_service.ping().await;
+            sleep(Duration::from_secs(1)).await;
+        }
+    };
+    let reason = tokio::select! {
+        r = tokio::time::timeout(Duration::from_secs(6), cf.wait_disconnect()) => r,
+        _ = pinger => unreachable!(),
+    };
+    server.signal("CONT");
+    let reason = reason.expect("the link gives up on a peer that stopped answering echoes");
+    let after_s = frozen.elapsed().as_secs_f64();
+    println!("server frozen: link closed after {after_s:.2} s: `{reason}`");
+    assert!(reason.contains(&server.port(0).to_string()), "{reason}");
+    assert!(reason.contains("no answer"), "{reason}");
+    let limit = cfswarm::link::udp::ECHO_TIMEOUT.as_secs_f64();
+    assert!(after_s >= limit && after_s < limit + 0.5, "{after_s:.2} s");
+}

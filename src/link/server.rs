@@ -6,12 +6,15 @@
 //! in on (cflib's socket is `connect()`ed, it accepts nothing else), to the last peer heard
 //! from. A lone `0xFF` datagram is cflib's scan probe: the firmware ignores null packets,
 //! so the server itself answers it, which makes the drones show up in cflib's and cfclient's
-//! scan. Lone `0xF3`/`0xF4` (CrazySim's hello/bye) are ignored.
+//! scan. Lone `0xF3`/`0xF4` (CrazySim's hello/bye) are ignored, and so are empty and
+//! oversized (> 31 bytes, not CRTP) datagrams: they are not passed on and do not take over
+//! the reply address.
 
 use std::net::SocketAddr;
 
 use tokio::net::UdpSocket;
 
+use super::udp::MAX_PACKET_BYTES;
 use crate::sim::codec::{packet_from_wire, packet_to_wire};
 use crate::sim::{VirtualHandle, VirtualParams, spawn};
 
@@ -80,6 +83,7 @@ async fn serve_one(socket: UdpSocket, drone: VirtualHandle) {
                         let _ = socket.send_to(&[0xFF], from).await;
                     }
                     [0xF3] | [0xF4] => {}
+                    _ if n > MAX_PACKET_BYTES => {}
                     _ => {
                         peer = Some(from);
                         if let Some(p) = packet_from_wire(data)

@@ -160,6 +160,17 @@ impl SimProcess {
         matches!(self.child.try_wait(), Ok(None))
     }
 
+    /// Freeze (`SIGSTOP`) or thaw (`SIGCONT`) the server: a hung simulator keeps its port
+    /// open, so no ICMP tells the client anything.
+    pub fn signal(&self, sig: &str) {
+        let ok = Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(self.child.id().to_string())
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "kill -{sig} {}", self.child.id());
+    }
+
     /// Kill the server now (a vanished simulator, as a crash would leave it).
     pub fn kill(&mut self) {
         let _ = self.child.kill();
