@@ -163,7 +163,7 @@ async fn the_server_answers_probes_ignores_garbage_and_keeps_its_client() {
         other.send_to(g, addr).await.expect("garbage");
     }
     sleep(Duration::from_millis(100)).await;
-    while let Ok(Ok((n, _))) = timeout(Duration::from_millis(50), other.recv_from(&mut buf)).await {
+    if let Ok(Ok((n, _))) = timeout(Duration::from_millis(50), other.recv_from(&mut buf)).await {
         panic!("nothing but the probe is answered; got {:?}", &buf[..n]);
     }
 

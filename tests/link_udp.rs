@@ -204,7 +204,7 @@ async fn takes_off_holds_half_a_metre_and_lands_with_the_motors_off() {
     sleep(Duration::from_millis(2500)).await;
     collector.abort();
 
-    let samples = samples.lock().expect("samples");
+    let samples = std::mem::take(&mut *samples.lock().expect("samples"));
     let held: Vec<f64> = samples
         .iter()
         .filter(|(t, _)| *t > HOLD_FROM_S && *t < t_hold_end)
@@ -282,10 +282,10 @@ async fn the_link_ends_with_a_reason_when_the_server_dies() {
         reason.contains(&port) && reason.contains("unreachable"),
         "{reason}"
     );
-    assert!(matches!(
-        cf.param.get::<f32>("pid_rate.pitch_kp").await,
-        Err(_)
-    ));
+    assert!(
+        cf.param.get::<f32>("pid_rate.pitch_kp").await.is_err(),
+        "a closed link answers nothing"
+    );
 
     // Connecting to the port again fails fast with the link's reason, not the timeout.
     let t0 = Instant::now();
