@@ -6,11 +6,10 @@
 
 mod link_support;
 
-use std::io::Read;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
-use link_support::{CFLIB_SCAN_PORTS, SimProcess, repo_path};
+use link_support::{CFLIB_SCAN_PORTS, SimProcess, repo_path, run_bounded};
 
 /// The script bounds itself at 60 s; this is the backstop.
 const SCRIPT_LIMIT: Duration = Duration::from_secs(90);
@@ -39,45 +38,20 @@ fn cflib_scans_connects_reads_writes_and_logs_against_cfswarm_sim() {
     let server = SimProcess::start(1, None, CFLIB_SCAN_PORTS);
     let uri = server.uri(0);
     let script = repo_path("tests/python/cflib_sim.py");
-    let t0 = Instant::now();
-    let mut child = Command::new("python3")
-        .arg(&script)
-        .arg(&uri)
-        .arg("--scan")
-        // The scan looks on 127.0.0.1 unless told otherwise.
-        .env_remove("SCAN_ADDRESS")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn python3");
-    let mut stdout = child.stdout.take().expect("stdout");
-    let mut stderr = child.stderr.take().expect("stderr");
-    let out_t = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = stdout.read_to_string(&mut s);
-        s
-    });
-    let err_t = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = stderr.read_to_string(&mut s);
-        s
-    });
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("wait") {
-            break Some(st);
-        }
-        if t0.elapsed() > SCRIPT_LIMIT {
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let out = out_t.join().unwrap_or_default();
-    let err = err_t.join().unwrap_or_default();
+    let run = run_bounded(
+        Command::new("python3")
+            .arg(&script)
+            .arg(&uri)
+            .arg("--scan")
+            // The scan looks on 127.0.0.1 unless told otherwise.
+            .env_remove("SCAN_ADDRESS"),
+        SCRIPT_LIMIT,
+    );
+    let (out, err) = (run.stdout, run.stderr);
     println!("{out}");
-    let status = status.unwrap_or_else(|| panic!("cflib script hung:\n{out}\n{err}"));
+    let status = run
+        .status
+        .unwrap_or_else(|| panic!("cflib script hung:\n{out}\n{err}"));
     match status.code() {
         Some(0) => {}
         Some(3) => panic!("{}", err.trim()),

@@ -5,11 +5,10 @@
 
 mod link_support;
 
-use std::io::Read;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
-use link_support::{SimProcess, TEST_PORTS, repo_path, temp_dir};
+use link_support::{SimProcess, TEST_PORTS, repo_path, run_bounded, temp_dir};
 
 /// Hold time per formation in the test copy of the profile, s (the profile says 9 s).
 const HOLD_S: f64 = 6.0;
@@ -37,45 +36,17 @@ fn headless_udp3_flight_against_cfswarm_sim_in_another_process() {
     std::fs::write(&profile, udp3_on(server.base_port)).expect("write profile");
     let log_dir = dir.join("logs");
 
-    let t0 = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_cfswarm"))
-        .arg("fly")
-        .arg(&profile)
-        .arg("--headless")
-        .arg("--log-dir")
-        .arg(&log_dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn cfswarm fly");
-    let mut stdout = child.stdout.take().expect("stdout");
-    let mut stderr = child.stderr.take().expect("stderr");
-    let out_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = stdout.read_to_string(&mut s);
-        s
-    });
-    let err_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = stderr.read_to_string(&mut s);
-        s
-    });
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("wait") {
-            break Some(st);
-        }
-        if t0.elapsed() > FLIGHT_LIMIT {
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let flight_s = t0.elapsed().as_secs_f64();
-    let out = out_thread.join().unwrap_or_default();
-    let err = err_thread.join().unwrap_or_default();
-    let status = status.unwrap_or_else(|| {
+    let run = run_bounded(
+        Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+            .arg("fly")
+            .arg(&profile)
+            .arg("--headless")
+            .arg("--log-dir")
+            .arg(&log_dir),
+        FLIGHT_LIMIT,
+    );
+    let (out, err, flight_s) = (run.stdout, run.stderr, run.elapsed_s);
+    let status = run.status.unwrap_or_else(|| {
         panic!("cfswarm fly still running after {FLIGHT_LIMIT:?}:\n{out}\n{err}")
     });
     println!("--- cfswarm fly (took {flight_s:.1} s) ---\n{out}");

@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader, Read};
 use std::net::UdpSocket;
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -188,6 +188,68 @@ impl SimProcess {
 impl Drop for SimProcess {
     fn drop(&mut self) {
         self.kill();
+    }
+}
+
+/// What a bounded run of a command left.
+pub struct Finished {
+    /// `None`: killed at the time limit.
+    pub status: Option<ExitStatus>,
+    pub stdout: String,
+    pub stderr: String,
+    pub elapsed_s: f64,
+}
+
+/// Kills the child if the test unwinds while it runs.
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Run `cmd` to completion, capturing its output; killed after `limit`.
+pub fn run_bounded(cmd: &mut Command, limit: Duration) -> Finished {
+    let t0 = Instant::now();
+    let child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot spawn {cmd:?}: {e}"));
+    let mut child = KillOnDrop(child);
+    let reader = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut s = String::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_string(&mut s);
+            }
+            s
+        })
+    };
+    let out = reader(child.0.stdout.take().map(|p| Box::new(p) as _));
+    let err = reader(child.0.stderr.take().map(|p| Box::new(p) as _));
+    let status = loop {
+        match child.0.try_wait() {
+            Ok(Some(st)) => break Some(st),
+            Ok(None) if t0.elapsed() > limit => {
+                let _ = child.0.kill();
+                let _ = child.0.wait();
+                break None;
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(50)),
+            Err(e) => panic!("waiting for {cmd:?}: {e}"),
+        }
+    };
+    Finished {
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
+        elapsed_s: t0.elapsed().as_secs_f64(),
     }
 }
 
