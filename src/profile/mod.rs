@@ -33,6 +33,8 @@ use crate::vehicle::{FirmwareGains, VehicleParams};
 pub const DEFAULT_PROFILE_NAME: &str = "sim-3";
 /// Text of `profiles/sim-3.toml`, embedded at build time.
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/sim-3.toml");
+/// Text of `profiles/ladder.toml` (the default of `cfswarm ladder`), embedded at build time.
+pub const LADDER_PROFILE_TOML: &str = include_str!("../../profiles/ladder.toml");
 
 /// Who closes the outer loop.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default, serde::Serialize)]
@@ -209,8 +211,11 @@ pub struct LadderConfig {
     /// Hold time of each step, s.
     pub hold_s: f64,
     pub mode: LadderMode,
-    /// Settling band for the metrics, m (the seed's figure: 2 cm).
+    /// Settling band for the settling-time metric, m.
     pub settle_band_m: f64,
+    /// The settled hover of a step starts this long after the step, s: the maximum height
+    /// error is taken from there to the next step (the seed's "max error ≤ 2 cm").
+    pub steady_after_s: f64,
 }
 
 impl Default for LadderConfig {
@@ -221,6 +226,7 @@ impl Default for LadderConfig {
             hold_s: 5.0,
             mode: LadderMode::Offboard,
             settle_band_m: 0.02,
+            steady_after_s: 3.0,
         }
     }
 }
@@ -273,6 +279,14 @@ impl Profile {
     /// The embedded default profile (`profiles/sim-3.toml`).
     pub fn embedded_default() -> Result<Self, ProfileError> {
         load_str(DEFAULT_PROFILE_TOML, "profiles/sim-3.toml (embedded)", None)
+    }
+
+    /// The embedded ladder profile (`profiles/ladder.toml`).
+    pub fn embedded_ladder() -> Result<Self, ProfileError> {
+        load_str(LADDER_PROFILE_TOML, "profiles/ladder.toml (embedded)", None).map(|mut p| {
+            p.name = "ladder".into();
+            p
+        })
     }
 
     /// Index of the drone called `name`.
