@@ -177,7 +177,25 @@ pub fn load_profile(path: Option<&Path>) -> Result<Profile, profile::ProfileErro
 
 /// Entry point used by `src/main.rs`.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    use clap::{CommandFactory, FromArgMatches};
+    // The console's keys, from the same tables the screen uses.
+    let command = Cli::command()
+        .mut_subcommand("fly", |c| {
+            c.after_long_help(format!(
+                "Keys in the console:\n{}",
+                crate::ui::keys::help_text(crate::ui::keys::LIVE_KEYS)
+            ))
+        })
+        .mut_subcommand("review", |c| {
+            c.after_long_help(format!(
+                "Keys on the review screen:\n{}",
+                crate::ui::keys::help_text(crate::ui::keys::REVIEW_KEYS)
+            ))
+        });
+    let cli = match Cli::from_arg_matches(&command.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     // No subcommand: the demo — the default profile, flown by the autopilot in the console.
     let command = cli.command.unwrap_or(Command::Fly(FlyArgs {
         auto: true,

@@ -103,6 +103,21 @@ pub struct KeyBinding {
     pub in_overlay: bool,
 }
 
+/// The table as plain text, one `key  what it does` line per binding (for `--help`).
+pub fn help_text(table: &'static [KeyBinding]) -> String {
+    let width = table
+        .iter()
+        .map(|b| b.label.chars().count())
+        .max()
+        .unwrap_or(0);
+    table
+        .iter()
+        .filter(|b| b.in_overlay)
+        .map(|b| format!("  {:<width$}  {}", b.label, b.help))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// The binding `event` triggers in `table`, if any.
 pub fn lookup(table: &'static [KeyBinding], event: &KeyEvent) -> Option<&'static KeyBinding> {
     let spec = KeySpec::of(event);
