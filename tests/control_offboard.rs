@@ -74,6 +74,7 @@ fn lqr_removes_a_step_error_on_the_linear_hover_model() {
     let reference = Reference {
         position_m: [0.0, 0.0, 0.7],
         yaw_rad: 0.3,
+        ..Default::default()
     };
     for cfg in [LqrConfig::default(), no_integral()] {
         let s0 = [0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
@@ -109,6 +110,7 @@ fn lqi_removes_the_steady_state_error_of_a_thrust_bias() {
     let reference = Reference {
         position_m: [0.2, -0.1, 0.5],
         yaw_rad: 0.0,
+        ..Default::default()
     };
     let s0 = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     // A constant −25 mN (≈ 9 % of hover) thrust bias, then a 92 % thrust-map gain error.
@@ -146,6 +148,7 @@ fn integrators_do_not_wind_up_while_an_output_is_saturated() {
     let reference = Reference {
         position_m: [0.0, 0.0, 0.5],
         yaw_rad: 0.0,
+        ..Default::default()
     };
     for _ in 0..500 {
         let out = ctl.step(&meas, &reference, 0.01);
@@ -214,6 +217,7 @@ fn converges_on_the_nonlinear_rigid_body_at_any_yaw() {
         let reference = Reference {
             position_m: [0.5, -0.3, 0.8],
             yaw_rad: yaw_ref,
+            ..Default::default()
         };
         let s = fly_nonlinear(s0, reference, 10.0);
         let err = DMatrix::from_row_slice(1, 3, &[s[0] - 0.5, s[1] + 0.3, s[2] - 0.8]).norm();

@@ -30,7 +30,7 @@ proptest! {
         let cfg = LqrConfig::default();
         let mut ctl = OffboardLqr::new(&VehicleParams::default(), &cfg).unwrap();
         let meas = Measured { position_m: p, velocity_mps: v, attitude_rad: att };
-        let reference = Reference { position_m: r, yaw_rad: yaw };
+        let reference = Reference { position_m: r, yaw_rad: yaw, ..Default::default() };
         for _ in 0..3 {
             let out = ctl.step(&meas, &reference, dt);
             let c = out.command;

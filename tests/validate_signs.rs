@@ -85,6 +85,7 @@ async fn offboard_reference_moves_fly_there_with_the_model_signs() {
             let reference = Reference {
                 position_m: target,
                 yaw_rad: yaw,
+                ..Default::default()
             };
             let rec = d
                 .offboard(&mut ctl, &map, samples(4.0), |_, _| reference)
@@ -121,6 +122,7 @@ async fn offboard_reference_moves_fly_there_with_the_model_signs() {
         let reference = Reference {
             position_m: target,
             yaw_rad: yaw + 0.3,
+            ..Default::default()
         };
         d.offboard(&mut ctl, &map, samples(3.0), |_, _| reference)
             .await;
@@ -139,6 +141,7 @@ async fn body_rate_commands_rotate_the_drone_the_right_way() {
     let hover = Reference {
         position_m: [0.0, 0.0, HEIGHT_M],
         yaw_rad: 0.0,
+        ..Default::default()
     };
     let weight_n = VehicleParams::default().hover_thrust_n();
     let names = ["roll", "pitch", "yaw"];

@@ -43,13 +43,16 @@ pub struct Measured {
     pub attitude_rad: [f64; 3],
 }
 
-/// Where the drone should hover.
+/// Where the drone should be (and how fast it should be moving there).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Reference {
     /// Position, m, world frame.
     pub position_m: [f64; 3],
     /// Yaw, rad.
     pub yaw_rad: f64,
+    /// Velocity feed-forward, m/s, world frame: zero to hover at `position_m` (each reference
+    /// a new equilibrium, (4.12)); a planned trajectory's velocity to track it without lag.
+    pub velocity_mps: [f64; 3],
 }
 
 /// Outcome of one tick.
@@ -206,6 +209,7 @@ impl OffboardLqr {
             .chain(&meas.velocity_mps)
             .chain(&meas.attitude_rad)
             .chain(&reference.position_m)
+            .chain(&reference.velocity_mps)
             .chain([&reference.yaw_rad, &dt_s])
             // Finite and physically possible (so no product below can overflow).
             .all(|v| v.is_finite() && v.abs() < 1e6);
@@ -224,12 +228,13 @@ impl OffboardLqr {
         let e_p = to_heading([0, 1, 2].map(|i| meas.position_m[i] - reference.position_m[i]))
             .map(|e| e.clamp(-lim, lim));
         let v_h = to_heading(meas.velocity_mps);
+        let v_ref_h = to_heading(reference.velocity_mps);
         let zeta_h = to_heading(self.integral_ms);
         let yaw_err = wrap_pi(yaw - reference.yaw_rad);
         let mut ds = DVector::<f64>::zeros(self.k.ncols());
         for i in 0..3 {
             ds[h::X + i] = e_p[i];
-            ds[h::VX + i] = v_h[i];
+            ds[h::VX + i] = v_h[i] - v_ref_h[i];
         }
         ds[h::ROLL] = roll;
         ds[h::PITCH] = pitch;

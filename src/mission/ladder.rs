@@ -325,6 +325,7 @@ async fn run_one(
                 let reference = Reference {
                     position_m: [xy[0], xy[1], z_ref],
                     yaw_rad: yaw,
+                    ..Default::default()
                 };
                 control::send_offboard(&cf, l, &map, &state, &reference, PERIOD_S)
                     .await
@@ -485,6 +486,7 @@ fn predicted_heights(
                 Reference {
                     position_m: [xy[0], xy[1], z_ref_at(t)],
                     yaw_rad: yaw,
+                    ..Default::default()
                 }
             })
             .ok()

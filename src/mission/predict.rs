@@ -162,6 +162,7 @@ mod tests {
         let out = predict(&v, &cfg, start, 6.0, |t| Reference {
             position_m: [0.0, 0.0, if t < 1.0 { 0.3 } else { 0.5 }],
             yaw_rad: 0.0,
+            ..Default::default()
         })
         .unwrap();
         let (_, last) = out.last().unwrap();

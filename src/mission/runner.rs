@@ -1210,10 +1210,11 @@ impl Mission {
             let slot = &self.slots[i];
             let cmd = if offboard && !slot.takeover {
                 let Some(st) = state else { continue };
-                let p_ref = self.offboard_reference(i, now_s, z_ref);
+                let (p_ref, v_ref) = self.offboard_reference(i, now_s, z_ref);
                 let reference = Reference {
                     position_m: p_ref,
                     yaw_rad: slot.cfg.start_yaw_rad,
+                    velocity_mps: v_ref,
                 };
                 let map = self.thrust_map;
                 let slot = &mut self.slots[i];
@@ -1246,21 +1247,24 @@ impl Mission {
 
     /// Off-board position reference: the plan interpolated a step ahead while the planner
     /// drives the drone, else the hold point; at height `z_ref`.
-    fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> [f64; 3] {
+    /// The off-board LQR's reference for drone `i` at `now_s`: the live plan interpolated
+    /// between its steps, with the plan's step velocity as feed-forward (so the LQR tracks the
+    /// trajectory instead of chasing it); the hold position, at rest, without a plan.
+    /// Returns (position m, velocity m/s), world frame.
+    fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> ([f64; 3], [f64; 3]) {
         let slot = &self.slots[i];
         let t = self.planner.period_s();
         if self.planner_on && slot.flight == DroneFlight::Flying && slot.plan_m.len() >= 2 {
-            let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, (slot.plan_m.len() - 1) as f64);
-            let k = f.floor() as usize;
-            let k1 = (k + 1).min(slot.plan_m.len() - 1);
+            let last = slot.plan_m.len() - 1;
+            let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, last as f64);
+            let k = (f.floor() as usize).min(last - 1);
             let a = f - k as f64;
-            let p = [
-                slot.plan_m[k][0] * (1.0 - a) + slot.plan_m[k1][0] * a,
-                slot.plan_m[k][1] * (1.0 - a) + slot.plan_m[k1][1] * a,
-            ];
-            [p[0], p[1], z_ref]
+            let (p0, p1) = (slot.plan_m[k], slot.plan_m[k + 1]);
+            let p = [0, 1].map(|j| p0[j] * (1.0 - a) + p1[j] * a);
+            let v = [0, 1].map(|j| (p1[j] - p0[j]) / t);
+            ([p[0], p[1], z_ref], [v[0], v[1], 0.0])
         } else {
-            [slot.hold_m[0], slot.hold_m[1], z_ref]
+            ([slot.hold_m[0], slot.hold_m[1], z_ref], [0.0; 3])
         }
     }
 

@@ -15,6 +15,7 @@ fn tick(c: &mut Criterion) {
     let reference = Reference {
         position_m: [0.5, -0.2, 0.8],
         yaw_rad: 0.3,
+        ..Default::default()
     };
     let mut k = 0u32;
     c.bench_function("offboard_lqi_step_and_rpyt", |b| {

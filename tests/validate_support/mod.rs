@@ -188,6 +188,7 @@ pub fn takeoff_reference(xy: [f64; 2], height_m: f64, yaw_rad: f64, t_s: f64) ->
     Reference {
         position_m: [xy[0], xy[1], (0.25 * t_s).min(height_m)],
         yaw_rad,
+        ..Default::default()
     }
 }
 
