@@ -5,29 +5,42 @@
 //! solution is the optimum without separation and keeps it, so it is globally optimal), at
 //! the linearisation cap, or when another QP would not fit in the time budget.
 //!
-//! Only (pair, step) rows whose agents can meet at that step get coefficients
-//! ([`collision::may_meet`] on the free responses with the model's exact reach); the QP's
-//! pattern holds rows for the pairs that can meet within a margin, so it is rebuilt only
-//! when a pair outside the pattern comes within reach. Positions in m, times in s.
+//! Rows are generated lazily. A (pair, step) can only need a row if the agents can meet at
+//! that step at all ([`may_meet`] on the free responses with the model's exact reach); of
+//! those, only the ones whose nominal comes within Δ + [`NEAR_M`] get a row. Every other
+//! reachable (pair, step) is checked on the solution, and any that comes closer than Δ gets a
+//! row and the QP is solved again, so every returned plan keeps the separation for every
+//! pair. The QP is rebuilt (clarabel setup, a few percent of a solve) when a needed row is
+//! not in its pattern; the pattern holds rows within Δ + [`PATTERN_NEAR_M`] so that it lasts
+//! for several calls. Fewer rows means far less fill in clarabel's KKT factorisation, which
+//! is what a solve's time is spent on. Positions in m, times in s.
+
+use std::collections::{BTreeSet, HashMap};
 
 use nalgebra::DVector;
 
 use super::PlanError;
 use super::collision::{PairGeometry, linearise_pair, may_meet};
 use super::config::MpcConfig;
-use super::horizon::{self, HorizonQp, HorizonShape, Trajectory};
+use super::horizon::{
+    self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory, positions, total_cost,
+};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::PlanStatus;
 use super::planner::Clock;
 use super::qp::QpStatus;
 
-/// Pairs that can come within this distance beyond Δ + reach get rows in the pattern, m.
-const PATTERN_MARGIN_M: f64 = 1.0;
+/// Rows for (pair, step) whose nominal distance is below Δ + this, m.
+pub(crate) const NEAR_M: f64 = 0.5;
+/// The QP pattern holds rows whose nominal distance is below Δ + this, m.
+pub(crate) const PATTERN_NEAR_M: f64 = 1.0;
 /// A solution this close to its nominal is a fixed point of the linearisation, m.
 const FIXED_POINT_M: f64 = 1e-6;
 /// A separation row with more slack than this at the solution does not bind, m (interior-point
 /// solutions of binding rows sit within ~1e-8 of them).
 const SLACK_M: f64 = 1e-4;
+/// A row-less (pair, step) closer than Δ − this in a solution gets a row, m.
+const VIOLATION_M: f64 = 1e-6;
 
 /// The result of one centralised solve.
 pub(crate) struct CentralRun {
@@ -45,7 +58,8 @@ pub(crate) struct CentralRun {
 }
 
 struct Built {
-    pairs: Vec<(usize, usize)>,
+    rows: Vec<SepRow>,
+    index: HashMap<SepRow, usize>,
     qp: Box<dyn HorizonQp>,
 }
 
@@ -58,6 +72,16 @@ pub(crate) struct CentralSolver {
     /// u_max·L(k), k = 0..=N.
     reach_m: Vec<f64>,
     built: Option<Built>,
+}
+
+/// Per-call data the loop needs next to the solver.
+struct Call<'a> {
+    s0: &'a [DVector<f64>],
+    refs: &'a [DVector<f64>],
+    delta_m: f64,
+    /// (pair, step)s whose agents can meet, from the free responses.
+    reachable: Vec<SepRow>,
+    solve_s: f64,
 }
 
 impl CentralSolver {
@@ -96,9 +120,6 @@ impl CentralSolver {
     ) -> Result<CentralRun, PlanError> {
         let t_start = clock.now_s();
         let n_h = self.config.horizon;
-        let mut solve_s = 0.0;
-
-        // Which (pair, k) rows are needed, from the free responses (6.9) with u = 0.
         let free: Vec<Vec<[f64; 2]>> = s0
             .iter()
             .map(|s| {
@@ -111,70 +132,23 @@ impl CentralSolver {
                 out
             })
             .collect();
-        let mut needed_pairs = Vec::new();
-        let mut pattern_pairs = Vec::new();
+        let mut reachable = Vec::new();
         for i in 0..self.agents {
             for j in i + 1..self.agents {
-                let test = |margin| {
-                    (1..=n_h)
-                        .any(|k| may_meet(free[i][k], free[j][k], self.reach_m[k], delta_m, margin))
-                };
-                if test(0.0) {
-                    needed_pairs.push((i, j));
-                }
-                if test(PATTERN_MARGIN_M) {
-                    pattern_pairs.push((i, j));
+                for k in 1..=n_h {
+                    if may_meet(free[i][k], free[j][k], self.reach_m[k], delta_m, 0.0) {
+                        reachable.push(SepRow { i, j, k });
+                    }
                 }
             }
         }
-        let rebuild = match &self.built {
-            None => true,
-            Some(b) => {
-                needed_pairs.iter().any(|p| !b.pairs.contains(p))
-                    || b.pairs.len() > 2 * pattern_pairs.len() + 4
-            }
+        let mut call = Call {
+            s0,
+            refs,
+            delta_m,
+            reachable,
+            solve_s: 0.0,
         };
-        if rebuild {
-            let shape = HorizonShape {
-                agents: self.agents,
-                horizon: n_h,
-                pairs: pattern_pairs,
-                arena: self.config.arena,
-                u_max: self.config.u_max_mps,
-                time_limit_s: self.config.time_budget_ms * 1e-3,
-            };
-            let qp = horizon::build(
-                self.config.formulation,
-                &self.model,
-                &self.cost,
-                shape.clone(),
-            )?;
-            self.built = Some(Built {
-                pairs: shape.pairs,
-                qp,
-            });
-        }
-        let Some(built) = self.built.as_mut() else {
-            return Err(PlanError::Setup(
-                "centralised QP missing after build".into(),
-            ));
-        };
-        for i in 0..self.agents {
-            built.qp.set_initial(i, &s0[i]);
-            built.qp.set_reference(i, &refs[i]);
-        }
-        let active: Vec<Vec<bool>> = built
-            .pairs
-            .iter()
-            .map(|&(i, j)| {
-                (0..=n_h)
-                    .map(|k| {
-                        k > 0 && may_meet(free[i][k], free[j][k], self.reach_m[k], delta_m, 0.0)
-                    })
-                    .collect()
-            })
-            .collect();
-        let any_active = active.iter().flatten().any(|&a| a);
         let mut run = CentralRun {
             status: PlanStatus::Solved,
             reason: None,
@@ -185,42 +159,36 @@ impl CentralSolver {
             assembly_s: 0.0,
             solve_s: 0.0,
         };
+        let no_rows = BTreeSet::new();
+        if self.built.is_none() {
+            self.rebuild(&call, &no_rows, &[])?;
+        }
 
-        // Solve with all rows inactive: the answer when no pair can meet, else the first nominal.
-        let solve_unconstrained = |built: &mut Built, solve_s: &mut f64| -> Result<_, PlanError> {
-            for (p, _) in built.pairs.iter().enumerate() {
-                for k in 1..=n_h {
-                    built.qp.set_separation(p, k, None);
-                }
-            }
-            let t = clock.now_s();
-            let res = built.qp.solve()?;
-            *solve_s += clock.now_s() - t;
-            Ok(res)
-        };
+        // Without a nominal (or when no pair can meet): solve without separation rows.
         let mut from_previous = nominal.is_some();
         let mut nominal = match nominal {
-            Some(n) if any_active => n,
+            Some(n) if !call.reachable.is_empty() => n,
             _ => {
-                let res = solve_unconstrained(built, &mut solve_s)?;
-                if !res.status.has_solution() {
-                    return Ok(finish(run, res.status, None, clock, t_start, solve_s));
+                let (status, trajs) = self.solve_without_rows(&mut call, clock)?;
+                if !status.has_solution() {
+                    return Ok(finish(run, status, None, clock, t_start, call.solve_s));
                 }
-                let trajs: Vec<Trajectory> =
-                    (0..self.agents).map(|i| built.qp.trajectory(i)).collect();
-                if !any_active {
+                if call.reachable.is_empty() {
                     run.objective = Some(total_cost(&self.cost, &trajs, refs));
                     run.trajectories = trajs;
-                    let status = res.status;
-                    return Ok(finish(run, status, None, clock, t_start, solve_s));
+                    return Ok(finish(run, status, None, clock, t_start, call.solve_s));
                 }
                 from_previous = false;
                 positions(&self.model, &trajs)
             }
         };
+        let near_m = NEAR_M;
+        let mut rows_on: BTreeSet<SepRow> = self
+            .near_rows(&call, &nominal, near_m)
+            .into_iter()
+            .collect();
 
         let mut previous_objective: Option<f64> = None;
-        let mut last_status;
         let mut last_iteration_s = 0.0;
         loop {
             if run.linearisations >= self.config.max_linearisations {
@@ -240,72 +208,76 @@ impl CentralSolver {
                 ));
                 break;
             }
-            // (6.5)/(6.6)/(6.20) around the nominal, for the rows that are needed.
-            let mut rows_set = Vec::new();
-            for (p, &(i, j)) in built.pairs.iter().enumerate() {
-                let (ri, rj) = (self.model.position(&refs[i]), self.model.position(&refs[j]));
-                let geometry = PairGeometry {
-                    delta_m,
-                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
-                    reach_m: &self.reach_m[1..],
-                };
-                let rows = linearise_pair(&nominal[i][1..], &nominal[j][1..], &geometry, i, j);
-                for k in 1..=n_h {
-                    let row = active[p][k].then_some(rows[k - 1]);
-                    built.qp.set_separation(p, k, row);
-                    if let Some(row) = row {
-                        rows_set.push((i, j, k, row));
-                    }
-                }
-            }
+            let rows_set = self.set_rows(&mut call, &nominal, &rows_on)?;
             let t_solve = clock.now_s();
-            let res = built.qp.solve()?;
-            solve_s += clock.now_s() - t_solve;
+            let res = self.qp()?.solve()?;
+            call.solve_s += clock.now_s() - t_solve;
             run.linearisations += 1;
-            last_status = res.status;
             if res.status == QpStatus::Infeasible && from_previous {
                 // The shifted previous plan may linearise badly; start once more from the
                 // solution without separation rows.
                 from_previous = false;
-                let res = solve_unconstrained(built, &mut solve_s)?;
-                if !res.status.has_solution() {
-                    return Ok(finish(run, res.status, None, clock, t_start, solve_s));
+                let (status, trajs) = self.solve_without_rows(&mut call, clock)?;
+                if !status.has_solution() {
+                    return Ok(finish(run, status, None, clock, t_start, call.solve_s));
                 }
-                let trajs: Vec<Trajectory> =
-                    (0..self.agents).map(|i| built.qp.trajectory(i)).collect();
                 nominal = positions(&self.model, &trajs);
+                rows_on.extend(self.near_rows(&call, &nominal, near_m));
                 last_iteration_s = clock.now_s() - t_iter;
                 continue;
             }
             if !res.status.has_solution() {
                 let reason = (res.status == QpStatus::Infeasible).then(|| {
-                    format!(
-                        "the linearised separation (Δ = {delta_m} m) cannot be met from these states"
-                    )
+                    format!("the linearised separation (Δ = {delta_m} m) cannot be met from these states")
                 });
                 run.trajectories.clear();
                 run.objective = None;
-                return Ok(finish(run, res.status, reason, clock, t_start, solve_s));
+                return Ok(finish(
+                    run,
+                    res.status,
+                    reason,
+                    clock,
+                    t_start,
+                    call.solve_s,
+                ));
             }
-            let trajs: Vec<Trajectory> = (0..self.agents).map(|i| built.qp.trajectory(i)).collect();
+            let agents = self.agents;
+            let qp = self.qp()?;
+            let trajs: Vec<Trajectory> = (0..agents).map(|i| qp.trajectory(i)).collect();
+            let new_nominal = positions(&self.model, &trajs);
+            last_iteration_s = clock.now_s() - t_iter;
+            // Lazy rows: a reachable (pair, step) without a row that comes too close gets one.
+            let violated: Vec<SepRow> = call
+                .reachable
+                .iter()
+                .filter(|r| !rows_on.contains(r))
+                .filter(|r| {
+                    let (a, b) = (new_nominal[r.i][r.k], new_nominal[r.j][r.k]);
+                    (a[0] - b[0]).hypot(a[1] - b[1]) < delta_m - VIOLATION_M
+                })
+                .copied()
+                .collect();
+            if !violated.is_empty() {
+                rows_on.extend(violated);
+                continue;
+            }
             let objective = total_cost(&self.cost, &trajs, refs);
             run.history.push(objective);
-            let new_nominal = positions(&self.model, &trajs);
-            let moved = max_deviation(&nominal, &new_nominal);
-            // No separation row binds: the solution is the optimum without them, and (rows
-            // being conservative) it keeps the true separation, so it is globally optimal.
-            let binding = rows_set.iter().any(|&(i, j, k, row)| {
-                let (a, b) = (new_nominal[i][k], new_nominal[j][k]);
-                row.eta[0] * (a[0] - b[0]) + row.eta[1] * (a[1] - b[1]) - row.l < SLACK_M
-            });
             run.objective = Some(objective);
             run.trajectories = trajs;
-            last_iteration_s = clock.now_s() - t_iter;
+            let moved = max_deviation(&nominal, &new_nominal);
+            // No separation row binds: the solution is the optimum without them, and (rows
+            // being conservative, the others checked above) it keeps the true separation, so
+            // it is globally optimal.
+            let binding = rows_set.iter().any(|(r, row)| {
+                let (a, b) = (new_nominal[r.i][r.k], new_nominal[r.j][r.k]);
+                row.eta[0] * (a[0] - b[0]) + row.eta[1] * (a[1] - b[1]) - row.l < SLACK_M
+            });
             let converged = previous_objective.is_some_and(|prev| {
                 (objective - prev).abs() <= self.config.epsilon * objective.abs()
             });
             if converged || !binding || moved <= FIXED_POINT_M {
-                run.status = if last_status == QpStatus::Inaccurate {
+                run.status = if res.status == QpStatus::Inaccurate {
                     PlanStatus::SolvedInaccurate
                 } else {
                     PlanStatus::Solved
@@ -314,11 +286,149 @@ impl CentralSolver {
             }
             previous_objective = Some(objective);
             nominal = new_nominal;
+            rows_on.extend(self.near_rows(&call, &nominal, near_m));
         }
-        let t_end = clock.now_s();
-        run.solve_s = solve_s;
-        run.assembly_s = (t_end - t_start - solve_s).max(0.0);
+        run.solve_s = call.solve_s;
+        run.assembly_s = (clock.now_s() - t_start - call.solve_s).max(0.0);
         Ok(run)
+    }
+
+    fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
+        self.built
+            .as_mut()
+            .map(|b| &mut b.qp)
+            .ok_or_else(|| PlanError::Setup("centralised QP missing".into()))
+    }
+
+    /// Reachable (pair, step)s whose nominal agents are within Δ + `margin_m`.
+    fn near_rows(&self, call: &Call, nominal: &[Vec<[f64; 2]>], margin_m: f64) -> Vec<SepRow> {
+        call.reachable
+            .iter()
+            .filter(|r| {
+                let (a, b) = (nominal[r.i][r.k], nominal[r.j][r.k]);
+                (a[0] - b[0]).hypot(a[1] - b[1]) < call.delta_m + margin_m
+            })
+            .copied()
+            .collect()
+    }
+
+    /// Builds a QP whose pattern holds `needed` and `wider` rows, with the call's data.
+    fn rebuild(
+        &mut self,
+        call: &Call,
+        needed: &BTreeSet<SepRow>,
+        wider: &[SepRow],
+    ) -> Result<(), PlanError> {
+        let mut rows: BTreeSet<SepRow> = needed.clone();
+        rows.extend(wider.iter().copied());
+        let rows: Vec<SepRow> = rows.into_iter().collect();
+        let shape = HorizonShape {
+            agents: self.agents,
+            horizon: self.config.horizon,
+            rows: rows.clone(),
+            arena: self.config.arena,
+            u_max: self.config.u_max_mps,
+            time_limit_s: self.config.time_budget_ms * 1e-3,
+        };
+        let mut qp = horizon::build(self.config.formulation, &self.model, &self.cost, shape)?;
+        for i in 0..self.agents {
+            qp.set_initial(i, &call.s0[i]);
+            qp.set_reference(i, &call.refs[i]);
+        }
+        let index = rows.iter().enumerate().map(|(n, r)| (*r, n)).collect();
+        self.built = Some(Built { rows, index, qp });
+        Ok(())
+    }
+
+    /// Makes sure the pattern holds `rows_on` (rebuilding if not, or if it has grown far
+    /// larger than needed), then sets those rows linearised around `nominal` and every other
+    /// row inactive. Returns the rows set.
+    fn set_rows(
+        &mut self,
+        call: &mut Call,
+        nominal: &[Vec<[f64; 2]>],
+        rows_on: &BTreeSet<SepRow>,
+    ) -> Result<Vec<(SepRow, HalfPlane)>, PlanError> {
+        let fits = self.built.as_ref().is_some_and(|b| {
+            rows_on.iter().all(|r| b.index.contains_key(r))
+                && b.rows.len() <= 3 * rows_on.len() + 64
+        });
+        if fits {
+            let b = self
+                .built
+                .as_mut()
+                .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+            for i in 0..self.agents {
+                b.qp.set_initial(i, &call.s0[i]);
+                b.qp.set_reference(i, &call.refs[i]);
+            }
+        } else {
+            let wider = self.near_rows(call, nominal, PATTERN_NEAR_M);
+            self.rebuild(call, rows_on, &wider)?;
+        }
+        let n_h = self.config.horizon;
+        // (6.5)/(6.6)/(6.20) per pair around the nominal (one linearisation per pair).
+        let mut per_pair: HashMap<(usize, usize), Vec<HalfPlane>> = HashMap::new();
+        for r in rows_on {
+            per_pair.entry((r.i, r.j)).or_insert_with(|| {
+                let (ri, rj) = (
+                    self.model.position(&call.refs[r.i]),
+                    self.model.position(&call.refs[r.j]),
+                );
+                let geometry = PairGeometry {
+                    delta_m: call.delta_m,
+                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
+                    reach_m: &self.reach_m[1..],
+                };
+                linearise_pair(
+                    &nominal[r.i][1..=n_h],
+                    &nominal[r.j][1..=n_h],
+                    &geometry,
+                    r.i,
+                    r.j,
+                )
+            });
+        }
+        let b = self
+            .built
+            .as_mut()
+            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+        let mut set = Vec::with_capacity(rows_on.len());
+        for (n, r) in b.rows.iter().enumerate() {
+            let row = rows_on
+                .contains(r)
+                .then(|| per_pair.get(&(r.i, r.j)).map(|rows| rows[r.k - 1]))
+                .flatten();
+            b.qp.set_separation(n, row);
+            if let Some(h) = row {
+                set.push((*r, h));
+            }
+        }
+        Ok(set)
+    }
+
+    /// Solves with every separation row inactive.
+    fn solve_without_rows(
+        &mut self,
+        call: &mut Call,
+        clock: &dyn Clock,
+    ) -> Result<(QpStatus, Vec<Trajectory>), PlanError> {
+        let b = self
+            .built
+            .as_mut()
+            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+        for i in 0..self.agents {
+            b.qp.set_initial(i, &call.s0[i]);
+            b.qp.set_reference(i, &call.refs[i]);
+        }
+        for n in 0..b.rows.len() {
+            b.qp.set_separation(n, None);
+        }
+        let t = clock.now_s();
+        let res = b.qp.solve()?;
+        call.solve_s += clock.now_s() - t;
+        let trajs = (0..self.agents).map(|i| b.qp.trajectory(i)).collect();
+        Ok((res.status, trajs))
     }
 }
 
@@ -347,23 +457,6 @@ fn finish(
     run.solve_s = solve_s;
     run.assembly_s = (clock.now_s() - t_start - solve_s).max(0.0);
     run
-}
-
-/// Σ_i F_i (6.13) with the terminal weight.
-pub(crate) fn total_cost(cost: &PlanCost, trajs: &[Trajectory], refs: &[DVector<f64>]) -> f64 {
-    trajs
-        .iter()
-        .zip(refs)
-        .map(|(t, r)| cost.trajectory_cost(&t.states, &t.inputs, r))
-        .sum()
-}
-
-/// Positions `[agent][k]`, k = 0..=N.
-pub(crate) fn positions(model: &PlanModel, trajs: &[Trajectory]) -> Vec<Vec<[f64; 2]>> {
-    trajs
-        .iter()
-        .map(|t| t.states.iter().map(|s| model.position(s)).collect())
-        .collect()
 }
 
 fn max_deviation(a: &[Vec<[f64; 2]>], b: &[Vec<[f64; 2]>]) -> f64 {

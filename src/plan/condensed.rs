@@ -13,7 +13,7 @@ use nalgebra::{DMatrix, DVector};
 use super::PlanError;
 use super::csc::{PatternBuilder, Slot};
 use super::horizon::{
-    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, Trajectory, stage_weight,
+    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, SepRow, Trajectory, stage_weight,
 };
 use super::model::{PlanCost, PlanModel};
 use super::qp::{Qp, QpSolve};
@@ -36,8 +36,8 @@ pub(crate) struct CondensedQp {
     p_slots: Vec<Vec<Slot>>,
     /// Free responses f_i(k), k = 0..N.
     free: Vec<Vec<DVector<f64>>>,
-    sep_slots: Vec<Vec<SepSlots>>,
-    sep_rows: Vec<Vec<Option<HalfPlane>>>,
+    sep_slots: Vec<SepSlots>,
+    sep_rows: Vec<Option<HalfPlane>>,
     first_arena_row: usize,
     first_sep_row: usize,
     dirty_agents: Vec<bool>,
@@ -104,7 +104,7 @@ impl CondensedQp {
             0
         };
         let first_sep_row = n_inputs + n_arena;
-        let m = first_sep_row + shape.pairs.len() * n_h;
+        let m = first_sep_row + shape.rows.len();
         let mut ab = PatternBuilder::new(m, n);
         let mut b = vec![0.0; m];
         for col in 0..n {
@@ -133,28 +133,24 @@ impl CondensedQp {
                 }
             }
         }
-        let mut sep_slots = Vec::with_capacity(shape.pairs.len());
+        let mut sep_slots = Vec::with_capacity(shape.rows.len());
         let mut row = first_sep_row;
-        for &(i, j) in &shape.pairs {
-            let mut per_k = Vec::with_capacity(n_h);
-            for k in 1..=n_h {
-                let mut slots = Vec::new();
-                for mm in 0..k {
-                    let g = &a_pow_b[k - 1 - mm];
-                    for c in 0..nu {
-                        if g[(pos[0], c)] != 0.0 || g[(pos[1], c)] != 0.0 {
-                            let e = SETUP_ETA[0] * g[(pos[0], c)] + SETUP_ETA[1] * g[(pos[1], c)];
-                            let si = ab.push(row, i * nb + mm * nu + c, -e);
-                            let sj = ab.push(row, j * nb + mm * nu + c, e);
-                            slots.push((mm, c, si, sj));
-                        }
+        for &SepRow { i, j, k } in &shape.rows {
+            let mut slots = Vec::new();
+            for mm in 0..k {
+                let g = &a_pow_b[k - 1 - mm];
+                for c in 0..nu {
+                    if g[(pos[0], c)] != 0.0 || g[(pos[1], c)] != 0.0 {
+                        let e = SETUP_ETA[0] * g[(pos[0], c)] + SETUP_ETA[1] * g[(pos[1], c)];
+                        let si = ab.push(row, i * nb + mm * nu + c, -e);
+                        let sj = ab.push(row, j * nb + mm * nu + c, e);
+                        slots.push((mm, c, si, sj));
                     }
                 }
-                b[row] = 1.0;
-                row += 1;
-                per_k.push(slots);
             }
-            sep_slots.push(per_k);
+            b[row] = 1.0;
+            row += 1;
+            sep_slots.push(slots);
         }
         let bad = || PlanError::Setup("condensed QP pattern out of range".into());
         let p = pb.build().ok_or_else(bad)?;
@@ -166,7 +162,7 @@ impl CondensedQp {
             cost: cost.clone(),
             agents: vec![AgentData::new(model, n_h); m_ag],
             free: vec![vec![zero; n_h + 1]; m_ag],
-            sep_rows: vec![vec![None; n_h]; shape.pairs.len()],
+            sep_rows: vec![None; shape.rows.len()],
             dirty_agents: vec![true; m_ag],
             shape,
             qp,
@@ -252,9 +248,9 @@ impl HorizonQp for CondensedQp {
         self.dirty_agents[agent] = true;
     }
 
-    fn set_separation(&mut self, pair: usize, k: usize, row: Option<HalfPlane>) {
-        if self.sep_rows[pair][k - 1] != row {
-            self.sep_rows[pair][k - 1] = row;
+    fn set_separation(&mut self, index: usize, row: Option<HalfPlane>) {
+        if self.sep_rows[index] != row {
+            self.sep_rows[index] = row;
             self.dirty_sep = true;
         }
     }
@@ -285,28 +281,25 @@ impl HorizonQp for CondensedQp {
         }
         if self.dirty_sep {
             let pos = self.model.position_index();
-            for (pair, &(i, j)) in self.shape.pairs.iter().enumerate() {
-                for k in 1..=n_h {
-                    let row = self.first_sep_row + pair * n_h + (k - 1);
-                    let (eta, b) = match self.sep_rows[pair][k - 1] {
-                        Some(h) => {
-                            let d = [
-                                self.free[i][k][pos[0]] - self.free[j][k][pos[0]],
-                                self.free[i][k][pos[1]] - self.free[j][k][pos[1]],
-                            ];
-                            (h.eta, -h.l + h.eta[0] * d[0] + h.eta[1] * d[1])
-                        }
-                        None => ([0.0; 2], 1.0),
-                    };
-                    for &(mm, c, si, sj) in &self.sep_slots[pair][k - 1] {
-                        let g = &self.a_pow_b[k - 1 - mm];
-                        let e = eta[0] * g[(pos[0], c)] + eta[1] * g[(pos[1], c)];
-                        let a = self.qp.a_mut();
-                        a.set(si, -e);
-                        a.set(sj, e);
+            for (index, &SepRow { i, j, k }) in self.shape.rows.iter().enumerate() {
+                let (eta, b) = match self.sep_rows[index] {
+                    Some(h) => {
+                        let d = [
+                            self.free[i][k][pos[0]] - self.free[j][k][pos[0]],
+                            self.free[i][k][pos[1]] - self.free[j][k][pos[1]],
+                        ];
+                        (h.eta, -h.l + h.eta[0] * d[0] + h.eta[1] * d[1])
                     }
-                    self.qp.b_mut()[row] = b;
+                    None => ([0.0; 2], 1.0),
+                };
+                for &(mm, c, si, sj) in &self.sep_slots[index] {
+                    let g = &self.a_pow_b[k - 1 - mm];
+                    let e = eta[0] * g[(pos[0], c)] + eta[1] * g[(pos[1], c)];
+                    let a = self.qp.a_mut();
+                    a.set(si, -e);
+                    a.set(sj, e);
                 }
+                self.qp.b_mut()[self.first_sep_row + index] = b;
             }
             self.dirty_sep = false;
         }

@@ -4,7 +4,7 @@
 //!   Σ_i [ Σ_{k=1}^{N} ‖s_i(k) − r_i‖²_{W_k} + c_i‖p_i(k)‖² + ℓ_i(k)ᵀp_i(k) + Σ_{k=0}^{N−1} ‖u_i(k)‖²_R ]
 //! with W_k = Q for k < N and Q_N for k = N (6.13)/(6.30)/(6.31), subject to the dynamics
 //! (6.9) from s_i(0), |u| ≤ u_max, the optional arena box on p_i(k), and linearised
-//! separation rows η_ij(k)ᵀ(p_i(k) − p_j(k)) ≥ l_ij(k) for listed pairs, k = 1..N (6.20).
+//! separation rows η_ij(k)ᵀ(p_i(k) − p_j(k)) ≥ l_ij(k) for listed (i, j, k) (6.20).
 //! c_i and ℓ_i are zero for the centralised problem; ADMM uses them for (7.6).
 //!
 //! Two formulations implement [`HorizonQp`]: `sparse` (states as variables, (6.26)) and
@@ -24,13 +24,21 @@ pub(crate) struct HalfPlane {
     pub l: f64,
 }
 
+/// Where one separation row applies: agents `i < j` at step `k` (1..N).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) struct SepRow {
+    pub i: usize,
+    pub j: usize,
+    pub k: usize,
+}
+
 /// The fixed shape of a horizon QP: changing any of it means building a new one.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct HorizonShape {
     pub agents: usize,
     pub horizon: usize,
-    /// Pairs (i, j), i < j, that have separation rows (active or not) for k = 1..N.
-    pub pairs: Vec<(usize, usize)>,
+    /// Separation rows (active or not): agents i < j at step k = 1..N.
+    pub rows: Vec<SepRow>,
     pub arena: Option<ArenaBounds>,
     pub u_max: f64,
     /// Time limit of one solve, s.
@@ -54,9 +62,9 @@ pub(crate) trait HorizonQp: Send {
     fn set_position_weight(&mut self, agent: usize, weight: f64);
     /// ℓ_i(k), the linear term on p_i(k), k = 1..N.
     fn set_position_linear(&mut self, agent: usize, k: usize, l: [f64; 2]);
-    /// Separation row of `pair` (index into the shape's pairs) at step k = 1..N; `None`
-    /// makes the row inactive (zero coefficients, trivially satisfied).
-    fn set_separation(&mut self, pair: usize, k: usize, row: Option<HalfPlane>);
+    /// Separation row `index` (into the shape's rows); `None` makes the row inactive (zero
+    /// coefficients, trivially satisfied).
+    fn set_separation(&mut self, index: usize, row: Option<HalfPlane>);
     /// Solves with the current data.
     fn solve(&mut self) -> Result<QpSolve, PlanError>;
     /// The trajectory of `agent` from the last solve.
@@ -120,3 +128,20 @@ pub(crate) fn stage_weight(
 
 /// A representative separation row for setup, so clarabel's equilibration sees sane values.
 pub(crate) const SETUP_ETA: [f64; 2] = [std::f64::consts::FRAC_1_SQRT_2; 2];
+
+/// Σ_i F_i (6.13) with the terminal weight.
+pub(crate) fn total_cost(cost: &PlanCost, trajs: &[Trajectory], refs: &[DVector<f64>]) -> f64 {
+    trajs
+        .iter()
+        .zip(refs)
+        .map(|(t, r)| cost.trajectory_cost(&t.states, &t.inputs, r))
+        .sum()
+}
+
+/// Positions `[agent][k]`, k = 0..=N.
+pub(crate) fn positions(model: &PlanModel, trajs: &[Trajectory]) -> Vec<Vec<[f64; 2]>> {
+    trajs
+        .iter()
+        .map(|t| t.states.iter().map(|s| model.position(s)).collect())
+        .collect()
+}

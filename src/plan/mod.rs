@@ -28,6 +28,7 @@ mod central;
 mod collision;
 mod condensed;
 pub mod config;
+mod cputime;
 mod csc;
 mod horizon;
 pub mod model;

@@ -72,29 +72,34 @@ pub struct AgentPlan {
     pub inputs: Vec<[f64; 2]>,
 }
 
-/// Where the planner's time went, ms.
+/// Where the planner's time went, ms. Assembly and solve are wall time on the planner's
+/// clock (centralised) or the slowest agent's CPU time (distributed).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Timings {
     /// Building/updating QP data (linearisation, gradients, bounds).
     pub assembly_ms: f64,
     /// Inside clarabel.
     pub solve_ms: f64,
-    /// The whole call, wall clock.
+    /// The whole call, wall clock (what the time budget is checked against).
     pub total_ms: f64,
+    /// CPU time of the calling thread during the call: the centralised planner's whole work,
+    /// independent of other load on the machine (distributed: the front-end's share only).
+    pub cpu_ms: f64,
     /// Distributed only: each agent's own compute.
     pub per_agent: Vec<AgentTimings>,
 }
 
-/// One ADMM agent's time in a call, ms.
+/// One ADMM agent's time in a call, ms: CPU time of its thread for the work (what it would
+/// need on a processor of its own), wall time for waiting.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct AgentTimings {
     /// Prediction QPs (7.6)/(7.7).
     pub prediction_ms: f64,
     /// Coordination QPs (7.8)/(7.9), including their linearisation.
     pub coordination_ms: f64,
-    /// Compute time of the agent (all its work except waiting for messages).
+    /// All of the agent's work in the call.
     pub compute_ms: f64,
-    /// Waiting for neighbours' messages.
+    /// Waiting for neighbours' messages (wall time).
     pub waiting_ms: f64,
 }
 

@@ -17,9 +17,11 @@ use nalgebra::DVector;
 
 use super::PlanError;
 use super::admm::AdmmNetwork;
-use super::central::{CentralSolver, positions};
+use super::central::CentralSolver;
 use super::config::{MpcConfig, SolverKind};
+use super::cputime::thread_cpu_s;
 use super::horizon::Trajectory;
+use super::horizon::positions;
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Timings,
@@ -165,6 +167,7 @@ impl Planner {
     /// state length, non-finite numbers, Δ ≤ 0); every solver outcome is a status.
     pub fn plan(&mut self, req: &PlanRequest) -> Result<PlanOutcome, PlanError> {
         let t_start = self.clock.now_s();
+        let cpu_start = thread_cpu_s();
         self.check(req)?;
         let n_h = self.config.horizon;
         let s0: Vec<DVector<f64>> = req
@@ -264,6 +267,7 @@ impl Planner {
         }
         let total_s = self.clock.now_s() - t_start;
         outcome.timings.total_ms = total_s * 1e3;
+        outcome.timings.cpu_ms = (thread_cpu_s() - cpu_start) * 1e3;
         if total_s > self.config.time_budget_ms * 1e-3 {
             outcome.status = PlanStatus::TimeBudgetExceeded;
             outcome.reason = Some(format!(

@@ -80,8 +80,16 @@ impl Qp {
             input_sparse_dropzeros: false,
             max_iter: 100,
             time_limit: time_limit_s,
+            // Measured on the planner's QPs: refinement costs a third of each solve and the
+            // 1e-7 tolerances save one or two interior-point iterations; plans still agree
+            // with an independent KKT solve to ~1e-9 (tests/plan_reference.rs).
+            iterative_refinement_enable: false,
+            tol_gap_abs: 1e-7,
+            tol_gap_rel: 1e-7,
+            tol_feas: 1e-7,
             ..DefaultSettings::default()
         };
+
         let mut cones = Vec::new();
         if n_eq > 0 {
             cones.push(ZeroConeT(n_eq));

@@ -11,7 +11,7 @@ use nalgebra::DVector;
 use super::PlanError;
 use super::csc::{PatternBuilder, Slot};
 use super::horizon::{
-    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, Trajectory, stage_weight,
+    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, SepRow, Trajectory, stage_weight,
 };
 use super::model::{PlanCost, PlanModel};
 use super::qp::{Qp, QpSolve};
@@ -24,9 +24,9 @@ pub(crate) struct SparseQp {
     agents: Vec<AgentData>,
     /// P slots of the position diagonal, [agent][k − 1][axis].
     p_pos_slots: Vec<Vec<[Slot; 2]>>,
-    /// A slots of separation rows, [pair][k − 1] = (η_x, η_y on i; η_x, η_y on j).
-    sep_slots: Vec<Vec<[Slot; 4]>>,
-    sep_rows: Vec<Vec<Option<HalfPlane>>>,
+    /// A slots of separation rows, per row: (η_x, η_y on i; η_x, η_y on j).
+    sep_slots: Vec<[Slot; 4]>,
+    sep_rows: Vec<Option<HalfPlane>>,
     first_sep_row: usize,
     dirty_p: bool,
     dirty_a: bool,
@@ -100,7 +100,7 @@ impl SparseQp {
             0
         };
         let first_sep_row = n_eq + n_inputs + n_arena;
-        let m = first_sep_row + shape.pairs.len() * n_h;
+        let m = first_sep_row + shape.rows.len();
         let mut ab = PatternBuilder::new(m, n);
         let mut b = vec![0.0; m];
         let (a_d, b_d) = (model.a_d(), model.b_d());
@@ -149,27 +149,23 @@ impl SparseQp {
                 }
             }
         }
-        let mut sep_slots = Vec::with_capacity(shape.pairs.len());
-        for &(i, j) in &shape.pairs {
-            let mut slots = Vec::with_capacity(n_h);
-            for k in 1..=n_h {
-                let e = SETUP_ETA;
-                slots.push([
-                    ab.push(row, s_col(i, k, pos[0]), -e[0]),
-                    ab.push(row, s_col(i, k, pos[1]), -e[1]),
-                    ab.push(row, s_col(j, k, pos[0]), e[0]),
-                    ab.push(row, s_col(j, k, pos[1]), e[1]),
-                ]);
-                b[row] = 1.0;
-                row += 1;
-            }
-            sep_slots.push(slots);
+        let mut sep_slots = Vec::with_capacity(shape.rows.len());
+        for &SepRow { i, j, k } in &shape.rows {
+            let e = SETUP_ETA;
+            sep_slots.push([
+                ab.push(row, s_col(i, k, pos[0]), -e[0]),
+                ab.push(row, s_col(i, k, pos[1]), -e[1]),
+                ab.push(row, s_col(j, k, pos[0]), e[0]),
+                ab.push(row, s_col(j, k, pos[1]), e[1]),
+            ]);
+            b[row] = 1.0;
+            row += 1;
         }
         let bad = || PlanError::Setup("sparse QP pattern out of range".into());
         let p = pb.build().ok_or_else(bad)?;
         let a = ab.build().ok_or_else(bad)?;
         let qp = Qp::new(p, vec![0.0; n], a, b, n_eq, shape.time_limit_s)?;
-        let sep_rows = vec![vec![None; n_h]; shape.pairs.len()];
+        let sep_rows = vec![None; shape.rows.len()];
         let mut out = Self {
             model: model.clone(),
             cost: cost.clone(),
@@ -242,9 +238,9 @@ impl HorizonQp for SparseQp {
         self.write_linear(agent);
     }
 
-    fn set_separation(&mut self, pair: usize, k: usize, row: Option<HalfPlane>) {
-        if self.sep_rows[pair][k - 1] != row {
-            self.sep_rows[pair][k - 1] = row;
+    fn set_separation(&mut self, index: usize, row: Option<HalfPlane>) {
+        if self.sep_rows[index] != row {
+            self.sep_rows[index] = row;
             self.dirty_a = true;
         }
     }
@@ -265,21 +261,17 @@ impl HorizonQp for SparseQp {
             self.dirty_p = false;
         }
         if self.dirty_a {
-            for pair in 0..self.shape.pairs.len() {
-                for k in 1..=n_h {
-                    let row = self.first_sep_row + pair * n_h + (k - 1);
-                    let (eta, b) = match self.sep_rows[pair][k - 1] {
-                        Some(h) => (h.eta, -h.l),
-                        None => ([0.0; 2], 1.0),
-                    };
-                    let slots = self.sep_slots[pair][k - 1];
-                    let a = self.qp.a_mut();
-                    a.set(slots[0], -eta[0]);
-                    a.set(slots[1], -eta[1]);
-                    a.set(slots[2], eta[0]);
-                    a.set(slots[3], eta[1]);
-                    self.qp.b_mut()[row] = b;
-                }
+            for (index, slots) in self.sep_slots.iter().enumerate() {
+                let (eta, b) = match self.sep_rows[index] {
+                    Some(h) => (h.eta, -h.l),
+                    None => ([0.0; 2], 1.0),
+                };
+                let a = self.qp.a_mut();
+                a.set(slots[0], -eta[0]);
+                a.set(slots[1], -eta[1]);
+                a.set(slots[2], eta[0]);
+                a.set(slots[3], eta[1]);
+                self.qp.b_mut()[self.first_sep_row + index] = b;
             }
             self.dirty_a = false;
         }

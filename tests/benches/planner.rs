@@ -64,7 +64,8 @@ impl Flight {
         self.planner.reset();
     }
 
-    /// One call; returns (wall time, the slowest agent's compute time or the wall time).
+    /// One call; returns (wall time, CPU time): the planner thread's CPU time for the
+    /// centralised planner, the slowest agent's CPU time for the distributed one.
     fn call(&mut self) -> (Duration, Duration) {
         if self.steps == RESTART_STEPS {
             self.restart();
@@ -87,17 +88,16 @@ impl Flight {
         let t = Instant::now();
         let out = self.planner.plan(&req).expect("request fits");
         let wall = t.elapsed();
-        let agent_ms = out
-            .timings
-            .per_agent
-            .iter()
-            .map(|a| a.compute_ms)
-            .fold(0.0, f64::max);
-        let per_agent = if out.timings.per_agent.is_empty() {
-            wall
+        let cpu_ms = if out.timings.per_agent.is_empty() {
+            out.timings.cpu_ms
         } else {
-            Duration::from_secs_f64(agent_ms * 1e-3)
+            out.timings
+                .per_agent
+                .iter()
+                .map(|a| a.compute_ms)
+                .fold(0.0, f64::max)
         };
+        let cpu = Duration::from_secs_f64(cpu_ms * 1e-3);
         let commands = out.commands();
         for (i, s) in self.states.iter_mut().enumerate() {
             let u = DVector::from_column_slice(&self.applied[i]);
@@ -105,7 +105,7 @@ impl Flight {
             self.applied[i] = commands[i];
         }
         self.steps += 1;
-        (wall, per_agent)
+        (wall, cpu)
     }
 }
 
@@ -120,17 +120,19 @@ fn mpc_calls(c: &mut Criterion) {
     for solver in [SolverKind::Centralised, SolverKind::Distributed] {
         let mut group = c.benchmark_group(format!("mpc_call/{solver}"));
         group.sample_size(10).warm_up_time(Duration::from_secs(1));
+        let cpu_name = match solver {
+            SolverKind::Centralised => "cpu",
+            SolverKind::Distributed => "per_agent_cpu",
+        };
         for (name, file, horizon) in CASES {
             let mut flight = Flight::new(file, solver, horizon);
             group.bench_function(format!("{name}/wall"), |b| {
                 b.iter_custom(|iters| (0..iters).map(|_| flight.call().0).sum())
             });
-            if solver == SolverKind::Distributed {
-                let mut flight = Flight::new(file, solver, horizon);
-                group.bench_function(format!("{name}/per_agent"), |b| {
-                    b.iter_custom(|iters| (0..iters).map(|_| flight.call().1).sum())
-                });
-            }
+            let mut flight = Flight::new(file, solver, horizon);
+            group.bench_function(format!("{name}/{cpu_name}"), |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| flight.call().1).sum())
+            });
         }
         group.finish();
     }
@@ -156,32 +158,35 @@ fn one_shot(c: &mut Criterion) {
 /// Median and p99 per call over fixed runs, which criterion does not report.
 fn percentiles() {
     println!(
-        "\nper-call percentiles (ms) over 200 calls of a simulated flight, restarted every {RESTART_STEPS}:"
+        "\nper-call times (ms) over a simulated flight restarted every {RESTART_STEPS} calls; \
+         cpu = planner thread (centralised) or slowest agent (distributed)"
     );
     println!(
-        "{:<14} {:<12} {:>9} {:>9} {:>9} {:>9}",
-        "case", "solver", "median", "p99", "max", "mean"
+        "{:<9} {:<12} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "case", "solver", "calls", "wall med", "wall p99", "cpu med", "cpu p99", "cpu max"
     );
     for (name, file, horizon) in CASES {
         for solver in [SolverKind::Centralised, SolverKind::Distributed] {
             let mut flight = Flight::new(file, solver, horizon);
             let calls = if name == "m25_n10" { 60 } else { 200 };
-            let (wall, agent): (Vec<f64>, Vec<f64>) = (0..calls)
+            let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..calls)
                 .map(|_| {
-                    let (w, a) = flight.call();
-                    (w.as_secs_f64() * 1e3, a.as_secs_f64() * 1e3)
+                    let (w, c) = flight.call();
+                    (w.as_secs_f64() * 1e3, c.as_secs_f64() * 1e3)
                 })
                 .unzip();
-            let row = |label: &str, s: Stats| {
-                println!(
-                    "{:<14} {:<12} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
-                    name, label, s.median, s.p99, s.max, s.mean
-                )
-            };
-            row(&format!("{solver}"), Stats::of(&wall));
-            if solver == SolverKind::Distributed {
-                row("  per agent", Stats::of(&agent));
-            }
+            let (w, c) = (Stats::of(&wall), Stats::of(&cpu));
+            println!(
+                "{:<9} {:<12} {:>6} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
+                name,
+                solver.to_string(),
+                calls,
+                w.median,
+                w.p99,
+                c.median,
+                c.p99,
+                c.max
+            );
         }
     }
 }

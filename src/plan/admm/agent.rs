@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::config::MpcConfig;
+use super::super::cputime::thread_cpu_s;
 use super::super::horizon::{self, HorizonQp, HorizonShape};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
@@ -63,7 +64,7 @@ pub(crate) struct Agent {
     pending: Vec<PeerMsg>,
 }
 
-/// Time spent per activity in one call, s.
+/// Time spent per activity in one call, s: CPU time for the work, wall time for waiting.
 #[derive(Default)]
 struct Clocks {
     prediction: f64,
@@ -83,7 +84,7 @@ impl Agent {
         let shape = HorizonShape {
             agents: 1,
             horizon: config.horizon,
-            pairs: Vec::new(),
+            rows: Vec::new(),
             arena: config.arena,
             u_max: config.u_max_mps,
             time_limit_s: config.time_budget_ms * 1e-3,
@@ -133,6 +134,7 @@ impl Agent {
 
     fn serve(&mut self, setup: CallSetup) -> AgentReport {
         let t0 = Instant::now();
+        let cpu0 = thread_cpu_s();
         self.call = setup.call;
         self.pending.retain(|m| m.call >= setup.call);
         if setup.cold {
@@ -165,11 +167,10 @@ impl Agent {
         } else {
             self.warm = false;
         }
-        let total = t0.elapsed().as_secs_f64();
         report.prediction_s = clocks.prediction;
         report.coordination_s = clocks.coordination;
         report.waiting_s = clocks.waiting;
-        report.compute_s = (total - clocks.waiting).max(0.0);
+        report.compute_s = thread_cpu_s() - cpu0;
         report
     }
 
@@ -281,7 +282,7 @@ impl Agent {
             }
 
             // 3.–4. linearisation around (p_i, p_j) and coordination (7.8)/(7.9).
-            let t_coord = Instant::now();
+            let t_coord = thread_cpu_s();
             let qp = match self.coordination.entry(n_peers) {
                 std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                 std::collections::hash_map::Entry::Vacant(e) => {
@@ -322,7 +323,7 @@ impl Agent {
                 // No new copies: report an unconverged iteration.
                 res.dual = f64::INFINITY;
             }
-            clocks.coordination += t_coord.elapsed().as_secs_f64();
+            clocks.coordination += thread_cpu_s() - t_coord;
 
             // 5. mediation (7.4).
             res.primal_m = res.primal_m.max(max_diff(&p_i, &self.w_self));
@@ -378,9 +379,9 @@ impl Agent {
 
     /// Solves the prediction QP and returns p_i(1..N).
     fn predict(&mut self, clocks: &mut Clocks) -> Result<Path, StopReason> {
-        let t = Instant::now();
+        let t = thread_cpu_s();
         let res = self.prediction.solve();
-        clocks.prediction += t.elapsed().as_secs_f64();
+        clocks.prediction += thread_cpu_s() - t;
         match res {
             Ok(r) if r.status.has_solution() => {
                 let traj = self.prediction.trajectory(0);

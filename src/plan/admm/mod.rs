@@ -210,7 +210,7 @@ impl AdmmNetwork {
         let stops: Vec<StopReason> = reports.iter().map(|r| r.stop).collect();
         let trajectories: Vec<Trajectory> =
             reports.into_iter().filter_map(|r| r.trajectory).collect();
-        run.objective = Some(super::central::total_cost(&self.cost, &trajectories, refs));
+        run.objective = Some(super::horizon::total_cost(&self.cost, &trajectories, refs));
         let last_primal = run.residuals.last().map_or(0.0, |r| r.primal_m);
         if stops.contains(&StopReason::Budget) {
             run.status = PlanStatus::IterationCap;
@@ -224,7 +224,7 @@ impl AdmmNetwork {
                 self.config.admm_max_iterations
             ));
         }
-        let positions = super::central::positions(&self.model, &trajectories);
+        let positions = super::horizon::positions(&self.model, &trajectories);
         if let Some(sep) = min_separation(&positions)
             && sep.distance_m < delta_m - SEPARATION_SLACK_M
         {
