@@ -216,7 +216,11 @@ fn a_head_on_swap_neither_deadlocks_nor_loses_separation() {
         let sep = r.min_separation.expect("pair");
         assert!(sep.distance_m >= s.delta_m - 1e-6, "{solver}: {sep:?}");
         for (i, a) in r.agents.iter().enumerate() {
-            assert!(a.reached_at_s.is_some(), "{solver}: agent {i} stuck {:.3} m away", a.final_distance_m);
+            assert!(
+                a.reached_at_s.is_some(),
+                "{solver}: agent {i} stuck {:.3} m away",
+                a.final_distance_m
+            );
         }
     }
 }
