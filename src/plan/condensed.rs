@@ -134,8 +134,8 @@ impl CondensedQp {
             }
         }
         let mut sep_slots = Vec::with_capacity(shape.rows.len());
-        let mut row = first_sep_row;
-        for &SepRow { i, j, k } in &shape.rows {
+        for (index, &SepRow { i, j, k }) in shape.rows.iter().enumerate() {
+            let row = first_sep_row + index;
             let mut slots = Vec::new();
             for mm in 0..k {
                 let g = &a_pow_b[k - 1 - mm];
@@ -149,7 +149,6 @@ impl CondensedQp {
                 }
             }
             b[row] = 1.0;
-            row += 1;
             sep_slots.push(slots);
         }
         let bad = || PlanError::Setup("condensed QP pattern out of range".into());

@@ -106,8 +106,10 @@ pub struct MpcConfig {
     pub admm_primal_tol_m: f64,
     /// … and the dual residual ρ·max |w − w_prev| is below this (0.2 = 5 mm at ρ = 40).
     pub admm_dual_tol: f64,
-    /// Agents closer than this exchange plans (neighbour set (5.4)), m. Pairs farther apart
-    /// cannot meet within the default horizon: 2·u_max·N·T = 2 m < 3 m.
+    /// Agents closer than this exchange plans (neighbour set (5.4)), m. With the Crazyflie
+    /// model two agents close at most ~1.6 m in N = 10 steps of 0.1 s, so 3 m covers every
+    /// pair that can meet within the default horizon (not within N = 20: pairs then start
+    /// coordinating when they come within range, still more than a second before they meet).
     pub neighbour_range_m: f64,
     /// Plan from the state predicted one period ahead with the input already committed for
     /// the coming period (seed Section 9.1). On by default.
@@ -240,12 +242,6 @@ impl MpcConfig {
                 }
             }
         }
-    }
-
-    /// Reach of one agent over the whole horizon if it flew at u_max on both axes, m: pairs
-    /// farther apart than 2× this plus Δ cannot meet within the horizon.
-    pub fn horizon_reach_m(&self) -> f64 {
-        std::f64::consts::SQRT_2 * self.u_max_mps * self.horizon as f64 * self.period_s
     }
 }
 

@@ -22,13 +22,11 @@ use super::super::cputime::thread_cpu_s;
 use super::super::horizon::{self, HorizonQp, HorizonShape};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
+use super::mailbox::{Control, Mailbox, Phase};
 use super::messages::{
-    AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, PeerMsg, StopReason,
+    AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, StopReason,
 };
 use crate::plan::PlanError;
-
-/// A neighbour silent for this long is treated as stopped (it crashed or left the range).
-const PEER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// What agent i keeps about neighbour j.
 struct PeerState {
@@ -58,10 +56,7 @@ pub(crate) struct Agent {
     w_self: Path,
     peers: BTreeMap<usize, PeerState>,
     warm: bool,
-    call: u64,
-    inbox: Receiver<Envelope>,
-    outbox: Vec<Sender<Envelope>>,
-    pending: Vec<PeerMsg>,
+    mail: Mailbox,
 }
 
 /// Time spent per activity in one call, s: CPU time for the work, wall time for waiting.
@@ -105,29 +100,16 @@ impl Agent {
             w_self: vec![[0.0; 2]; n_h],
             peers: BTreeMap::new(),
             warm: false,
-            call: 0,
-            inbox,
-            outbox,
-            pending: Vec::new(),
+            mail: Mailbox::new(id, inbox, outbox),
         })
     }
 
     /// The agent's thread body: serve calls until shut down.
     pub(crate) fn run(mut self, reports: Sender<AgentReport>) {
-        loop {
-            match self.inbox.recv() {
-                Ok(Envelope::Start(setup)) => {
-                    let report = self.serve(setup);
-                    if reports.send(report).is_err() {
-                        return;
-                    }
-                }
-                Ok(Envelope::Peer(msg)) => {
-                    if msg.call > self.call {
-                        self.pending.push(msg);
-                    }
-                }
-                Ok(Envelope::Shutdown) | Err(_) => return,
+        while let Control::Start(setup) = self.mail.next_control() {
+            let report = self.serve(setup);
+            if reports.send(report).is_err() {
+                return;
             }
         }
     }
@@ -135,8 +117,6 @@ impl Agent {
     fn serve(&mut self, setup: CallSetup) -> AgentReport {
         let t0 = Instant::now();
         let cpu0 = thread_cpu_s();
-        self.call = setup.call;
-        self.pending.retain(|m| m.call >= setup.call);
         if setup.cold {
             self.warm = false;
         }
@@ -160,7 +140,7 @@ impl Agent {
         // Neighbours may still wait for this agent (it stopped early, or they are new and it
         // failed before learning of them): tell every neighbour of this call it is done.
         for &j in &setup.neighbours {
-            self.send(j, report.iterations, PeerBody::Final);
+            self.mail.send(j, report.iterations, PeerBody::Final);
         }
         if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
             report.trajectory = Some(self.prediction.trajectory(0));
@@ -272,7 +252,7 @@ impl Agent {
                 p: sent.clone(),
                 target_m,
             });
-            for (j, body) in self.gather(t, true, clocks) {
+            for (j, body) in self.gather(t, Phase::Positions, clocks) {
                 if let (Some(peer), PeerBody::Positions { p, target_m }) =
                     (self.peers.get_mut(&j), body)
                 {
@@ -344,7 +324,7 @@ impl Agent {
                 .map(|(&j, p)| (j, p.lambda_out.clone(), p.w_out.clone()))
                 .collect();
             for (j, lambda, w) in proposals {
-                self.send(
+                self.mail.send(
                     j,
                     t,
                     PeerBody::Proposal {
@@ -354,7 +334,7 @@ impl Agent {
                     },
                 );
             }
-            for (j, body) in self.gather(t, false, clocks) {
+            for (j, body) in self.gather(t, Phase::Proposals, clocks) {
                 if let (
                     Some(peer),
                     PeerBody::Proposal {
@@ -397,91 +377,33 @@ impl Agent {
         }
     }
 
-    fn send(&self, to: usize, iteration: u32, body: PeerBody) {
-        if let Some(tx) = self.outbox.get(to) {
-            // A closed inbox means that agent is gone; the network notices when it collects.
-            let _ = tx.send(Envelope::Peer(PeerMsg {
-                from: self.id,
-                call: self.call,
-                iteration,
-                body,
-            }));
-        }
-    }
-
     /// Sends `body()` to every neighbour that is still iterating.
     fn broadcast(&self, iteration: u32, body: impl Fn() -> PeerBody) {
         for (&j, peer) in &self.peers {
             if !peer.frozen {
-                self.send(j, iteration, body());
+                self.mail.send(j, iteration, body());
             }
         }
     }
 
-    /// Collects one message of iteration `t` (positions if `first`, else proposals) from
-    /// every neighbour still iterating; a `Final` freezes its sender instead.
-    fn gather(&mut self, t: u32, first: bool, clocks: &mut Clocks) -> Vec<(usize, PeerBody)> {
+    /// Collects iteration `t`'s `phase` message from every neighbour still iterating;
+    /// neighbours that stopped are frozen (their last messages stand).
+    fn gather(&mut self, t: u32, phase: Phase, clocks: &mut Clocks) -> Vec<(usize, PeerBody)> {
         let t_wait = Instant::now();
-        let mut waiting: Vec<usize> = self
+        let from: Vec<usize> = self
             .peers
             .iter()
             .filter(|(_, p)| !p.frozen)
             .map(|(&j, _)| j)
             .collect();
-        let mut got = Vec::with_capacity(waiting.len());
-        let matches = |m: &PeerMsg, call: u64| {
-            m.call == call
-                && match m.body {
-                    PeerBody::Final => true,
-                    PeerBody::Positions { .. } => first && m.iteration == t,
-                    PeerBody::Proposal { .. } => !first && m.iteration == t,
-                }
-        };
-        let mut idx = 0;
-        while idx < self.pending.len() {
-            if waiting.contains(&self.pending[idx].from) && matches(&self.pending[idx], self.call) {
-                let m = self.pending.remove(idx);
-                self.accept(m, &mut waiting, &mut got);
-            } else {
-                idx += 1;
-            }
-        }
-        while !waiting.is_empty() {
-            match self.inbox.recv_timeout(PEER_TIMEOUT) {
-                Ok(Envelope::Peer(m)) => {
-                    if m.call < self.call {
-                        continue;
-                    }
-                    if waiting.contains(&m.from) && matches(&m, self.call) {
-                        self.accept(m, &mut waiting, &mut got);
-                    } else {
-                        self.pending.push(m);
-                    }
-                }
-                // The network never starts a call while one is running; a shutdown, a closed
-                // inbox or a silent neighbour ends the wait (its last messages stand).
-                Ok(Envelope::Start(_)) | Ok(Envelope::Shutdown) | Err(_) => {
-                    for j in waiting.drain(..) {
-                        if let Some(p) = self.peers.get_mut(&j) {
-                            p.frozen = true;
-                        }
-                    }
-                }
+        let got = self.mail.gather(&from, t, phase);
+        for j in got.stopped {
+            if let Some(p) = self.peers.get_mut(&j) {
+                p.frozen = true;
             }
         }
         clocks.waiting += t_wait.elapsed().as_secs_f64();
-        got
-    }
-
-    fn accept(&mut self, m: PeerMsg, waiting: &mut Vec<usize>, got: &mut Vec<(usize, PeerBody)>) {
-        waiting.retain(|&j| j != m.from);
-        if let PeerBody::Final = m.body {
-            if let Some(p) = self.peers.get_mut(&m.from) {
-                p.frozen = true;
-            }
-        } else {
-            got.push((m.from, m.body));
-        }
+        got.messages
     }
 }
 

@@ -13,6 +13,7 @@
 
 mod agent;
 mod coordination;
+mod mailbox;
 mod messages;
 
 use std::sync::mpsc::{self, Receiver, Sender};

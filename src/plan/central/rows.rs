@@ -1,0 +1,157 @@
+//! The centralised QP's separation rows: which (pair, step)s get one, the QP pattern that
+//! holds them (rebuilt when a needed row is missing, or the pattern has grown far larger than
+//! needed), and setting them linearised around a nominal (6.5)/(6.6)/(6.20).
+
+use std::collections::{BTreeSet, HashMap};
+
+use super::super::PlanError;
+use super::super::collision::{PairGeometry, linearise_pair};
+use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory};
+use super::super::planner::Clock;
+use super::super::qp::QpStatus;
+use super::{Built, Call, CentralSolver, PATTERN_NEAR_M};
+
+impl CentralSolver {
+    pub(super) fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
+        self.built
+            .as_mut()
+            .map(|b| &mut b.qp)
+            .ok_or_else(|| PlanError::Setup("centralised QP missing".into()))
+    }
+
+    /// Reachable (pair, step)s whose nominal agents are within Δ + `margin_m`.
+    pub(super) fn near_rows(
+        &self,
+        call: &Call,
+        nominal: &[Vec<[f64; 2]>],
+        margin_m: f64,
+    ) -> Vec<SepRow> {
+        call.reachable
+            .iter()
+            .filter(|r| {
+                let (a, b) = (nominal[r.i][r.k], nominal[r.j][r.k]);
+                (a[0] - b[0]).hypot(a[1] - b[1]) < call.delta_m + margin_m
+            })
+            .copied()
+            .collect()
+    }
+
+    /// Builds a QP whose pattern holds `needed` and `wider` rows, with the call's data.
+    pub(super) fn rebuild(
+        &mut self,
+        call: &Call,
+        needed: &BTreeSet<SepRow>,
+        wider: &[SepRow],
+    ) -> Result<(), PlanError> {
+        let mut rows: BTreeSet<SepRow> = needed.clone();
+        rows.extend(wider.iter().copied());
+        let rows: Vec<SepRow> = rows.into_iter().collect();
+        let shape = HorizonShape {
+            agents: self.agents,
+            horizon: self.config.horizon,
+            rows: rows.clone(),
+            arena: self.config.arena,
+            u_max: self.config.u_max_mps,
+            time_limit_s: self.config.time_budget_ms * 1e-3,
+        };
+        let mut qp = horizon::build(self.config.formulation, &self.model, &self.cost, shape)?;
+        for i in 0..self.agents {
+            qp.set_initial(i, &call.s0[i]);
+            qp.set_reference(i, &call.refs[i]);
+        }
+        let index = rows.iter().enumerate().map(|(n, r)| (*r, n)).collect();
+        self.built = Some(Built { rows, index, qp });
+        Ok(())
+    }
+
+    /// Makes sure the pattern holds `rows_on` (rebuilding if not, or if it has grown far
+    /// larger than needed), then sets those rows linearised around `nominal` and every other
+    /// row inactive. Returns the rows set.
+    pub(super) fn set_rows(
+        &mut self,
+        call: &mut Call,
+        nominal: &[Vec<[f64; 2]>],
+        rows_on: &BTreeSet<SepRow>,
+    ) -> Result<Vec<(SepRow, HalfPlane)>, PlanError> {
+        let fits = self.built.as_ref().is_some_and(|b| {
+            rows_on.iter().all(|r| b.index.contains_key(r))
+                && b.rows.len() <= 3 * rows_on.len() + 64
+        });
+        if fits {
+            let b = self
+                .built
+                .as_mut()
+                .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+            for i in 0..self.agents {
+                b.qp.set_initial(i, &call.s0[i]);
+                b.qp.set_reference(i, &call.refs[i]);
+            }
+        } else {
+            let wider = self.near_rows(call, nominal, PATTERN_NEAR_M);
+            self.rebuild(call, rows_on, &wider)?;
+        }
+        let n_h = self.config.horizon;
+        // (6.5)/(6.6)/(6.20) per pair around the nominal (one linearisation per pair).
+        let mut per_pair: HashMap<(usize, usize), Vec<HalfPlane>> = HashMap::new();
+        for r in rows_on {
+            per_pair.entry((r.i, r.j)).or_insert_with(|| {
+                let (ri, rj) = (
+                    self.model.position(&call.refs[r.i]),
+                    self.model.position(&call.refs[r.j]),
+                );
+                let geometry = PairGeometry {
+                    delta_m: call.delta_m,
+                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
+                    reach_m: &self.reach_m[1..],
+                };
+                linearise_pair(
+                    &nominal[r.i][1..=n_h],
+                    &nominal[r.j][1..=n_h],
+                    &geometry,
+                    r.i,
+                    r.j,
+                )
+            });
+        }
+        let b = self
+            .built
+            .as_mut()
+            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+        let mut set = Vec::with_capacity(rows_on.len());
+        for (n, r) in b.rows.iter().enumerate() {
+            let row = rows_on
+                .contains(r)
+                .then(|| per_pair.get(&(r.i, r.j)).map(|rows| rows[r.k - 1]))
+                .flatten();
+            b.qp.set_separation(n, row);
+            if let Some(h) = row {
+                set.push((*r, h));
+            }
+        }
+        Ok(set)
+    }
+
+    /// Solves with every separation row inactive.
+    pub(super) fn solve_without_rows(
+        &mut self,
+        call: &mut Call,
+        clock: &dyn Clock,
+    ) -> Result<(QpStatus, Vec<Trajectory>), PlanError> {
+        let b = self
+            .built
+            .as_mut()
+            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+        for i in 0..self.agents {
+            b.qp.set_initial(i, &call.s0[i]);
+            b.qp.set_reference(i, &call.refs[i]);
+        }
+        for n in 0..b.rows.len() {
+            b.qp.set_separation(n, None);
+        }
+        let t = clock.now_s();
+        let res = b.qp.solve()?;
+        call.solve_s += clock.now_s() - t;
+        let trajs = (0..self.agents).map(|i| b.qp.trajectory(i)).collect();
+        Ok((res.status, trajs))
+    }
+}
