@@ -10,8 +10,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use cfswarm::plan::{
-    AgentRequest, OfflineOptions, PlanModel, PlanRequest, Planner, Scenario, SolverKind,
-    offline::Stats, run_offline,
+    AgentRequest, Formulation, OfflineOptions, PlanModel, PlanRequest, Planner, Scenario,
+    SolverKind, offline::Stats, run_offline,
 };
 use criterion::{Criterion, criterion_group};
 use nalgebra::DVector;
@@ -31,11 +31,16 @@ const RESTART_STEPS: usize = 60;
 
 impl Flight {
     fn new(file: &str, solver: SolverKind, horizon: usize) -> Self {
+        Self::with_formulation(file, solver, horizon, Formulation::default())
+    }
+
+    fn with_formulation(file: &str, solver: SolverKind, horizon: usize, f: Formulation) -> Self {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
         let scenario = Scenario::load(&path).expect("scenario");
         let mut config = scenario.mpc.clone();
         config.solver = solver;
         config.horizon = horizon;
+        config.formulation = f;
         // Measure the work; never let the budget cut a call short.
         config.time_budget_ms = 60_000.0;
         let model = scenario.build_model(config.period_s).expect("model");
@@ -155,43 +160,75 @@ fn one_shot(c: &mut Criterion) {
     group.finish();
 }
 
-/// Median and p99 per call over fixed runs, which criterion does not report.
+/// Sparse (states as variables, (6.26)) against condensed (inputs only), centralised.
+fn formulations(c: &mut Criterion) {
+    let mut group = c.benchmark_group("formulation");
+    group.sample_size(10).warm_up_time(Duration::from_secs(1));
+    for f in [Formulation::Sparse, Formulation::Condensed] {
+        let label = format!("{f:?}").to_lowercase();
+        for (name, file, horizon) in [CASES[0], CASES[1], CASES[2]] {
+            let mut flight = Flight::with_formulation(file, SolverKind::Centralised, horizon, f);
+            group.bench_function(format!("{label}/{name}/cpu"), |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| flight.call().1).sum())
+            });
+        }
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/scenario-seed-1.toml");
+        let mut scenario = Scenario::load(&path).expect("scenario");
+        scenario.mpc.formulation = f;
+        group.bench_function(format!("{label}/one_shot_n100_m3"), |b| {
+            b.iter(|| run_offline(&scenario, &OfflineOptions::default()).expect("runs"))
+        });
+    }
+    group.finish();
+}
+
+/// Median and p99 per call, which criterion does not report; the first call of a flight
+/// (no previous plan: a solve without separation rows first, and a QP build) apart.
 fn percentiles() {
     println!(
-        "\nper-call times (ms) over a simulated flight restarted every {RESTART_STEPS} calls; \
-         cpu = planner thread (centralised) or slowest agent (distributed)"
+        "\nper-call times (ms) over flights of {RESTART_STEPS} calls; cpu = planner thread \
+         (centralised) or slowest agent (distributed); first = first call of a flight"
     );
     println!(
-        "{:<9} {:<12} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10}",
-        "case", "solver", "calls", "wall med", "wall p99", "cpu med", "cpu p99", "cpu max"
+        "{:<9} {:<12} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "case", "solver", "calls", "wall med", "wall p99", "cpu med", "cpu p99", "cpu max", "first"
     );
     for (name, file, horizon) in CASES {
         for solver in [SolverKind::Centralised, SolverKind::Distributed] {
             let mut flight = Flight::new(file, solver, horizon);
-            let calls = if name == "m25_n10" { 60 } else { 200 };
-            let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..calls)
-                .map(|_| {
+            let flights = if name == "m25_n10" { 1 } else { 4 };
+            let (mut wall, mut cpu, mut first) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..flights {
+                flight.restart();
+                for step in 0..RESTART_STEPS {
                     let (w, c) = flight.call();
-                    (w.as_secs_f64() * 1e3, c.as_secs_f64() * 1e3)
-                })
-                .unzip();
+                    let (w, c) = (w.as_secs_f64() * 1e3, c.as_secs_f64() * 1e3);
+                    if step == 0 {
+                        first.push(w);
+                    } else {
+                        wall.push(w);
+                        cpu.push(c);
+                    }
+                }
+            }
             let (w, c) = (Stats::of(&wall), Stats::of(&cpu));
             println!(
-                "{:<9} {:<12} {:>6} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
+                "{:<9} {:<12} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
                 name,
                 solver.to_string(),
-                calls,
+                wall.len(),
                 w.median,
                 w.p99,
                 c.median,
                 c.p99,
-                c.max
+                c.max,
+                Stats::of(&first).max
             );
         }
     }
 }
 
-criterion_group!(benches, mpc_calls, one_shot);
+criterion_group!(benches, mpc_calls, one_shot, formulations);
 
 fn main() {
     benches();
