@@ -59,15 +59,24 @@ pub(crate) struct PairGeometry<'a> {
     pub delta_m: f64,
     /// r_i − r_j, where the pair wants to end up relative to each other, m.
     pub goal_m: [f64; 2],
+    /// p_i(0) − p_j(0), where the pair is now, m (fixed for the call, so that whether a
+    /// pair counts as blocked does not change between linearisations).
+    pub start_m: [f64; 2],
+    /// Turn the rows of blocked pairs (see [`linearise_pair`]); off gives the plain rows.
+    pub turn_blocked: bool,
     /// u_max·L(k) for k = 1..N at index k − 1: how far one agent can move off its free
     /// response by step k, m ([`super::PlanModel::reach_per_unit_input`]).
     pub reach_m: &'a [f64],
 }
 
-/// Within this distance beyond Δ, a pair whose goal lies straight through the other agent is
-/// blocked, m.
-const BLOCK_RANGE_M: f64 = 0.3;
-/// … where "straight through" means within this angle, rad (30°).
+/// Pairs farther apart than Δ + this are never blocked, m: a long horizon (N = 100) should
+/// not turn pairs that are still far apart and can simply be planned round each other.
+const BLOCK_RANGE_MAX_M: f64 = 1.5;
+/// Within Δ + this, a blocked pair gets the full turn; beyond it the turn fades out linearly
+/// to nothing at the edge of the blocking range, m.
+const FULL_TURN_M: f64 = 0.3;
+/// A pair that can meet within the horizon is blocked if its goal lies within this angle of
+/// straight through the other agent, rad (30°).
 const BLOCK_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_6;
 /// The largest turn given to a blocked pair's η, rad (45°).
 const TURN_MAX_RAD: f64 = std::f64::consts::FRAC_PI_4;
@@ -87,12 +96,14 @@ const TURN_MAX_RAD: f64 = std::f64::consts::FRAC_PI_4;
 ///   motion, d̄(1) / [`pair_direction`]; then η(k) = (d̄(k) + Δn)/‖d̄(k) + Δn‖, which turns
 ///   smoothly around the other agent. The next linearisation, around a separated solution,
 ///   is plain again.
-/// - Blocked pairs (close, their relative goal farther apart than Δ, and it lies within 30°
-///   of straight through the other agent):
-///   the plain tangent rows give the cost no reason to slide sideways, and a head-on pair
-///   stops Δ apart for good (a saddle of the nonconvex problem). η(k) is turned towards the
-///   goal side (counter-clockwise for an exact head-on) by θ(k) = min(45°, the angle the pair
-///   can still meet by step k: cos θ ≥ (Δ − u_max·L(k))/‖d̄(k)‖), so the pair circles round.
+/// - Blocked pairs (closer than Δ + min(2·u_max·L(N), 1.5 m), so able to meet within the
+///   horizon; their relative goal farther apart than Δ; and it lies within 30° of straight
+///   through the other agent): the plain tangent rows give the cost no reason to slide
+///   sideways, and a head-on pair stops Δ apart for good (a saddle of the nonconvex problem).
+///   η(k) is turned towards the goal side (counter-clockwise for an exact head-on) by
+///   θ(k) = min(θ_max, the angle the pair can still meet by step k: cos θ ≥ (Δ − u_max·L(k))
+///   / ‖d̄(k)‖), so the pair circles round; θ_max is 45° within Δ + 0.3 m and fades linearly
+///   to 0 at the edge of the blocking range, so that a pair far apart is barely bent.
 pub(crate) fn linearise_pair(
     p_i: &[[f64; 2]],
     p_j: &[[f64; 2]],
@@ -121,16 +132,20 @@ pub(crate) fn linearise_pair(
         pair_direction(i, j)
     };
     if d_min >= 0.5 * delta_m {
-        let turn = blocked_turn(d[0], g);
+        let turn = if g.turn_blocked {
+            blocked_turn(g.start_m, g)
+        } else {
+            None
+        };
         return d
             .iter()
             .enumerate()
             .map(|(k, &v)| {
                 let mut h = linearise(v, [0.0; 2], delta_m, fallback);
-                if let Some(sense) = turn {
+                if let Some(turn_max) = turn {
                     let reach = g.reach_m.get(k).copied().unwrap_or(0.0);
                     let cos_min = ((delta_m - reach) / norm(v).max(DEGENERATE_M)).clamp(-1.0, 1.0);
-                    let theta = sense * cos_min.acos().min(TURN_MAX_RAD);
+                    let theta = turn_max.signum() * cos_min.acos().min(turn_max.abs());
                     let (sn, cs) = theta.sin_cos();
                     h.eta = [cs * h.eta[0] - sn * h.eta[1], sn * h.eta[0] + cs * h.eta[1]];
                     h.l = delta_m;
@@ -168,15 +183,17 @@ pub(crate) fn linearise_pair(
         .collect()
 }
 
-/// For a blocked pair (see [`linearise_pair`]) at relative position `d0`, the sense of the
-/// turn (+1 counter-clockwise, −1 clockwise); `None` if the pair is not blocked.
+/// For a blocked pair (see [`linearise_pair`]) at relative position `d0`, the signed largest
+/// turn (positive counter-clockwise), rad; `None` if the pair is not blocked.
 fn blocked_turn(d0: [f64; 2], g: &PairGeometry) -> Option<f64> {
     let r = d0[0].hypot(d0[1]);
     let m = [g.goal_m[0] - d0[0], g.goal_m[1] - d0[1]];
     let m_norm = m[0].hypot(m[1]);
     // Goals closer than Δ (a shared target) cannot both be reached; passing does not help.
     let goal_beyond = g.goal_m[0].hypot(g.goal_m[1]) > g.delta_m;
-    if r <= DEGENERATE_M || r > g.delta_m + BLOCK_RANGE_M || m_norm <= 1e-6 || !goal_beyond {
+    // Close enough to meet within the horizon, and not farther than a short approach.
+    let range = (2.0 * g.reach_m.last().copied().unwrap_or(0.0)).min(BLOCK_RANGE_MAX_M);
+    if r <= DEGENERATE_M || r > g.delta_m + range || m_norm <= 1e-6 || !goal_beyond {
         return None;
     }
     // Angle between the needed relative motion and the direction towards the other agent.
@@ -185,11 +202,13 @@ fn blocked_turn(d0: [f64; 2], g: &PairGeometry) -> Option<f64> {
         return None;
     }
     let cross = d0[0] * m[1] - d0[1] * m[0];
-    Some(if cross.abs() <= 1e-3 * r * m_norm {
+    let sense = if cross.abs() <= 1e-3 * r * m_norm {
         1.0
     } else {
         cross.signum()
-    })
+    };
+    let fade = ((g.delta_m + range - r) / (range - FULL_TURN_M).max(DEGENERATE_M)).clamp(0.0, 1.0);
+    Some(sense * TURN_MAX_RAD * fade)
 }
 
 /// True if agents whose free responses (zero-input predictions) at step k are `f_i` and
@@ -245,10 +264,13 @@ mod tests {
         let g = PairGeometry {
             delta_m: 0.35,
             goal_m: [-2.0, 0.0],
+            start_m: [1.8, 0.0],
+            turn_blocked: true,
             reach_m: &reach,
         };
         let g_back = PairGeometry {
             goal_m: [2.0, 0.0],
+            start_m: [-1.8, 0.0],
             ..g
         };
         let rows = linearise_pair(&p_i, &p_j, &g, 0, 1);
@@ -275,6 +297,8 @@ mod tests {
         let g = PairGeometry {
             delta_m: 0.35,
             goal_m: [-2.0, 0.0],
+            start_m: [0.36, 0.0],
+            turn_blocked: true,
             reach_m: &reach,
         };
         let rows = linearise_pair(&p_i, &p_j, &g, 0, 1);
@@ -283,6 +307,7 @@ mod tests {
             &p_i,
             &PairGeometry {
                 goal_m: [2.0, 0.0],
+                start_m: [-0.36, 0.0],
                 ..g
             },
             1,

@@ -305,6 +305,14 @@ impl HorizonQp for CondensedQp {
         self.qp.solve()
     }
 
+    fn separation_dual(&self, index: usize) -> f64 {
+        self.qp
+            .z()
+            .get(self.first_sep_row + index)
+            .copied()
+            .unwrap_or(0.0)
+    }
+
     fn trajectory(&self, agent: usize) -> Trajectory {
         let (nu, n_h) = (self.model.nu(), self.shape.horizon);
         let x = self.qp.x();

@@ -69,6 +69,9 @@ pub(crate) trait HorizonQp: Send {
     fn solve(&mut self) -> Result<QpSolve, PlanError>;
     /// The trajectory of `agent` from the last solve.
     fn trajectory(&self, agent: usize) -> Trajectory;
+    /// The multiplier of separation row `index` at the last solve (0 when it does not bind):
+    /// the objective would fall by about this much per metre the row were relaxed.
+    fn separation_dual(&self, index: usize) -> f64;
 }
 
 /// Data both formulations keep between solves.

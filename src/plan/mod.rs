@@ -15,11 +15,15 @@
 //! - [`model`]: the linear model the planner predicts with ([`PlanModel`]) and the stage and
 //!   terminal weights (6.13)/(6.31).
 //! - `csc`, `qp`: fixed-sparsity matrices and the clarabel wrapper (data updated in place).
-//! - `horizon`, `sparse`, `condensed`: the multi-agent horizon QP in two formulations.
-//! - `collision`: the linearised separation constraint (6.5)/(6.6)/(6.20) and pair pruning.
-//! - `central`: successive linearisation of the centralised problem (6.12)/(6.26).
-//! - `admm`: agent threads running Algorithm 1 with (7.6)–(7.12), talking only through channels.
-//! - [`outcome`]: statuses, timings, fallbacks — outcomes as data.
+//! - `horizon`, `sparse`, `condensed`: the multi-agent horizon QP in two formulations
+//!   (sparse is the default: faster in every measured case, see `tests/benches/planner.rs`).
+//! - `collision`: the linearised separation constraint (6.5)/(6.6)/(6.20), crossing and
+//!   blocked pairs, and reachability pruning.
+//! - `central`: successive linearisation of the centralised problem (6.12)/(6.26), with
+//!   separation rows generated lazily.
+//! - [`admm`]: agent threads running Algorithm 1 with (7.6)–(7.12), talking only through
+//!   channels (`mailbox`, `messages`).
+//! - [`outcome`]: statuses, timings, fallbacks — outcomes as data; `cputime` measures work.
 //! - [`planner`]: the receding-horizon [`Planner`] (shifted nominals, delay compensation).
 //! - [`scenario`], [`offline`]: scenario files and the `cfswarm plan` runs and reports.
 

@@ -174,4 +174,10 @@ impl Qp {
     pub(crate) fn x(&self) -> &[f64] {
         &self.solver.solution.x
     }
+
+    /// The dual solution of the last solve, one per row (≥ 0 for inequality rows): how much
+    /// the optimum would fall per unit increase of that row's b.
+    pub(crate) fn z(&self) -> &[f64] {
+        &self.solver.solution.z
+    }
 }

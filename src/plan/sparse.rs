@@ -278,6 +278,14 @@ impl HorizonQp for SparseQp {
         self.qp.solve()
     }
 
+    fn separation_dual(&self, index: usize) -> f64 {
+        self.qp
+            .z()
+            .get(self.first_sep_row + index)
+            .copied()
+            .unwrap_or(0.0)
+    }
+
     fn trajectory(&self, agent: usize) -> Trajectory {
         let (nx, nu, n_h) = (self.model.nx(), self.model.nu(), self.shape.horizon);
         let x = self.qp.x();

@@ -38,7 +38,8 @@ struct PeerState {
     w_in: Path,
     /// p_j, j's latest predicted positions.
     p: Path,
-    /// j's target, m.
+    /// j's start position p_j(0) and target, m.
+    start_m: [f64; 2],
     target_m: [f64; 2],
     frozen: bool,
     converged: bool,
@@ -209,6 +210,7 @@ impl Agent {
                 lambda_in: vec![[0.0; 2]; n_h],
                 w_in: self.w_self.clone(),
                 p: vec![[0.0; 2]; n_h],
+                start_m: [0.0; 2],
                 target_m: [0.0; 2],
                 frozen: false,
                 converged: false,
@@ -247,16 +249,24 @@ impl Agent {
 
             // 2. communication I.
             let sent = p_i.clone();
-            let target_m = setup.target_m;
+            let (start_m, target_m) = (self.model.position(&setup.s0), setup.target_m);
             self.broadcast(t, || PeerBody::Positions {
                 p: sent.clone(),
+                start_m,
                 target_m,
             });
             for (j, body) in self.gather(t, Phase::Positions, clocks) {
-                if let (Some(peer), PeerBody::Positions { p, target_m }) =
-                    (self.peers.get_mut(&j), body)
+                if let (
+                    Some(peer),
+                    PeerBody::Positions {
+                        p,
+                        start_m,
+                        target_m,
+                    },
+                ) = (self.peers.get_mut(&j), body)
                 {
                     peer.p = p;
+                    peer.start_m = start_m;
                     peer.target_m = target_m;
                 }
             }
@@ -281,6 +291,11 @@ impl Agent {
                         setup.target_m[0] - peer.target_m[0],
                         setup.target_m[1] - peer.target_m[1],
                     ],
+                    start_m: [start_m[0] - peer.start_m[0], start_m[1] - peer.start_m[1]],
+                    // Every iteration: the copies are re-linearised each time (Modification 1)
+                    // and both agents of a pair turn the same way, which is what lets ADMM
+                    // agree on a side instead of stalling head-on.
+                    turn_blocked: true,
                     reach_m: &self.reach_m,
                 };
                 let rows = linearise_pair(&p_i, &peer.p, &geometry, self.id, j);

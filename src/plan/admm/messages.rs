@@ -46,8 +46,13 @@ pub(crate) struct PeerMsg {
 }
 
 pub(crate) enum PeerBody {
-    /// Communication I: the sender's predicted positions p_j, and its target.
-    Positions { p: Path, target_m: [f64; 2] },
+    /// Communication I: the sender's predicted positions p_j, where it starts from and its
+    /// target (for the pair's linearisation).
+    Positions {
+        p: Path,
+        start_m: [f64; 2],
+        target_m: [f64; 2],
+    },
     /// Communication II: the sender's proposal for the receiver w_{j→i} with its multiplier
     /// λ_{j→i}, and the sender's local residuals (for the stop criterion).
     Proposal {

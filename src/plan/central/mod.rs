@@ -77,6 +77,8 @@ pub(crate) struct CentralSolver {
 /// Per-call data the loop needs next to the solver.
 struct Call<'a> {
     s0: &'a [DVector<f64>],
+    /// p_i(0), m.
+    start: Vec<[f64; 2]>,
     refs: &'a [DVector<f64>],
     delta_m: f64,
     /// (pair, step)s whose agents can meet, from the free responses.
@@ -145,6 +147,7 @@ impl CentralSolver {
         }
         let mut call = Call {
             s0,
+            start: free.iter().map(|f| f[0]).collect(),
             refs,
             delta_m,
             reachable,
@@ -209,7 +212,11 @@ impl CentralSolver {
                 ));
                 break;
             }
-            let rows_set = self.set_rows(&mut call, &nominal, &rows_on)?;
+            // Blocked pairs are turned in the first linearisation of a call only: that is
+            // the push round the other agent; re-linearising plainly around the result then
+            // converges instead of chasing a turned row every iteration.
+            let turn = run.linearisations == 0;
+            let rows_set = self.set_rows(&mut call, &nominal, &rows_on, turn)?;
             let t_solve = clock.now_s();
             let res = self.qp()?.solve()?;
             call.solve_s += clock.now_s() - t_solve;
@@ -270,14 +277,22 @@ impl CentralSolver {
             // No separation row binds: the solution is the optimum without them, and (rows
             // being conservative, the others checked above) it keeps the true separation, so
             // it is globally optimal.
-            let binding = rows_set.iter().any(|(r, row)| {
+            let binding = rows_set.iter().any(|(_, r, row)| {
                 let (a, b) = (new_nominal[r.i][r.k], new_nominal[r.j][r.k]);
                 row.eta[0] * (a[0] - b[0]) + row.eta[1] * (a[1] - b[1]) - row.l < SLACK_M
             });
             let converged = previous_objective.is_some_and(|prev| {
                 (objective - prev).abs() <= self.config.epsilon * objective.abs()
             });
-            if converged || !binding || moved <= FIXED_POINT_M {
+            let settled = || {
+                let next_on: BTreeSet<SepRow> = rows_on
+                    .iter()
+                    .copied()
+                    .chain(self.near_rows(&call, &new_nominal, near_m))
+                    .collect();
+                self.next_change_is_small(&call, &rows_set, &new_nominal, &next_on, objective)
+            };
+            if converged || !binding || moved <= FIXED_POINT_M || settled() {
                 run.status = if res.status == QpStatus::Inaccurate {
                     PlanStatus::SolvedInaccurate
                 } else {

@@ -9,7 +9,7 @@ use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory};
 use super::super::planner::Clock;
 use super::super::qp::QpStatus;
-use super::{Built, Call, CentralSolver, PATTERN_NEAR_M};
+use super::{Built, Call, CentralSolver, PATTERN_NEAR_M, VIOLATION_M};
 
 impl CentralSolver {
     pub(super) fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
@@ -66,13 +66,14 @@ impl CentralSolver {
 
     /// Makes sure the pattern holds `rows_on` (rebuilding if not, or if it has grown far
     /// larger than needed), then sets those rows linearised around `nominal` and every other
-    /// row inactive. Returns the rows set.
+    /// row inactive. Returns the rows set, with their index in the QP.
     pub(super) fn set_rows(
         &mut self,
         call: &mut Call,
         nominal: &[Vec<[f64; 2]>],
         rows_on: &BTreeSet<SepRow>,
-    ) -> Result<Vec<(SepRow, HalfPlane)>, PlanError> {
+        turn_blocked: bool,
+    ) -> Result<Vec<(usize, SepRow, HalfPlane)>, PlanError> {
         let fits = self.built.as_ref().is_some_and(|b| {
             rows_on.iter().all(|r| b.index.contains_key(r))
                 && b.rows.len() <= 3 * rows_on.len() + 64
@@ -90,29 +91,7 @@ impl CentralSolver {
             let wider = self.near_rows(call, nominal, PATTERN_NEAR_M);
             self.rebuild(call, rows_on, &wider)?;
         }
-        let n_h = self.config.horizon;
-        // (6.5)/(6.6)/(6.20) per pair around the nominal (one linearisation per pair).
-        let mut per_pair: HashMap<(usize, usize), Vec<HalfPlane>> = HashMap::new();
-        for r in rows_on {
-            per_pair.entry((r.i, r.j)).or_insert_with(|| {
-                let (ri, rj) = (
-                    self.model.position(&call.refs[r.i]),
-                    self.model.position(&call.refs[r.j]),
-                );
-                let geometry = PairGeometry {
-                    delta_m: call.delta_m,
-                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
-                    reach_m: &self.reach_m[1..],
-                };
-                linearise_pair(
-                    &nominal[r.i][1..=n_h],
-                    &nominal[r.j][1..=n_h],
-                    &geometry,
-                    r.i,
-                    r.j,
-                )
-            });
-        }
+        let per_pair = self.linearised(call, nominal, rows_on, turn_blocked);
         let b = self
             .built
             .as_mut()
@@ -125,10 +104,86 @@ impl CentralSolver {
                 .flatten();
             b.qp.set_separation(n, row);
             if let Some(h) = row {
-                set.push((*r, h));
+                set.push((n, *r, h));
             }
         }
         Ok(set)
+    }
+
+    /// (6.5)/(6.6)/(6.20) around `nominal` for every pair that has a row in `rows`, all
+    /// steps (one linearisation per pair, index k − 1 for step k).
+    pub(super) fn linearised(
+        &self,
+        call: &Call,
+        nominal: &[Vec<[f64; 2]>],
+        rows: &BTreeSet<SepRow>,
+        turn_blocked: bool,
+    ) -> HashMap<(usize, usize), Vec<HalfPlane>> {
+        let n_h = self.config.horizon;
+        let mut per_pair: HashMap<(usize, usize), Vec<HalfPlane>> = HashMap::new();
+        for r in rows {
+            per_pair.entry((r.i, r.j)).or_insert_with(|| {
+                let (ri, rj) = (
+                    self.model.position(&call.refs[r.i]),
+                    self.model.position(&call.refs[r.j]),
+                );
+                let (pi, pj) = (call.start[r.i], call.start[r.j]);
+                let geometry = PairGeometry {
+                    delta_m: call.delta_m,
+                    goal_m: [ri[0] - rj[0], ri[1] - rj[1]],
+                    start_m: [pi[0] - pj[0], pi[1] - pj[1]],
+                    turn_blocked,
+                    reach_m: &self.reach_m[1..],
+                };
+                linearise_pair(
+                    &nominal[r.i][1..=n_h],
+                    &nominal[r.j][1..=n_h],
+                    &geometry,
+                    r.i,
+                    r.j,
+                )
+            });
+        }
+        per_pair
+    }
+
+    /// Would linearising once more around `solution` change the objective by less than ε?
+    /// The next rows are the tangents at the solution; evaluated at the solution they differ
+    /// from the current rows by δ_r = (η_newᵀd − l_new) − (η_oldᵀd − l_old), which acts as
+    /// moving row r's bound by δ_r, so the optimum moves by about Σ_r z_r·δ_r (z: the rows'
+    /// multipliers). If the solution also satisfies every next row, it is (to first order)
+    /// the next QP's solution, and the ε test (Section 6.1) can be applied one QP early.
+    pub(super) fn next_change_is_small(
+        &self,
+        call: &Call,
+        rows_set: &[(usize, SepRow, HalfPlane)],
+        solution: &[Vec<[f64; 2]>],
+        next_on: &BTreeSet<SepRow>,
+        objective: f64,
+    ) -> bool {
+        let Some(b) = self.built.as_ref() else {
+            return false;
+        };
+        let next = self.linearised(call, solution, next_on, false);
+        let value = |r: &SepRow, h: &HalfPlane| {
+            let (a, c) = (solution[r.i][r.k], solution[r.j][r.k]);
+            h.eta[0] * (a[0] - c[0]) + h.eta[1] * (a[1] - c[1]) - h.l
+        };
+        let new_row = |r: &SepRow| next.get(&(r.i, r.j)).map(|rows| rows[r.k - 1]);
+        if next_on
+            .iter()
+            .any(|r| new_row(r).is_none_or(|h| value(r, &h) < -VIOLATION_M))
+        {
+            return false;
+        }
+        let predicted: f64 = rows_set
+            .iter()
+            .filter_map(|(n, r, old)| {
+                let new = new_row(r)?;
+                Some(b.qp.separation_dual(*n) * (value(r, &new) - value(r, old)).abs())
+            })
+            .sum();
+        predicted <= self.config.epsilon * objective.abs()
     }
 
     /// Solves with every separation row inactive.
