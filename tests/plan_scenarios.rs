@@ -224,3 +224,17 @@ fn a_head_on_swap_neither_deadlocks_nor_loses_separation() {
         }
     }
 }
+
+#[test]
+fn ten_agents_crossing_a_ring_reach_their_targets_centralised() {
+    let s = scenario("tests/scenarios/ring-10.toml");
+    let r = run(&s, SolverKind::Centralised, None, Some(100));
+    println!("{r}");
+    assert_eq!(r.statuses.get("solved"), Some(&100), "{:?}", r.statuses);
+    let sep = r.min_separation.expect("pairs");
+    assert!(sep.distance_m >= s.delta_m - 1e-6, "{sep:?}");
+    assert!(
+        r.agents.iter().all(|a| a.reached_at_s.is_some()),
+        "not all reached"
+    );
+}

@@ -221,6 +221,11 @@ impl CentralSolver {
             let res = self.qp()?.solve()?;
             call.solve_s += clock.now_s() - t_solve;
             run.linearisations += 1;
+            if res.status == QpStatus::Infeasible && turn {
+                // Turned rows of several blocked pairs can exclude each other; try plain rows.
+                last_iteration_s = clock.now_s() - t_iter;
+                continue;
+            }
             if res.status == QpStatus::Infeasible && from_previous {
                 // The shifted previous plan may linearise badly; start once more from the
                 // solution without separation rows.
