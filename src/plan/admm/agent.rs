@@ -18,16 +18,15 @@ use std::time::Instant;
 
 use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::config::MpcConfig;
+use super::super::cputime::thread_cpu_s;
 use super::super::horizon::{self, HorizonQp, HorizonShape};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
+use super::mailbox::{Control, Mailbox, Phase};
 use super::messages::{
-    AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, PeerMsg, StopReason,
+    AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, StopReason,
 };
 use crate::plan::PlanError;
-
-/// A neighbour silent for this long is treated as stopped (it crashed or left the range).
-const PEER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// What agent i keeps about neighbour j.
 struct PeerState {
@@ -39,7 +38,8 @@ struct PeerState {
     w_in: Path,
     /// p_j, j's latest predicted positions.
     p: Path,
-    /// j's target, m.
+    /// j's start position p_j(0) and target, m.
+    start_m: [f64; 2],
     target_m: [f64; 2],
     frozen: bool,
     converged: bool,
@@ -57,13 +57,10 @@ pub(crate) struct Agent {
     w_self: Path,
     peers: BTreeMap<usize, PeerState>,
     warm: bool,
-    call: u64,
-    inbox: Receiver<Envelope>,
-    outbox: Vec<Sender<Envelope>>,
-    pending: Vec<PeerMsg>,
+    mail: Mailbox,
 }
 
-/// Time spent per activity in one call, s.
+/// Time spent per activity in one call, s: CPU time for the work, wall time for waiting.
 #[derive(Default)]
 struct Clocks {
     prediction: f64,
@@ -83,7 +80,7 @@ impl Agent {
         let shape = HorizonShape {
             agents: 1,
             horizon: config.horizon,
-            pairs: Vec::new(),
+            rows: Vec::new(),
             arena: config.arena,
             u_max: config.u_max_mps,
             time_limit_s: config.time_budget_ms * 1e-3,
@@ -104,37 +101,23 @@ impl Agent {
             w_self: vec![[0.0; 2]; n_h],
             peers: BTreeMap::new(),
             warm: false,
-            call: 0,
-            inbox,
-            outbox,
-            pending: Vec::new(),
+            mail: Mailbox::new(id, inbox, outbox),
         })
     }
 
     /// The agent's thread body: serve calls until shut down.
     pub(crate) fn run(mut self, reports: Sender<AgentReport>) {
-        loop {
-            match self.inbox.recv() {
-                Ok(Envelope::Start(setup)) => {
-                    let report = self.serve(setup);
-                    if reports.send(report).is_err() {
-                        return;
-                    }
-                }
-                Ok(Envelope::Peer(msg)) => {
-                    if msg.call > self.call {
-                        self.pending.push(msg);
-                    }
-                }
-                Ok(Envelope::Shutdown) | Err(_) => return,
+        while let Control::Start(setup) = self.mail.next_control() {
+            let report = self.serve(setup);
+            if reports.send(report).is_err() {
+                return;
             }
         }
     }
 
     fn serve(&mut self, setup: CallSetup) -> AgentReport {
         let t0 = Instant::now();
-        self.call = setup.call;
-        self.pending.retain(|m| m.call >= setup.call);
+        let cpu0 = thread_cpu_s();
         if setup.cold {
             self.warm = false;
         }
@@ -158,18 +141,17 @@ impl Agent {
         // Neighbours may still wait for this agent (it stopped early, or they are new and it
         // failed before learning of them): tell every neighbour of this call it is done.
         for &j in &setup.neighbours {
-            self.send(j, report.iterations, PeerBody::Final);
+            self.mail.send(j, report.iterations, PeerBody::Final);
         }
         if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
             report.trajectory = Some(self.prediction.trajectory(0));
         } else {
             self.warm = false;
         }
-        let total = t0.elapsed().as_secs_f64();
         report.prediction_s = clocks.prediction;
         report.coordination_s = clocks.coordination;
         report.waiting_s = clocks.waiting;
-        report.compute_s = (total - clocks.waiting).max(0.0);
+        report.compute_s = thread_cpu_s() - cpu0;
         report
     }
 
@@ -228,6 +210,7 @@ impl Agent {
                 lambda_in: vec![[0.0; 2]; n_h],
                 w_in: self.w_self.clone(),
                 p: vec![[0.0; 2]; n_h],
+                start_m: [0.0; 2],
                 target_m: [0.0; 2],
                 frozen: false,
                 converged: false,
@@ -266,22 +249,30 @@ impl Agent {
 
             // 2. communication I.
             let sent = p_i.clone();
-            let target_m = setup.target_m;
+            let (start_m, target_m) = (self.model.position(&setup.s0), setup.target_m);
             self.broadcast(t, || PeerBody::Positions {
                 p: sent.clone(),
+                start_m,
                 target_m,
             });
-            for (j, body) in self.gather(t, true, clocks) {
-                if let (Some(peer), PeerBody::Positions { p, target_m }) =
-                    (self.peers.get_mut(&j), body)
+            for (j, body) in self.gather(t, Phase::Positions, clocks) {
+                if let (
+                    Some(peer),
+                    PeerBody::Positions {
+                        p,
+                        start_m,
+                        target_m,
+                    },
+                ) = (self.peers.get_mut(&j), body)
                 {
                     peer.p = p;
+                    peer.start_m = start_m;
                     peer.target_m = target_m;
                 }
             }
 
             // 3.–4. linearisation around (p_i, p_j) and coordination (7.8)/(7.9).
-            let t_coord = Instant::now();
+            let t_coord = thread_cpu_s();
             let qp = match self.coordination.entry(n_peers) {
                 std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                 std::collections::hash_map::Entry::Vacant(e) => {
@@ -300,6 +291,11 @@ impl Agent {
                         setup.target_m[0] - peer.target_m[0],
                         setup.target_m[1] - peer.target_m[1],
                     ],
+                    start_m: [start_m[0] - peer.start_m[0], start_m[1] - peer.start_m[1]],
+                    // Every iteration: the copies are re-linearised each time (Modification 1)
+                    // and both agents of a pair turn the same way, which is what lets ADMM
+                    // agree on a side instead of stalling head-on.
+                    turn_blocked: true,
                     reach_m: &self.reach_m,
                 };
                 let rows = linearise_pair(&p_i, &peer.p, &geometry, self.id, j);
@@ -322,7 +318,7 @@ impl Agent {
                 // No new copies: report an unconverged iteration.
                 res.dual = f64::INFINITY;
             }
-            clocks.coordination += t_coord.elapsed().as_secs_f64();
+            clocks.coordination += thread_cpu_s() - t_coord;
 
             // 5. mediation (7.4).
             res.primal_m = res.primal_m.max(max_diff(&p_i, &self.w_self));
@@ -343,7 +339,7 @@ impl Agent {
                 .map(|(&j, p)| (j, p.lambda_out.clone(), p.w_out.clone()))
                 .collect();
             for (j, lambda, w) in proposals {
-                self.send(
+                self.mail.send(
                     j,
                     t,
                     PeerBody::Proposal {
@@ -353,7 +349,7 @@ impl Agent {
                     },
                 );
             }
-            for (j, body) in self.gather(t, false, clocks) {
+            for (j, body) in self.gather(t, Phase::Proposals, clocks) {
                 if let (
                     Some(peer),
                     PeerBody::Proposal {
@@ -378,9 +374,9 @@ impl Agent {
 
     /// Solves the prediction QP and returns p_i(1..N).
     fn predict(&mut self, clocks: &mut Clocks) -> Result<Path, StopReason> {
-        let t = Instant::now();
+        let t = thread_cpu_s();
         let res = self.prediction.solve();
-        clocks.prediction += t.elapsed().as_secs_f64();
+        clocks.prediction += thread_cpu_s() - t;
         match res {
             Ok(r) if r.status.has_solution() => {
                 let traj = self.prediction.trajectory(0);
@@ -396,91 +392,33 @@ impl Agent {
         }
     }
 
-    fn send(&self, to: usize, iteration: u32, body: PeerBody) {
-        if let Some(tx) = self.outbox.get(to) {
-            // A closed inbox means that agent is gone; the network notices when it collects.
-            let _ = tx.send(Envelope::Peer(PeerMsg {
-                from: self.id,
-                call: self.call,
-                iteration,
-                body,
-            }));
-        }
-    }
-
     /// Sends `body()` to every neighbour that is still iterating.
     fn broadcast(&self, iteration: u32, body: impl Fn() -> PeerBody) {
         for (&j, peer) in &self.peers {
             if !peer.frozen {
-                self.send(j, iteration, body());
+                self.mail.send(j, iteration, body());
             }
         }
     }
 
-    /// Collects one message of iteration `t` (positions if `first`, else proposals) from
-    /// every neighbour still iterating; a `Final` freezes its sender instead.
-    fn gather(&mut self, t: u32, first: bool, clocks: &mut Clocks) -> Vec<(usize, PeerBody)> {
+    /// Collects iteration `t`'s `phase` message from every neighbour still iterating;
+    /// neighbours that stopped are frozen (their last messages stand).
+    fn gather(&mut self, t: u32, phase: Phase, clocks: &mut Clocks) -> Vec<(usize, PeerBody)> {
         let t_wait = Instant::now();
-        let mut waiting: Vec<usize> = self
+        let from: Vec<usize> = self
             .peers
             .iter()
             .filter(|(_, p)| !p.frozen)
             .map(|(&j, _)| j)
             .collect();
-        let mut got = Vec::with_capacity(waiting.len());
-        let matches = |m: &PeerMsg, call: u64| {
-            m.call == call
-                && match m.body {
-                    PeerBody::Final => true,
-                    PeerBody::Positions { .. } => first && m.iteration == t,
-                    PeerBody::Proposal { .. } => !first && m.iteration == t,
-                }
-        };
-        let mut idx = 0;
-        while idx < self.pending.len() {
-            if waiting.contains(&self.pending[idx].from) && matches(&self.pending[idx], self.call) {
-                let m = self.pending.remove(idx);
-                self.accept(m, &mut waiting, &mut got);
-            } else {
-                idx += 1;
-            }
-        }
-        while !waiting.is_empty() {
-            match self.inbox.recv_timeout(PEER_TIMEOUT) {
-                Ok(Envelope::Peer(m)) => {
-                    if m.call < self.call {
-                        continue;
-                    }
-                    if waiting.contains(&m.from) && matches(&m, self.call) {
-                        self.accept(m, &mut waiting, &mut got);
-                    } else {
-                        self.pending.push(m);
-                    }
-                }
-                // The network never starts a call while one is running; a shutdown, a closed
-                // inbox or a silent neighbour ends the wait (its last messages stand).
-                Ok(Envelope::Start(_)) | Ok(Envelope::Shutdown) | Err(_) => {
-                    for j in waiting.drain(..) {
-                        if let Some(p) = self.peers.get_mut(&j) {
-                            p.frozen = true;
-                        }
-                    }
-                }
+        let got = self.mail.gather(&from, t, phase);
+        for j in got.stopped {
+            if let Some(p) = self.peers.get_mut(&j) {
+                p.frozen = true;
             }
         }
         clocks.waiting += t_wait.elapsed().as_secs_f64();
-        got
-    }
-
-    fn accept(&mut self, m: PeerMsg, waiting: &mut Vec<usize>, got: &mut Vec<(usize, PeerBody)>) {
-        waiting.retain(|&j| j != m.from);
-        if let PeerBody::Final = m.body {
-            if let Some(p) = self.peers.get_mut(&m.from) {
-                p.frozen = true;
-            }
-        } else {
-            got.push((m.from, m.body));
-        }
+        got.messages
     }
 }
 
