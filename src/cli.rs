@@ -61,6 +61,14 @@ pub enum Command {
     /// A file cut short (or with corrupt chunks) is read as far as it is valid; what was lost
     /// is printed on stderr first. Without a terminal on stdout, prints the summary.
     Review(ReviewArgs),
+    /// Plan a scenario offline with the MPC planner: one shot or a receding-horizon run.
+    ///
+    /// One shot (default): a single plan over N = 100 steps, as the seed's Sections 6.3/7.2.
+    /// With `--mpc STEPS`: the closed loop on the planning model for STEPS periods, as the
+    /// seed's Figures 6.5/7.3. Prints per-agent trajectories and inputs, objective, iterations,
+    /// timings and the minimum pairwise separation (when, which pair). Scenarios:
+    /// `profiles/scenario-*.toml`.
+    Plan(PlanArgs),
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
@@ -108,8 +116,8 @@ pub struct FlyArgs {
 
 #[derive(Debug, Args)]
 pub struct LadderArgs {
-    #[command(flatten)]
-    pub profile: ProfileArg,
+    /// Profile file (TOML). Default: the embedded `profiles/ladder.toml` (one virtual drone).
+    pub profile: Option<PathBuf>,
     /// No live chart: print progress lines and the results only.
     #[arg(long)]
     pub headless: bool,
@@ -131,6 +139,24 @@ pub struct LadderArgs {
     /// Do not record.
     #[arg(long)]
     pub no_record: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Scenario file (TOML): start and target per agent, Δ, `[mpc]` settings.
+    pub scenario: PathBuf,
+    /// Override the scenario's planner.
+    #[arg(long, value_parser = ["centralised", "distributed"])]
+    pub solver: Option<String>,
+    /// Horizon N, steps (default: 100 one shot, the scenario's `[mpc] horizon` with --mpc).
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// Run the receding-horizon loop for this many periods instead of one plan.
+    #[arg(long, value_name = "STEPS")]
+    pub mpc: Option<usize>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -240,7 +266,37 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
         Command::Fly(args) => fly(args),
         Command::Sim(args) => serve_sim(args),
         Command::Ladder(args) => ladder(args),
+        Command::Plan(args) => plan(args),
     }
+}
+
+fn plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
+    use crate::plan::{OfflineOptions, Scenario, run_offline};
+
+    let scenario = Scenario::load(&args.scenario)?;
+    if args.horizon == Some(0) {
+        anyhow::bail!("--horizon 0: expected at least one step");
+    }
+    if args.mpc == Some(0) {
+        anyhow::bail!("--mpc 0: expected at least one period");
+    }
+    let options = OfflineOptions {
+        solver: args
+            .solver
+            .as_deref()
+            .map(str::parse::<crate::plan::SolverKind>)
+            .transpose()
+            .map_err(anyhow::Error::msg)?,
+        horizon: args.horizon,
+        mpc_steps: args.mpc,
+    };
+    let report = run_offline(&scenario, &options)?;
+    if args.json {
+        out(&serde_json::to_string_pretty(&report)?);
+    } else {
+        out(&report.to_string());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
@@ -310,7 +366,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
     use crate::mission::ladder::{self, LadderOptions};
     use crate::profile::LadderMode;
 
-    let mut profile = match args.profile.profile.as_deref() {
+    let mut profile = match args.profile.as_deref() {
         Some(p) => profile::load_file(p)?,
         None => Profile::embedded_ladder()?,
     };
