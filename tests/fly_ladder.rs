@@ -36,12 +36,18 @@ fn check_common(r: &LadderReport) {
     assert_eq!(r.steps.len(), 5, "{r}");
     for s in &r.steps {
         let m = &s.metrics;
-        assert!(m.rise_time_s.is_some() && m.settling_time_s.is_some(), "{r}");
+        assert!(
+            m.rise_time_s.is_some() && m.settling_time_s.is_some(),
+            "{r}"
+        );
         // The model predicts the flight: a few millimetres RMS per step.
         let rms = s.prediction_rms_m.expect("prediction");
         assert!(rms < 0.01, "step {} model RMS {rms:.4} m\n{r}", s.index);
     }
-    assert!((r.loop_period_mean_ms - 10.0).abs() < 0.05, "100 Hz loop: {r}");
+    assert!(
+        (r.loop_period_mean_ms - 10.0).abs() < 0.05,
+        "100 Hz loop: {r}"
+    );
 }
 
 #[test]
@@ -64,7 +70,10 @@ fn plain_lqr_keeps_the_height_error_within_2_cm() {
     let summary = log.summary();
     assert_eq!(summary.ladder_steps.len(), 5, "{summary}");
     for (logged, step) in summary.ladder_steps.iter().zip(&r.steps) {
-        assert_eq!(logged.max_error_after_settling_m, step.metrics.max_error_after_settling_m);
+        assert_eq!(
+            logged.max_error_after_settling_m,
+            step.metrics.max_error_after_settling_m
+        );
     }
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -40,7 +40,11 @@ fn offboard_hover_and_steps_through_the_mission() {
     let (out, truth) = common::fly_virtual(p, opts);
     assert!(out.failures.is_empty(), "{:?}", out.failures);
     let d = &out.report.summary.drones[0];
-    let goals: Vec<_> = d.segments.iter().filter(|s| s.source == "formation").collect();
+    let goals: Vec<_> = d
+        .segments
+        .iter()
+        .filter(|s| s.source == "formation")
+        .collect();
     assert_eq!(goals.len(), 2);
     for s in &goals {
         let e = s.final_error_m.unwrap();
@@ -62,5 +66,9 @@ fn offboard_hover_and_steps_through_the_mission() {
     // The hover height held by the host controller.
     assert!((x_end[2] - 0.5).abs() < 0.05, "{x_end:?}");
     let (_, last) = truth.samples.last().unwrap();
-    assert!(last[0].on_ground && last[0].motor_cmd == [0; 4], "landed: {:?}", last[0]);
+    assert!(
+        last[0].on_ground && last[0].motor_cmd == [0; 4],
+        "landed: {:?}",
+        last[0]
+    );
 }

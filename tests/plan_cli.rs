@@ -32,7 +32,14 @@ fn min_distance(r: &serde_json::Value) -> f64 {
     let agents = r["agents"].as_array().unwrap();
     let traj: Vec<Vec<[f64; 2]>> = agents
         .iter()
-        .map(|a| a["positions_m"].as_array().unwrap().iter().map(xy).collect())
+        .map(|a| {
+            a["positions_m"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(xy)
+                .collect()
+        })
         .collect();
     let steps = traj.iter().map(Vec::len).min().unwrap();
     let mut best = f64::INFINITY;
@@ -58,10 +65,17 @@ fn check_flight(r: &serde_json::Value, u_max: f64) {
     for a in agents {
         for u in a["inputs"].as_array().unwrap() {
             let u = xy(u);
-            assert!(u[0].abs() <= u_max + 1e-6 && u[1].abs() <= u_max + 1e-6, "{u:?}");
+            assert!(
+                u[0].abs() <= u_max + 1e-6 && u[1].abs() <= u_max + 1e-6,
+                "{u:?}"
+            );
         }
         // Agents that share a target (configuration 2) settle side by side, Δ apart.
-        let shared = agents.iter().filter(|b| b["target_m"] == a["target_m"]).count() > 1;
+        let shared = agents
+            .iter()
+            .filter(|b| b["target_m"] == a["target_m"])
+            .count()
+            > 1;
         let allowed = if shared { delta / 2.0 + 0.05 } else { 0.05 };
         let e = a["final_distance_m"].as_f64().unwrap();
         assert!(e < allowed, "agent ended {e:.3} m from its target");
@@ -90,7 +104,11 @@ fn receding_horizon_run_of_configuration_2_distributed() {
     ]);
     assert_eq!(r["solver"], "distributed");
     assert_eq!(r["calls"], 100);
-    assert!(r["agent_compute_ms"].is_object(), "{}", r["agent_compute_ms"]);
+    assert!(
+        r["agent_compute_ms"].is_object(),
+        "{}",
+        r["agent_compute_ms"]
+    );
     check_flight(&r, 1.0);
 }
 

@@ -1,5 +1,6 @@
 //! Outcomes as data: infeasible starts, late calls and bad requests give a status and a
-//! fallback for every agent, never a panic; delay compensation and arena bounds do what they
+//! fallback for every agent, never a panic (the centralised planner recovers from a start
+//! closer than Δ); delay compensation and arena bounds do what they
 //! say.
 
 use std::sync::Arc;
@@ -54,18 +55,44 @@ fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
         );
         let out = planner.plan(&req).expect("well-formed request");
         println!("{solver}: {:?} — {:?}", out.status, out.reason);
-        assert!(!out.is_usable(), "{solver}: {:?}", out.status);
-        assert!(
-            matches!(
-                out.status,
-                PlanStatus::Infeasible | PlanStatus::SeparationViolated | PlanStatus::SolverFailed
-            ),
-            "{:?}",
-            out.status
-        );
         assert!(out.reason.is_some());
+        // Whatever the status, a command for every agent, and the fallback is to hold.
         assert_eq!(out.fallback.kind, FallbackKind::HoldPosition);
-        assert_eq!(out.commands(), vec![[0.0; 2]; 3]);
+        assert_eq!(out.fallback.commands, vec![[0.0; 2]; 3]);
+        assert_eq!(out.commands().len(), 3);
+        match solver {
+            // The centralised planner flies a recovery plan: every short pair opens.
+            SolverKind::Centralised => {
+                assert_eq!(out.status, PlanStatus::Recovering, "{:?}", out.reason);
+                assert!(out.is_usable());
+                let gap = |k: usize, a: usize, b: usize| {
+                    let (p, q) = (out.agents[a].positions_m[k], out.agents[b].positions_m[k]);
+                    (p[0] - q[0]).hypot(p[1] - q[1])
+                };
+                let n = out.agents[0].positions_m.len() - 1;
+                for (a, b) in [(0, 1), (1, 2)] {
+                    assert!(gap(n, a, b) > gap(0, a, b) + 0.05, "{a}–{b} do not open");
+                }
+                for a in &out.agents {
+                    assert!(a.inputs.iter().flatten().all(|u| u.abs() <= 1.0 + 1e-6));
+                }
+            }
+            // ADMM has no recovery: the agents hold.
+            SolverKind::Distributed => {
+                assert!(!out.is_usable(), "{:?}", out.status);
+                assert!(
+                    matches!(
+                        out.status,
+                        PlanStatus::Infeasible
+                            | PlanStatus::SeparationViolated
+                            | PlanStatus::SolverFailed
+                    ),
+                    "{:?}",
+                    out.status
+                );
+                assert_eq!(out.commands(), vec![[0.0; 2]; 3]);
+            }
+        }
         // The planner keeps working once the agents are apart.
         let ok = planner
             .plan(&request(

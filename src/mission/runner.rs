@@ -134,6 +134,8 @@ pub(super) struct Mission {
     pub guard: FleetGuard,
     pub last_plan_status: String,
     pub last_plan_holding: bool,
+    /// The last plan was a recovery plan (status `recovering`).
+    pub last_plan_recovering: bool,
     pub last_plan_ms: f64,
     pub last_iterations: usize,
     pub last_residuals: (Option<f64>, Option<f64>),
@@ -239,6 +241,7 @@ pub async fn run(
         guard,
         last_plan_status: "stopped".into(),
         last_plan_holding: false,
+        last_plan_recovering: false,
         last_plan_ms: 0.0,
         last_iterations: 0,
         last_residuals: (None, None),
@@ -1066,6 +1069,17 @@ impl Mission {
                 );
             }
             self.last_plan_holding = holding;
+            let recovering = o.status == crate::plan::PlanStatus::Recovering;
+            if recovering && !self.last_plan_recovering {
+                let why = o.reason.clone().unwrap_or_default();
+                self.event(
+                    EventLevel::Warning,
+                    EventKind::Failsafe,
+                    None,
+                    format!("planner {}: {why}", o.status),
+                );
+            }
+            self.last_plan_recovering = recovering;
             self.last_plan_status = if usable {
                 o.status.to_string()
             } else {

@@ -21,6 +21,10 @@ pub enum PlanStatus {
     /// Stopped at the linearisation or ADMM iteration cap (or early, to stay within the time
     /// budget) with a plan that satisfies the last linearisation; usable.
     IterationCap,
+    /// Centralised only: Δ cannot be met from these states (agents already closer than Δ, or
+    /// closing too fast to stop outside it); the plan opens every short pair as fast as it
+    /// can while the other pairs keep Δ. Usable: it is the best command there is.
+    Recovering,
     /// No plan satisfies the constraints (e.g. two agents start closer than Δ).
     Infeasible,
     /// The call took longer than the time budget: the plan is stale and not used.
@@ -37,7 +41,10 @@ impl PlanStatus {
     pub fn is_usable(self) -> bool {
         matches!(
             self,
-            PlanStatus::Solved | PlanStatus::SolvedInaccurate | PlanStatus::IterationCap
+            PlanStatus::Solved
+                | PlanStatus::SolvedInaccurate
+                | PlanStatus::IterationCap
+                | PlanStatus::Recovering
         )
     }
 
@@ -47,6 +54,7 @@ impl PlanStatus {
             PlanStatus::Solved => "solved",
             PlanStatus::SolvedInaccurate => "solved_inaccurate",
             PlanStatus::IterationCap => "iteration_cap",
+            PlanStatus::Recovering => "recovering",
             PlanStatus::Infeasible => "infeasible",
             PlanStatus::TimeBudgetExceeded => "time_budget_exceeded",
             PlanStatus::SolverFailed => "solver_failed",

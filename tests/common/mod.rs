@@ -53,6 +53,29 @@ pub fn fly_virtual(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome, 
         .start_paused(true)
         .build()
         .unwrap();
+    let mut opts = opts;
+    opts.virtual_time = true;
+    fly_sampled(&rt, profile, opts)
+}
+
+/// [`fly_virtual`] in real time, on the runtime `cfswarm fly` uses (two worker threads): the
+/// planner's deadlines are wall-clock deadlines.
+pub fn fly_real_time(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome, TruthLog) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut opts = opts;
+    opts.virtual_time = false;
+    fly_sampled(&rt, profile, opts)
+}
+
+fn fly_sampled(
+    rt: &tokio::runtime::Runtime,
+    profile: Profile,
+    opts: MissionOptions,
+) -> (HeadlessOutcome, TruthLog) {
     rt.block_on(async move {
         let truth = Arc::new(Mutex::new(TruthLog {
             min_separation_m: f64::INFINITY,
@@ -67,8 +90,6 @@ pub fn fly_virtual(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome, 
             })
             .collect();
         let (fleet_tx, fleet_rx) = tokio::sync::oneshot::channel();
-        let mut opts = opts;
-        opts.virtual_time = true;
         let flight = tokio::spawn(headless::fly_with(profile, opts, false, Some(fleet_tx)));
         // Sample the truth as the flight goes.
         let fleet = fleet_rx

@@ -41,6 +41,11 @@ const FIXED_POINT_M: f64 = 1e-6;
 const SLACK_M: f64 = 1e-4;
 /// A row-less (pair, step) closer than Δ − this in a solution gets a row, m.
 const VIOLATION_M: f64 = 1e-6;
+/// In recovery (see [`CentralSolver::solve`]), the share of each agent's reach u_max·L(k) a
+/// row may ask for. That reach is the box corner's (|u_x| = |u_y| = u_max), √2 times what an
+/// agent can surely move along any one direction; 0.35 asks for half of the latter, so that
+/// two rows pulling one agent different ways can both be met.
+const RECOVERY_REACH_SHARE: f64 = 0.35;
 
 /// The result of one centralised solve.
 pub(crate) struct CentralRun {
@@ -83,6 +88,11 @@ struct Call<'a> {
     delta_m: f64,
     /// (pair, step)s whose agents can meet, from the free responses.
     reachable: Vec<SepRow>,
+    /// Zero-input predictions p_i(k), k = 0..=N, m.
+    free: Vec<Vec<[f64; 2]>>,
+    /// Recovery rows: each row asks only for the separation the pair can reach (see
+    /// [`CentralSolver::solve`]).
+    recover: bool,
     solve_s: f64,
 }
 
@@ -145,12 +155,21 @@ impl CentralSolver {
                 }
             }
         }
+        // A pair that cannot get Δ apart at some step even at full effort
+        // (‖f_i(k) − f_j(k)‖ + 2·u_max·L(k) < Δ bounds every plan's distance) makes the plain
+        // rows infeasible for certain: plan in recovery from the first QP.
+        let recover = reachable.iter().any(|r| {
+            let (a, b) = (free[r.i][r.k], free[r.j][r.k]);
+            (a[0] - b[0]).hypot(a[1] - b[1]) + 2.0 * self.reach_m[r.k] < delta_m
+        });
         let mut call = Call {
             s0,
             start: free.iter().map(|f| f[0]).collect(),
             refs,
             delta_m,
             reachable,
+            free,
+            recover,
             solve_s: 0.0,
         };
         let mut run = CentralRun {
@@ -239,6 +258,17 @@ impl CentralSolver {
                 last_iteration_s = clock.now_s() - t_iter;
                 continue;
             }
+            if res.status == QpStatus::Infeasible && !call.recover {
+                // Recovery: agents already closer than Δ (or closing too fast to stop
+                // outside it) cannot meet the rows. Rather than leave them braking in place
+                // (where every later call is infeasible too), ask each row only for what
+                // half of the agents' reach can give, ηᵀ(f_i(k) − f_j(k)) + 2·0.35·u_max·L(k)
+                // with f the free responses, capped at Δ: the plan opens every short pair as
+                // fast as it can while the others keep Δ.
+                call.recover = true;
+                last_iteration_s = clock.now_s() - t_iter;
+                continue;
+            }
             if !res.status.has_solution() {
                 let reason = (res.status == QpStatus::Infeasible).then(|| {
                     format!("the linearised separation (Δ = {delta_m} m) cannot be met from these states")
@@ -308,6 +338,13 @@ impl CentralSolver {
             previous_objective = Some(objective);
             nominal = new_nominal;
             rows_on.extend(self.near_rows(&call, &nominal, near_m));
+        }
+        if call.recover && !run.trajectories.is_empty() {
+            run.status = PlanStatus::Recovering;
+            run.reason = Some(format!(
+                "Δ = {delta_m} m cannot be met at once from these states; the plan opens the \
+                 short pairs as fast as it can"
+            ));
         }
         run.solve_s = call.solve_s;
         run.assembly_s = (clock.now_s() - t_start - call.solve_s).max(0.0);

@@ -9,7 +9,7 @@ use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory};
 use super::super::planner::Clock;
 use super::super::qp::QpStatus;
-use super::{Built, Call, CentralSolver, PATTERN_NEAR_M, VIOLATION_M};
+use super::{Built, Call, CentralSolver, PATTERN_NEAR_M, RECOVERY_REACH_SHARE, VIOLATION_M};
 
 impl CentralSolver {
     pub(super) fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
@@ -135,13 +135,23 @@ impl CentralSolver {
                     turn_blocked,
                     reach_m: &self.reach_m[1..],
                 };
-                linearise_pair(
+                let mut rows = linearise_pair(
                     &nominal[r.i][1..=n_h],
                     &nominal[r.j][1..=n_h],
                     &geometry,
                     r.i,
                     r.j,
-                )
+                );
+                if call.recover {
+                    // See `CentralSolver::solve`: what the pair can reach, capped at Δ.
+                    for (k, h) in (1..=n_h).zip(rows.iter_mut()) {
+                        let (fi, fj) = (call.free[r.i][k], call.free[r.j][k]);
+                        let free_gap = h.eta[0] * (fi[0] - fj[0]) + h.eta[1] * (fi[1] - fj[1]);
+                        let reachable = free_gap + 2.0 * RECOVERY_REACH_SHARE * self.reach_m[k];
+                        h.l = h.l.min(reachable);
+                    }
+                }
+                rows
             });
         }
         per_pair

@@ -1,0 +1,58 @@
+//! Ten virtual Crazyflies in real time (the planner's deadlines are wall-clock deadlines):
+//! `profiles/sim-10.toml` takes off, swaps across the 1.4 m circle (every path crosses the
+//! centre, the centralised MPC's hardest case) and lands, with the 10 Hz planner on the
+//! console's mission loop. No planner deadline may be missed; every drone reaches its target
+//! and lands; the swarm keeps 0.95 Δ (true positions, sensor noise on).
+
+mod common;
+
+use cfswarm::mission::runner::MissionOptions;
+use cfswarm::plan::SolverKind;
+
+#[test]
+fn ten_drones_swap_across_the_circle_at_10_hz_without_missed_deadlines() {
+    let mut profile = common::load("profiles/sim-10.toml");
+    assert_eq!(profile.drones.len(), 10);
+    assert!(profile.sim.noise.position_std_m > 0.0);
+    // The swap alone, held long enough to arrive and settle (about 7 s at u_max).
+    profile.formations.truncate(1);
+    profile.formations[0].hold_s = 10.0;
+    let delta = profile.flight.safety_radius_m;
+    let mut opts = MissionOptions::from_profile(&profile);
+    assert_eq!(opts.solver, SolverKind::Centralised);
+    opts.record = false;
+    let (out, truth) = common::fly_real_time(profile, opts);
+    let r = &out.report;
+    eprintln!(
+        "planner: {} calls, p50 {:.2} ms, p99 {:.2} ms, {} missed; min separation {:?}, true {:.3} m",
+        r.planner_calls,
+        r.planner_p50_ms,
+        r.planner_p99_ms,
+        r.deadline_misses,
+        r.min_separation,
+        truth.min_separation_m
+    );
+    // The planner ran at 10 Hz through the formation (10 s hold → about 100 calls).
+    assert!(r.planner_calls >= 90, "{} planner calls", r.planner_calls);
+    assert_eq!(r.deadline_misses, 0, "missed planner deadlines");
+    assert!(r.failed.is_empty(), "{:?}", r.failed);
+    for d in &r.summary.drones {
+        let goal = d
+            .segments
+            .iter()
+            .find(|s| s.source == "formation")
+            .expect("a formation segment");
+        let e = goal.final_error_m.expect("states in the segment");
+        assert!(e <= 0.05, "{} missed its target by {e:.3} m", d.name);
+    }
+    assert!(
+        truth.min_separation_m >= 0.95 * delta,
+        "true separation {:.3} m < 0.95 Δ",
+        truth.min_separation_m
+    );
+    assert!(r.all_down);
+    let (_, last) = truth.samples.last().expect("truth samples");
+    for t in last {
+        assert!(t.on_ground && t.motor_cmd == [0; 4], "{} not down", t.name);
+    }
+}
