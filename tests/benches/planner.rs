@@ -6,12 +6,13 @@
 //! `cargo bench --bench planner` prints criterion's estimates, then a table of median and p99
 //! per call over a fixed run of calls (criterion does not report percentiles).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use cfswarm::plan::{
-    AgentRequest, Formulation, OfflineOptions, PlanModel, PlanRequest, Planner, Scenario,
-    SolverKind, offline::Stats, run_offline,
+    AgentRequest, Formulation, MpcConfig, OfflineOptions, PlanModel, PlanRequest, Planner,
+    Scenario, SolverKind, offline::Stats, run_offline,
 };
 use criterion::{Criterion, criterion_group};
 use nalgebra::DVector;
@@ -24,6 +25,9 @@ struct Flight {
     states: Vec<DVector<f64>>,
     applied: Vec<[f64; 2]>,
     steps: usize,
+    /// Calls per outcome status, and iterations (linearisations / ADMM) per call.
+    statuses: BTreeMap<&'static str, usize>,
+    iterations: Vec<u32>,
 }
 
 /// Restart the flight after this many periods, so calls stay in the interesting phase.
@@ -35,14 +39,24 @@ impl Flight {
     }
 
     fn with_formulation(file: &str, solver: SolverKind, horizon: usize, f: Formulation) -> Self {
+        Self::with_config(file, solver, horizon, |c| c.formulation = f)
+    }
+
+    /// A flight whose config is the scenario's with the solver and horizon set, no time
+    /// budget (measure the work; never let the budget cut a call short), then `edit`.
+    fn with_config(
+        file: &str,
+        solver: SolverKind,
+        horizon: usize,
+        edit: impl FnOnce(&mut MpcConfig),
+    ) -> Self {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
         let scenario = Scenario::load(&path).expect("scenario");
         let mut config = scenario.mpc.clone();
         config.solver = solver;
         config.horizon = horizon;
-        config.formulation = f;
-        // Measure the work; never let the budget cut a call short.
         config.time_budget_ms = 60_000.0;
+        edit(&mut config);
         let model = scenario.build_model(config.period_s).expect("model");
         let planner = Planner::new(&config, model.clone(), scenario.agents.len()).expect("planner");
         let mut f = Self {
@@ -52,6 +66,8 @@ impl Flight {
             model,
             planner,
             steps: 0,
+            statuses: BTreeMap::new(),
+            iterations: Vec::new(),
         };
         f.restart();
         f
@@ -93,6 +109,8 @@ impl Flight {
         let t = Instant::now();
         let out = self.planner.plan(&req).expect("request fits");
         let wall = t.elapsed();
+        *self.statuses.entry(out.status.name()).or_default() += 1;
+        self.iterations.push(out.iterations);
         let cpu_ms = if out.timings.per_agent.is_empty() {
             out.timings.cpu_ms
         } else {
@@ -228,10 +246,76 @@ fn percentiles() {
     }
 }
 
+/// The two conditions criterion's cases do not show: ADMM held to all 15 iterations
+/// (residual tolerances zero), and M = 10, N = 20 with the console's 80 ms budget, where the
+/// centralised planner stops linearising when another QP would not fit (status
+/// `iteration_cap`, a usable plan).
+fn conditioned() {
+    println!("\nper-call times (ms) under the stated condition");
+    println!(
+        "{:<34} {:>6} {:>9} {:>9} {:>9} {:>9}  statuses, iterations",
+        "case", "calls", "wall med", "wall p99", "cpu med", "cpu p99"
+    );
+    let rows: [(&str, &str, SolverKind, usize, fn(&mut MpcConfig)); 3] = [
+        (
+            "m3_n10 distributed, 15 iterations",
+            "profiles/scenario-seed-1.toml",
+            SolverKind::Distributed,
+            10,
+            |c| {
+                c.admm_primal_tol_m = 0.0;
+                c.admm_dual_tol = 0.0;
+            },
+        ),
+        (
+            "m10_n20 centralised, 80 ms budget",
+            "tests/scenarios/ring-10.toml",
+            SolverKind::Centralised,
+            20,
+            |c| c.time_budget_ms = 80.0,
+        ),
+        (
+            "m10_n20 distributed, 80 ms budget",
+            "tests/scenarios/ring-10.toml",
+            SolverKind::Distributed,
+            20,
+            |c| c.time_budget_ms = 80.0,
+        ),
+    ];
+    for (name, file, solver, horizon, edit) in rows {
+        let mut flight = Flight::with_config(file, solver, horizon, edit);
+        let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+        for _ in 0..4 {
+            flight.restart();
+            for _ in 0..RESTART_STEPS {
+                let (w, c) = flight.call();
+                wall.push(w.as_secs_f64() * 1e3);
+                cpu.push(c.as_secs_f64() * 1e3);
+            }
+        }
+        let (w, c) = (Stats::of(&wall), Stats::of(&cpu));
+        let its = &flight.iterations;
+        let mean_its = its.iter().map(|&i| f64::from(i)).sum::<f64>() / its.len().max(1) as f64;
+        println!(
+            "{:<34} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3}  {:?}, mean {:.1} max {}",
+            name,
+            wall.len(),
+            w.median,
+            w.p99,
+            c.median,
+            c.p99,
+            flight.statuses,
+            mean_its,
+            its.iter().max().unwrap_or(&0)
+        );
+    }
+}
+
 criterion_group!(benches, mpc_calls, one_shot, formulations);
 
 fn main() {
     benches();
     Criterion::default().configure_from_args().final_summary();
     percentiles();
+    conditioned();
 }
