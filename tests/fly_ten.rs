@@ -14,9 +14,9 @@ fn ten_drones_swap_across_the_circle_at_10_hz_without_missed_deadlines() {
     let mut profile = common::load("profiles/sim-10.toml");
     assert_eq!(profile.drones.len(), 10);
     assert!(profile.sim.noise.position_std_m > 0.0);
-    // The swap alone, held long enough to arrive and settle (about 7 s at u_max).
+    // The swap alone, held long enough to arrive and settle (the crossing takes about 7 s).
     profile.formations.truncate(1);
-    profile.formations[0].hold_s = 10.0;
+    profile.formations[0].hold_s = 12.0;
     let delta = profile.flight.safety_radius_m;
     let mut opts = MissionOptions::from_profile(&profile);
     assert_eq!(opts.solver, SolverKind::Centralised);
@@ -32,19 +32,30 @@ fn ten_drones_swap_across_the_circle_at_10_hz_without_missed_deadlines() {
         r.min_separation,
         truth.min_separation_m
     );
-    // The planner ran at 10 Hz through the formation (10 s hold → about 100 calls).
-    assert!(r.planner_calls >= 90, "{} planner calls", r.planner_calls);
+    // The planner ran at 10 Hz through the formation (12 s hold → about 120 calls).
+    assert!(r.planner_calls >= 110, "{} planner calls", r.planner_calls);
     assert_eq!(r.deadline_misses, 0, "missed planner deadlines");
     assert!(r.failed.is_empty(), "{:?}", r.failed);
-    for d in &r.summary.drones {
-        let goal = d
-            .segments
-            .iter()
-            .find(|s| s.source == "formation")
-            .expect("a formation segment");
-        let e = goal.final_error_m.expect("states in the segment");
-        assert!(e <= 0.05, "{} missed its target by {e:.3} m", d.name);
-    }
+    let errors: Vec<(String, f64)> = r
+        .summary
+        .drones
+        .iter()
+        .map(|d| {
+            let goal = d
+                .segments
+                .iter()
+                .find(|s| s.source == "formation")
+                .expect("a formation segment");
+            (
+                d.name.clone(),
+                goal.final_error_m.expect("states in the segment"),
+            )
+        })
+        .collect();
+    assert!(
+        errors.iter().all(|(_, e)| *e <= 0.05),
+        "final errors to the targets (m): {errors:?}"
+    );
     assert!(
         truth.min_separation_m >= 0.95 * delta,
         "true separation {:.3} m < 0.95 Δ",

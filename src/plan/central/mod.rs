@@ -10,10 +10,13 @@
 //! those, only the ones whose nominal comes within Δ + [`NEAR_M`] get a row. Every other
 //! reachable (pair, step) is checked on the solution, and any that comes closer than Δ gets a
 //! row and the QP is solved again, so every returned plan keeps the separation for every
-//! pair. The QP is rebuilt (clarabel setup, a few percent of a solve) when a needed row is
-//! not in its pattern; the pattern holds rows within Δ + [`PATTERN_NEAR_M`] so that it lasts
-//! for several calls. Fewer rows means far less fill in clarabel's KKT factorisation, which
-//! is what a solve's time is spent on. Positions in m, times in s.
+//! pair. The QP's pattern holds exactly the rows in use: it is rebuilt (clarabel setup, a
+//! few percent of a solve) whenever the set of rows changes. An inactive row kept in the
+//! pattern still costs fill in clarabel's KKT factorisation, which is where a solve's time
+//! goes (three quarters of it, measured with perf on ten agents, N = 20): keeping rows
+//! within Δ + 1 m in the pattern "to last for several calls" made that case's p99 call 102 ms
+//! against 27 ms now, and ten agents at N = 10 21 ms against 15 ms. Positions in m, times
+//! in s.
 
 use std::collections::{BTreeSet, HashMap};
 
@@ -30,10 +33,10 @@ use super::outcome::PlanStatus;
 use super::planner::Clock;
 use super::qp::QpStatus;
 
-/// Rows for (pair, step) whose nominal distance is below Δ + this, m.
-pub(crate) const NEAR_M: f64 = 0.5;
-/// The QP pattern holds rows whose nominal distance is below Δ + this, m.
-pub(crate) const PATTERN_NEAR_M: f64 = 1.0;
+/// Rows for (pair, step) whose nominal distance is below Δ + this, m (any other (pair, step)
+/// that comes closer than Δ in a solution gets its row then: the lazy rows above). 0.1 m
+/// against 0.5 m: plans within 0.2 % of the objective, a third of the p99 call time.
+pub(crate) const NEAR_M: f64 = 0.1;
 /// A solution this close to its nominal is a fixed point of the linearisation, m.
 const FIXED_POINT_M: f64 = 1e-6;
 /// A separation row with more slack than this at the solution does not bind, m (interior-point
@@ -184,7 +187,7 @@ impl CentralSolver {
         };
         let no_rows = BTreeSet::new();
         if self.built.is_none() {
-            self.rebuild(&call, &no_rows, &[])?;
+            self.rebuild(&call, &no_rows)?;
         }
 
         // Without a nominal (or when no pair can meet): solve without separation rows.

@@ -1,6 +1,5 @@
 //! The centralised QP's separation rows: which (pair, step)s get one, the QP pattern that
-//! holds them (rebuilt when a needed row is missing, or the pattern has grown far larger than
-//! needed), and setting them linearised around a nominal (6.5)/(6.6)/(6.20).
+//! holds them (rebuilt when the set changes), and setting them linearised around a nominal (6.5)/(6.6)/(6.20).
 
 use std::collections::{BTreeSet, HashMap};
 
@@ -9,7 +8,7 @@ use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory};
 use super::super::planner::Clock;
 use super::super::qp::QpStatus;
-use super::{Built, Call, CentralSolver, PATTERN_NEAR_M, RECOVERY_REACH_SHARE, VIOLATION_M};
+use super::{Built, Call, CentralSolver, RECOVERY_REACH_SHARE, VIOLATION_M};
 
 impl CentralSolver {
     pub(super) fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
@@ -36,16 +35,13 @@ impl CentralSolver {
             .collect()
     }
 
-    /// Builds a QP whose pattern holds `needed` and `wider` rows, with the call's data.
+    /// Builds a QP whose pattern holds the `rows`, with the call's data.
     pub(super) fn rebuild(
         &mut self,
         call: &Call,
-        needed: &BTreeSet<SepRow>,
-        wider: &[SepRow],
+        rows: &BTreeSet<SepRow>,
     ) -> Result<(), PlanError> {
-        let mut rows: BTreeSet<SepRow> = needed.clone();
-        rows.extend(wider.iter().copied());
-        let rows: Vec<SepRow> = rows.into_iter().collect();
+        let rows: Vec<SepRow> = rows.iter().copied().collect();
         let shape = HorizonShape {
             agents: self.agents,
             horizon: self.config.horizon,
@@ -64,8 +60,7 @@ impl CentralSolver {
         Ok(())
     }
 
-    /// Makes sure the pattern holds `rows_on` (rebuilding if not, or if it has grown far
-    /// larger than needed), then sets those rows linearised around `nominal` and every other
+    /// Makes sure the pattern holds exactly `rows_on` (rebuilding if not), then sets those rows linearised around `nominal` and every other
     /// row inactive. Returns the rows set, with their index in the QP.
     pub(super) fn set_rows(
         &mut self,
@@ -75,8 +70,7 @@ impl CentralSolver {
         turn_blocked: bool,
     ) -> Result<Vec<(usize, SepRow, HalfPlane)>, PlanError> {
         let fits = self.built.as_ref().is_some_and(|b| {
-            rows_on.iter().all(|r| b.index.contains_key(r))
-                && b.rows.len() <= 3 * rows_on.len() + 64
+            rows_on.iter().all(|r| b.index.contains_key(r)) && b.rows.len() == rows_on.len()
         });
         if fits {
             let b = self
@@ -88,8 +82,7 @@ impl CentralSolver {
                 b.qp.set_reference(i, &call.refs[i]);
             }
         } else {
-            let wider = self.near_rows(call, nominal, PATTERN_NEAR_M);
-            self.rebuild(call, rows_on, &wider)?;
+            self.rebuild(call, rows_on)?;
         }
         let per_pair = self.linearised(call, nominal, rows_on, turn_blocked);
         let b = self
