@@ -261,7 +261,7 @@ impl Planner {
             && let Some(close) = closest_start(&s0, &self.model).filter(|c| c.0 < req.delta_m)
         {
             outcome.reason = Some(format!(
-                "agents {} and {} start {:.3} m apart, closer than Δ = {} m",
+                "agents {} and {} start {:.3} m apart, closer than Δ = {:.3} m",
                 close.1, close.2, close.0, req.delta_m
             ));
         }

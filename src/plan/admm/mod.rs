@@ -232,7 +232,7 @@ impl AdmmNetwork {
             run.status = PlanStatus::SeparationViolated;
             run.reason = Some(format!(
                 "no collision-free consensus after {iterations} ADMM iterations: agents {} and {} \
-                 are predicted {:.3} m apart at step {} (Δ = {delta_m} m)",
+                 are predicted {:.3} m apart at step {} (Δ = {delta_m:.3} m)",
                 sep.agents.0, sep.agents.1, sep.distance_m, sep.step
             ));
         }

@@ -274,7 +274,7 @@ impl CentralSolver {
             }
             if !res.status.has_solution() {
                 let reason = (res.status == QpStatus::Infeasible).then(|| {
-                    format!("the linearised separation (Δ = {delta_m} m) cannot be met from these states")
+                    format!("the linearised separation (Δ = {delta_m:.3} m) cannot be met from these states")
                 });
                 run.trajectories.clear();
                 run.objective = None;
@@ -345,7 +345,7 @@ impl CentralSolver {
         if call.recover && !run.trajectories.is_empty() {
             run.status = PlanStatus::Recovering;
             run.reason = Some(format!(
-                "Δ = {delta_m} m cannot be met at once from these states; the plan opens the \
+                "Δ = {delta_m:.3} m cannot be met at once from these states; the plan opens the \
                  short pairs as fast as it can"
             ));
         }
