@@ -246,6 +246,15 @@ fn percentiles() {
     }
 }
 
+/// (name, scenario file, solver, horizon, config edit).
+type Condition = (
+    &'static str,
+    &'static str,
+    SolverKind,
+    usize,
+    fn(&mut MpcConfig),
+);
+
 /// The two conditions criterion's cases do not show: ADMM held to all 15 iterations
 /// (residual tolerances zero), and M = 10, N = 20 with the console's 80 ms budget, where the
 /// centralised planner stops linearising when another QP would not fit (status
@@ -256,7 +265,7 @@ fn conditioned() {
         "{:<34} {:>6} {:>9} {:>9} {:>9} {:>9}  statuses, iterations",
         "case", "calls", "wall med", "wall p99", "cpu med", "cpu p99"
     );
-    let rows: [(&str, &str, SolverKind, usize, fn(&mut MpcConfig)); 3] = [
+    let rows: [Condition; 3] = [
         (
             "m3_n10 distributed, 15 iterations",
             "profiles/scenario-seed-1.toml",
