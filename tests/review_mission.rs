@@ -80,9 +80,21 @@ fn a_flown_recording_replays_its_phases_links_and_header() {
         assert!(!d.command.is_empty(), "{}", d.name);
         assert!(d.note.is_empty(), "{}: {}", d.name, d.note);
     }
-    // sim-3 keeps the drones apart: no alarm to jump to.
+    // `a` jumps to the first separation alarm the flight logged (a pass within the warning
+    // margin above Δ is one), or stays put when there is none; sim-3 never loses Δ.
+    let first_alarm = events
+        .iter()
+        .find(|e| e.kind == Some(EventKind::Alarm))
+        .map(|e| e.t_ns as f64 * 1e-9);
     p.seek_to(0.0);
     p.apply(ReviewAction::NextAlarm);
-    assert_eq!(p.t_s(), 0.0);
+    match first_alarm {
+        Some(t) => assert!(
+            (p.t_s() - t).abs() <= 0.1,
+            "jumped to {:.2} s, the first alarm was logged at {t:.2} s",
+            p.t_s()
+        ),
+        None => assert_eq!(p.t_s(), 0.0),
+    }
     assert!(mid.separations.min_so_far_m.is_some_and(|m| m > 0.33));
 }

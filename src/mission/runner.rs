@@ -1259,12 +1259,10 @@ impl Mission {
         }
     }
 
-    /// Off-board position reference: the plan interpolated a step ahead while the planner
-    /// drives the drone, else the hold point; at height `z_ref`.
-    /// The off-board LQR's reference for drone `i` at `now_s`: the live plan interpolated
-    /// between its steps, with the plan's step velocity as feed-forward (so the LQR tracks the
-    /// trajectory instead of chasing it); the hold position, at rest, without a plan.
-    /// Returns (position m, velocity m/s), world frame.
+    /// The off-board LQR's reference for drone `i` at `now_s`, at height `z_ref`: while the
+    /// planner drives the drone, the plan interpolated a step ahead, with the plan's velocity
+    /// over that step as feed-forward (so the LQR tracks the trajectory instead of chasing
+    /// it); otherwise the hold point, at rest. Returns (position m, velocity m/s), world frame.
     fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> ([f64; 3], [f64; 3]) {
         let slot = &self.slots[i];
         let t = self.planner.period_s();

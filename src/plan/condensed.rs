@@ -306,11 +306,7 @@ impl HorizonQp for CondensedQp {
     }
 
     fn separation_dual(&self, index: usize) -> f64 {
-        self.qp
-            .z()
-            .get(self.first_sep_row + index)
-            .copied()
-            .unwrap_or(0.0)
+        self.qp.dual(self.first_sep_row + index)
     }
 
     fn trajectory(&self, agent: usize) -> Trajectory {

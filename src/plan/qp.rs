@@ -180,4 +180,9 @@ impl Qp {
     pub(crate) fn z(&self) -> &[f64] {
         &self.solver.solution.z
     }
+
+    /// Row `row`'s multiplier from [`Self::z`], 0 before the first solve.
+    pub(crate) fn dual(&self, row: usize) -> f64 {
+        self.z().get(row).copied().unwrap_or(0.0)
+    }
 }

@@ -279,11 +279,7 @@ impl HorizonQp for SparseQp {
     }
 
     fn separation_dual(&self, index: usize) -> f64 {
-        self.qp
-            .z()
-            .get(self.first_sep_row + index)
-            .copied()
-            .unwrap_or(0.0)
+        self.qp.dual(self.first_sep_row + index)
     }
 
     fn trajectory(&self, agent: usize) -> Trajectory {

@@ -35,6 +35,20 @@ impl CentralSolver {
             .collect()
     }
 
+    /// The built QP with the call's start states and references set.
+    fn load_call(&mut self, call: &Call) -> Result<&mut Built, PlanError> {
+        let agents = self.agents;
+        let b = self
+            .built
+            .as_mut()
+            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
+        for i in 0..agents {
+            b.qp.set_initial(i, &call.s0[i]);
+            b.qp.set_reference(i, &call.refs[i]);
+        }
+        Ok(b)
+    }
+
     /// Builds a QP whose pattern holds the `rows`, with the call's data.
     pub(super) fn rebuild(
         &mut self,
@@ -73,14 +87,7 @@ impl CentralSolver {
             rows_on.iter().all(|r| b.index.contains_key(r)) && b.rows.len() == rows_on.len()
         });
         if fits {
-            let b = self
-                .built
-                .as_mut()
-                .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
-            for i in 0..self.agents {
-                b.qp.set_initial(i, &call.s0[i]);
-                b.qp.set_reference(i, &call.refs[i]);
-            }
+            self.load_call(call)?;
         } else {
             self.rebuild(call, rows_on)?;
         }
@@ -195,21 +202,15 @@ impl CentralSolver {
         call: &mut Call,
         clock: &dyn Clock,
     ) -> Result<(QpStatus, Vec<Trajectory>), PlanError> {
-        let b = self
-            .built
-            .as_mut()
-            .ok_or_else(|| PlanError::Setup("QP missing".into()))?;
-        for i in 0..self.agents {
-            b.qp.set_initial(i, &call.s0[i]);
-            b.qp.set_reference(i, &call.refs[i]);
-        }
+        let agents = self.agents;
+        let b = self.load_call(call)?;
         for n in 0..b.rows.len() {
             b.qp.set_separation(n, None);
         }
         let t = clock.now_s();
         let res = b.qp.solve()?;
         call.solve_s += clock.now_s() - t;
-        let trajs = (0..self.agents).map(|i| b.qp.trajectory(i)).collect();
+        let trajs = (0..agents).map(|i| b.qp.trajectory(i)).collect();
         Ok((res.status, trajs))
     }
 }
