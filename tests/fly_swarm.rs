@@ -1,17 +1,23 @@
 //! Headless swarm flights of `profiles/sim-3.toml` through crazyflie-lib on virtual
 //! Crazyflies with sensor noise on: take off, swap the three drones across the arena (all
 //! paths cross the centre), fly home, land — with the centralised MPC and with the
-//! decentralised ADMM. Checks the separation (estimated and true), that every drone reached
-//! every formation target, that every drone is down with its motors off, and that the MCAP
-//! log reads back with the same figures the flight printed.
+//! decentralised ADMM on-board, and with the centralised MPC off-board (host LQR). Checks
+//! the separation (estimated and true), that every drone reached every formation target,
+//! that every drone is down with its motors off, and that the MCAP log reads back with the
+//! same figures the flight printed.
 
 mod common;
 
 use cfswarm::mission::runner::MissionOptions;
 use cfswarm::plan::SolverKind;
+use cfswarm::profile::FlightMode;
 use cfswarm::record;
 
 fn fly_sim3(solver: SolverKind, tag: &str) {
+    fly_sim3_in(FlightMode::Onboard, solver, tag)
+}
+
+fn fly_sim3_in(mode: FlightMode, solver: SolverKind, tag: &str) {
     let profile = common::load("profiles/sim-3.toml");
     assert!(
         profile.sim.noise.position_std_m > 0.0,
@@ -21,6 +27,7 @@ fn fly_sim3(solver: SolverKind, tag: &str) {
     let formations = profile.formations.clone();
     let dir = common::temp_dir(tag);
     let mut opts = MissionOptions::from_profile(&profile);
+    opts.mode = mode;
     opts.solver = solver;
     opts.record = true;
     opts.record_dir = dir.clone();
@@ -112,4 +119,14 @@ fn sim3_swap_centralised_onboard() {
 #[test]
 fn sim3_swap_distributed_onboard() {
     fly_sim3(SolverKind::Distributed, "sim3-admm");
+}
+
+/// Off-board: the host LQR tracks each drone's plan (position, velocity and tilt) in rate mode.
+#[test]
+fn sim3_swap_centralised_offboard() {
+    fly_sim3_in(
+        FlightMode::Offboard,
+        SolverKind::Centralised,
+        "sim3-offboard",
+    );
 }

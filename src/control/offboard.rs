@@ -53,6 +53,9 @@ pub struct Reference {
     /// Velocity feed-forward, m/s, world frame: zero to hover at `position_m` (each reference
     /// a new equilibrium, (4.12)); a planned trajectory's velocity to track it without lag.
     pub velocity_mps: [f64; 3],
+    /// Attitude feed-forward [roll, pitch], rad, in the estimator's Euler convention: zero
+    /// to hover; a planned trajectory's tilt (the attitude its accelerations need).
+    pub attitude_rad: [f64; 2],
 }
 
 /// Outcome of one tick.
@@ -210,6 +213,7 @@ impl OffboardLqr {
             .chain(&meas.attitude_rad)
             .chain(&reference.position_m)
             .chain(&reference.velocity_mps)
+            .chain(&reference.attitude_rad)
             .chain([&reference.yaw_rad, &dt_s])
             // Finite and physically possible (so no product below can overflow).
             .all(|v| v.is_finite() && v.abs() < 1e6);
@@ -236,8 +240,8 @@ impl OffboardLqr {
             ds[h::X + i] = e_p[i];
             ds[h::VX + i] = v_h[i] - v_ref_h[i];
         }
-        ds[h::ROLL] = roll;
-        ds[h::PITCH] = pitch;
+        ds[h::ROLL] = roll - reference.attitude_rad[0];
+        ds[h::PITCH] = pitch - reference.attitude_rad[1];
         ds[h::YAW] = yaw_err;
         if self.cfg.integral {
             for i in 0..3 {

@@ -91,6 +91,9 @@ pub struct DroneSlot {
     pub plan_cmd: Option<[f64; 2]>,
     /// The last plan's positions (p(0) at mission time `plan_t0_s`), m.
     pub plan_m: Vec<[f64; 2]>,
+    /// The last plan's planning states (6.9) at the same steps: position m, velocity m/s,
+    /// tilt rad (world frame, [`crate::model::PlanningModel`]'s rows).
+    pub plan_states: Vec<Vec<f64>>,
     pub plan_t0_s: f64,
     pub command: String,
     pub trail: VecDeque<[f64; 2]>,
@@ -125,6 +128,7 @@ impl DroneSlot {
             target_m: start,
             plan_cmd: None,
             plan_m: Vec::new(),
+            plan_states: Vec::new(),
             plan_t0_s: 0.0,
             command: String::new(),
             trail: VecDeque::new(),

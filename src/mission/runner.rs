@@ -886,6 +886,7 @@ impl Mission {
             }
             slot.plan_cmd = None;
             slot.plan_m.clear();
+            slot.plan_states.clear();
         }
         let _ = now_s;
         self.last_plan_status = "stopped".into();
@@ -1035,10 +1036,26 @@ impl Mission {
         if let Some(o) = &result.outcome {
             let usable = o.is_usable();
             let t0 = now_s; // p(0) of this plan is the state at the request time + T = now
+            let hold = matches!(o.fallback.kind, crate::plan::FallbackKind::HoldPosition);
             for (k, (i, _)) in result.commands.iter().enumerate() {
+                // What the drones fly: a usable plan; else the fallback — the previous plan
+                // (kept, so it runs on shifted) or holding where each drone is. Off-board
+                // drones track the stored plan, so a rejected one must not replace it.
+                let slot = &mut self.slots[*i];
+                if usable {
+                    if let Some(a) = o.agents.get(k) {
+                        slot.plan_m = a.positions_m.clone();
+                        slot.plan_states = a.states.clone();
+                        slot.plan_t0_s = t0;
+                    }
+                } else if hold {
+                    slot.plan_m.clear();
+                    slot.plan_states.clear();
+                    if let Some(p) = slot.position() {
+                        slot.hold_m = [p[0], p[1]];
+                    }
+                }
                 if let Some(a) = o.agents.get(k) {
-                    self.slots[*i].plan_m = a.positions_m.clone();
-                    self.slots[*i].plan_t0_s = t0;
                     let h = self.profile.flight.height_m;
                     let pts: Vec<[f64; 3]> =
                         a.positions_m.iter().map(|p| [p[0], p[1], h]).collect();
@@ -1224,12 +1241,7 @@ impl Mission {
             let slot = &self.slots[i];
             let cmd = if offboard && !slot.takeover {
                 let Some(st) = state else { continue };
-                let (p_ref, v_ref) = self.offboard_reference(i, now_s, z_ref);
-                let reference = Reference {
-                    position_m: p_ref,
-                    yaw_rad: slot.cfg.start_yaw_rad,
-                    velocity_mps: v_ref,
-                };
+                let reference = self.offboard_reference(i, now_s, z_ref);
                 let map = self.thrust_map;
                 let slot = &mut self.slots[i];
                 let Some(lqr) = slot.lqr.as_mut() else {
@@ -1260,23 +1272,46 @@ impl Mission {
     }
 
     /// The off-board LQR's reference for drone `i` at `now_s`, at height `z_ref`: while the
-    /// planner drives the drone, the plan interpolated a step ahead, with the plan's velocity
-    /// over that step as feed-forward (so the LQR tracks the trajectory instead of chasing
-    /// it); otherwise the hold point, at rest. Returns (position m, velocity m/s), world frame.
-    fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> ([f64; 3], [f64; 3]) {
+    /// planner drives the drone, the plan's state interpolated a step ahead — position,
+    /// velocity and tilt, so the LQR tracks the planned trajectory with its velocity and
+    /// attitude as feed-forward instead of chasing positions; otherwise the hold point, at
+    /// rest, level.
+    fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> Reference {
+        use crate::model::PlanningModel as Pm;
         let slot = &self.slots[i];
         let t = self.planner.period_s();
-        if self.planner_on && slot.flight == DroneFlight::Flying && slot.plan_m.len() >= 2 {
-            let last = slot.plan_m.len() - 1;
-            let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, last as f64);
-            let k = (f.floor() as usize).min(last - 1);
-            let a = f - k as f64;
-            let (p0, p1) = (slot.plan_m[k], slot.plan_m[k + 1]);
-            let p = [0, 1].map(|j| p0[j] * (1.0 - a) + p1[j] * a);
-            let v = [0, 1].map(|j| (p1[j] - p0[j]) / t);
-            ([p[0], p[1], z_ref], [v[0], v[1], 0.0])
-        } else {
-            ([slot.hold_m[0], slot.hold_m[1], z_ref], [0.0; 3])
+        let yaw = slot.cfg.start_yaw_rad;
+        let states = &slot.plan_states;
+        let planned = self.planner_on
+            && slot.flight == DroneFlight::Flying
+            && states.len() >= 2
+            && states
+                .iter()
+                .all(|s| s.len() > Pm::TILT[0].max(Pm::TILT[1]));
+        if !planned {
+            return Reference {
+                position_m: [slot.hold_m[0], slot.hold_m[1], z_ref],
+                yaw_rad: yaw,
+                ..Default::default()
+            };
+        }
+        let last = states.len() - 1;
+        // One step ahead of the plan's clock: the LQR closes on its reference with a lag of
+        // about a period. Measured on sim-3 off-board (minimum separation, Δ = 0.33 m):
+        // 0.345 m with the lead, 0.336 m without; ten drones 0.342 m against 0.207 m.
+        let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, last as f64);
+        let k = (f.floor() as usize).min(last - 1);
+        let a = f - k as f64;
+        let at = |row: usize| states[k][row] * (1.0 - a) + states[k + 1][row] * a;
+        let [pitch_w, roll_w] = Pm::TILT.map(at);
+        // World-frame tilt → body Euler angles at the heading (the inverse of
+        // `PlanningModel::state_from_measurement`).
+        let (sy, cy) = yaw.sin_cos();
+        Reference {
+            position_m: [at(Pm::POSITION[0]), at(Pm::POSITION[1]), z_ref],
+            velocity_mps: [at(Pm::VELOCITY[0]), at(Pm::VELOCITY[1]), 0.0],
+            attitude_rad: [sy * pitch_w + cy * roll_w, cy * pitch_w - sy * roll_w],
+            yaw_rad: yaw,
         }
     }
 
