@@ -10,7 +10,8 @@
 //! those, only the ones whose nominal comes within Δ + [`NEAR_M`] get a row. Every other
 //! reachable (pair, step) is checked on the solution, and any that comes closer than Δ gets a
 //! row and the QP is solved again, so every returned plan keeps the separation for every
-//! pair. The QP's pattern holds exactly the rows in use: it is rebuilt (clarabel setup, a
+//! pair — except a recovery plan (status `recovering`), returned when Δ cannot be met from
+//! the start states, whose rows ask only for what each pair can reach. The QP's pattern holds exactly the rows in use: it is rebuilt (clarabel setup, a
 //! few percent of a solve) whenever the set of rows changes. An inactive row kept in the
 //! pattern still costs fill in clarabel's KKT factorisation, which is where a solve's time
 //! goes (three quarters of it, measured with perf on ten agents, N = 20): keeping rows
