@@ -309,6 +309,9 @@ async fn a_frozen_server_is_detected_by_unanswered_echoes() {
     println!("echo round trip {rtt_ms:.2} ms");
     // Frozen, not dead: the port stays open, nothing comes back, no ICMP either.
     server.signal("STOP");
+    // Datagrams already in flight or queued when the signal lands still arrive and count as
+    // answers; let them drain, so the clock starts with the first echo nobody can answer.
+    sleep(Duration::from_millis(300)).await;
     let frozen = Instant::now();
     let pinger = async {
         loop {
