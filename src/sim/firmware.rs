@@ -3,6 +3,11 @@
 //! cascade, battery and the CRTP services, and runs the firmware's 1 kHz main loop in fixed
 //! 1 ms ticks (500 Hz attitude/rate, 100 Hz position/velocity and HL commander, 25 Hz
 //! supervisor, log blocks at their periods), with the physics sub-stepped inside each tick.
+//! The IMU readings pass the firmware's low-pass filters before anyone sees them (gyro
+//! 80 Hz, accelerometer 30 Hz, `sensors_bmi088_bmp3xx.c`), and the order of one tick
+//! follows `stabilizer.c` `stabilizerTask`: controller/estimator type switch, estimator,
+//! HL commander (only when the supervisor lets the drone fly, `crtpCommanderBlock`),
+//! setpoint, supervisor, its setpoint override, controller, motors.
 //!
 //! Deterministic: the same parameters, seed and sequence of (time, packet) inputs give the
 //! same outputs. Time comes in as nanoseconds since boot; inside, ticks count milliseconds.
@@ -14,6 +19,7 @@ use crazyflie_lib::crazyflie_link::Packet;
 
 use super::battery::Battery;
 use super::estimator::{Estimator, Sensors};
+use super::filter::{ACC_LPF_CUTOFF_HZ, GYRO_LPF_CUTOFF_HZ, IMU_SAMPLE_HZ, Lpf2p3};
 use super::log::LogServer;
 use super::logvars::Telemetry;
 use super::mixer::mix;
@@ -30,6 +36,18 @@ const NS_PER_MS: u64 = 1_000_000;
 /// Firmware TX queue depth (`crtp.c`): packets beyond it are dropped, oldest kept.
 const DOWNLINK_QUEUE: usize = 200;
 const RADIO_ACTIVITY_MS: u64 = 1000;
+/// `stabilizer.controller` values (`controller.h` `ControllerType`): auto-select, PID, and
+/// the first value past the last controller (`ControllerType_COUNT` without out-of-tree).
+const CONTROLLER_AUTO: f64 = 0.0;
+const CONTROLLER_PID: f64 = 1.0;
+const CONTROLLER_COUNT: f64 = 6.0;
+const CONTROLLER_NAMES: [&str; 6] = ["None", "PID", "Mellinger", "INDI", "Brescianini", "Lee"];
+/// `stabilizer.estimator` values (`estimator.h` `StateEstimatorType`, Kalman enabled, no
+/// UKF or out-of-tree): auto-select (= complementary, `DEFAULT_ESTIMATOR`), complementary,
+/// Kalman, count.
+const ESTIMATOR_KALMAN: f64 = 2.0;
+const ESTIMATOR_COUNT: f64 = 3.0;
+const ESTIMATOR_NAMES: [&str; 3] = ["None", "Complementary", "Kalman"];
 
 /// One virtual Crazyflie. See the module documentation.
 pub struct VirtualCrazyflie {
@@ -49,6 +67,12 @@ pub struct VirtualCrazyflie {
     pid: PidController,
     pub(super) battery: Battery,
     motor_cmd: [u16; 4],
+    gyro_lpf: Lpf2p3,
+    acc_lpf: Lpf2p3,
+    /// The controller and estimator in use (`stabilizer.c` `controllerType`/`estimatorType`
+    /// as last applied).
+    controller_type: f64,
+    estimator_type: f64,
     vbat_measured_v: f64,
     pub(super) tm: Telemetry,
     downlink: VecDeque<Packet>,
@@ -86,6 +110,10 @@ impl VirtualCrazyflie {
             vbat_measured_v: battery.voltage_v(),
             battery,
             motor_cmd: [0; 4],
+            gyro_lpf: Lpf2p3::new(IMU_SAMPLE_HZ, GYRO_LPF_CUTOFF_HZ),
+            acc_lpf: Lpf2p3::new(IMU_SAMPLE_HZ, ACC_LPF_CUTOFF_HZ),
+            controller_type: CONTROLLER_PID,
+            estimator_type: ESTIMATOR_KALMAN,
             tm: Telemetry::default(),
             downlink: VecDeque::new(),
             echo_queue: VecDeque::new(),
@@ -187,37 +215,88 @@ impl VirtualCrazyflie {
         self.tick_ms as f64 / 1000.0
     }
 
+    /// `updateStateEstimatorAndControllerTypes` (`stabilizer.c`): a written
+    /// `stabilizer.controller`/`estimator` takes effect at the next tick. The firmware
+    /// ignores values past its last type (the parameter falls back to the one in use) and
+    /// maps auto-select to its default. The virtual drone flies only the PID controller
+    /// and the (emulated) Kalman estimator: any other choice is refused the same way, with
+    /// a console line saying so, so that a script reading the parameter back sees what
+    /// actually flies.
+    fn apply_controller_and_estimator_types(&mut self) {
+        let wanted = self.params.f(P::StabController);
+        if wanted != self.controller_type {
+            if (0.0..CONTROLLER_COUNT).contains(&wanted) {
+                let selected = if wanted == CONTROLLER_AUTO {
+                    CONTROLLER_PID
+                } else {
+                    wanted
+                };
+                let name = CONTROLLER_NAMES[selected as usize];
+                let line = if selected == CONTROLLER_PID {
+                    format!("CONTROLLER: Using {name} ({selected}) controller")
+                } else {
+                    format!(
+                        "CONTROLLER: {name} ({selected}) not available in the virtual Crazyflie, keeping PID (1)"
+                    )
+                };
+                self.console(&line);
+            }
+            self.params.set(P::StabController, self.controller_type);
+        }
+        let wanted = self.params.f(P::StabEstimator);
+        if wanted != self.estimator_type {
+            if (0.0..ESTIMATOR_COUNT).contains(&wanted) && wanted != ESTIMATOR_KALMAN {
+                // Auto-select gives the complementary filter (`DEFAULT_ESTIMATOR`).
+                let selected = wanted.max(1.0);
+                let name = ESTIMATOR_NAMES[selected as usize];
+                self.console(&format!(
+                    "ESTIMATOR: {name} ({selected}) not available in the virtual Crazyflie, keeping Kalman (2)"
+                ));
+            }
+            self.params.set(P::StabEstimator, self.estimator_type);
+        }
+    }
+
     /// One 1 ms firmware tick at time `tick_ms`.
     fn tick(&mut self) {
         let k = self.tick_ms;
-        self.sensors = self
+        let mut sensors = self
             .estimator
             .sense(k, &self.physics, &mut self.rng, &self.sensors);
+        sensors.gyro_dps = self.gyro_lpf.apply(sensors.gyro_dps);
+        sensors.acc_g = self.acc_lpf.apply(sensors.acc_g);
+        self.sensors = sensors;
+        self.apply_controller_and_estimator_types();
         if self.params.f(P::KReset) != 0.0 {
             let initial = [P::KInitX, P::KInitY, P::KInitZ, P::KInitYaw].map(|p| self.params.f(p));
             self.estimator.reset(k, &self.physics, initial);
             self.params.set(P::KReset, 0.0);
         }
         self.estimator.update(k, 1e-3, &self.physics);
-        let tumble_check = self.params.f(P::SupTumbleCheck) != 0.0;
-        self.supervisor
-            .observe_acc(k, self.sensors.acc_g[2], tumble_check);
         let st = self.control_state();
-        if k.is_multiple_of(10) {
+        // `crtpCommanderBlock(!canFly)`: a grounded-for-good drone stops its plan.
+        let can_fly = self.supervisor.can_fly();
+        if !can_fly && self.planner.is_active() {
+            self.planner.stop();
+        }
+        if can_fly && k.is_multiple_of(10) {
             let e = self.estimator.out;
-            let sp = self
-                .planner
-                .setpoint(self.now_s(), e.position_m, e.rpy_rad[2]);
+            let sp =
+                self.planner
+                    .setpoint(self.now_s(), e.position_m, e.velocity_mps, e.rpy_rad[2]);
             self.commander.submit(sp, PRIORITY_HIGH_LEVEL, k);
         }
         if k.is_multiple_of(40) {
             self.supervise(k);
         }
         let mut sp: Setpoint = *self.commander.active();
+        if !can_fly {
+            sp = Setpoint::default();
+        }
         if self.supervisor.levelling_out() {
             sp = level_out(&sp);
         }
-        if !self.supervisor.motors_allowed() {
+        if !self.supervisor.can_fly() {
             sp = Setpoint::default();
         }
         let gyro = self.sensors.gyro_dps;
@@ -259,10 +338,13 @@ impl VirtualCrazyflie {
             now_ms: k,
             motors_running: self.motor_cmd.iter().any(|&m| m > 0),
             setpoint_age_ms: self.commander.age_ms(k),
+            acc_g: self.sensors.acc_g,
         };
         let p = SupervisorParams {
             tumble_check: self.params.f(P::SupTumbleCheck) != 0.0,
             landed_timeout_ms: self.params.f(P::SupLandedTimeout) as u64,
+            preflight_timeout_ms: self.params.f(P::SupPreflightTimeout) as u64,
+            param_stop: self.params.f(P::StabStop) != 0.0,
         };
         if let Some(state) = self.supervisor.step(&input, &p) {
             self.on_supervisor_change(state);
@@ -280,10 +362,13 @@ impl VirtualCrazyflie {
                 self.planner.stop();
                 "SUP: Crashed (tumbled)"
             }
+            S::ExceptFreeFall => "SUP: free falling!",
             S::WarningLevelOut => "SUP: Setpoint timeout, levelling out",
             S::Flying => "SUP: Flying",
             S::Landed => "SUP: Landed",
             S::ReadyToFly => "SUP: Ready to fly",
+            S::Arming => "SUP: Arming",
+            S::Reset => "SUP: Reset",
             S::PreFlightChecksNotPassed => "SUP: Pre-flight checks not passed",
             S::PreFlightChecksPassed => "SUP: Pre-flight checks passed",
         };
@@ -365,5 +450,256 @@ impl VirtualCrazyflie {
             battery_percent: self.battery.soc() * 100.0,
             link_up: true,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    use super::super::params::PARAM_TYPES;
+    use super::super::pvalue::PType;
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    /// A generic hover setpoint (type 5): body vx, vy, yaw rate, height.
+    fn hover(z: f32) -> Packet {
+        let mut d = vec![5u8];
+        for v in [0.0f32, 0.0, 0.0, z] {
+            d.extend_from_slice(&v.to_le_bytes());
+        }
+        Packet::new(7, 0, d)
+    }
+
+    fn param_write(p: P, bytes: &[u8]) -> Packet {
+        let mut d = (p as u16).to_le_bytes().to_vec();
+        d.extend_from_slice(bytes);
+        Packet::new(2, 2, d)
+    }
+
+    fn console_text(cf: &mut VirtualCrazyflie) -> String {
+        let mut text = String::new();
+        while let Some(p) = cf.pop_downlink() {
+            if p.get_port() == 0 {
+                text.push_str(&String::from_utf8_lossy(p.get_data()));
+            }
+        }
+        text
+    }
+
+    /// Place the estimator at the true start pose, as the console does before take-off.
+    fn set_origin(cf: &mut VirtualCrazyflie, yaw_rad: f64) {
+        cf.params.set(P::KInitYaw, yaw_rad);
+        cf.params.set(P::KReset, 1.0);
+    }
+
+    #[test]
+    fn facing_minus_x_hovers_without_yaw_spikes_or_saturation() {
+        // A drone facing −x has its yaw estimate crossing ±180° all the time. The yaw D term
+        // must see the wrapped step (`pid.c`), not 360° in 2 ms (≈ 63 000 °/s × kd).
+        for start_yaw in [3.14, PI, -PI, FRAC_PI_2] {
+            let cfg = VirtualParams::new("yaw", [0.0; 3], start_yaw);
+            let mut cf = VirtualCrazyflie::new(cfg);
+            set_origin(&mut cf, start_yaw);
+            let (mut max_rate_dps, mut max_motor, mut max_yaw_err, mut max_z_err) =
+                (0.0f64, 0u16, 0.0f64, 0.0f64);
+            let mut crossings = 0;
+            let mut last_sign = 0.0;
+            for i in 0..600u64 {
+                let t = i * 10 * MS;
+                let z = (0.25 * i as f64 / 100.0).min(0.5) as f32;
+                cf.handle_uplink(t, &hover(z));
+                let yaw_est = cf.estimator.out.rpy_rad[2];
+                if last_sign != 0.0 && yaw_est.signum() != last_sign && yaw_est.abs() > 3.0 {
+                    crossings += 1;
+                }
+                last_sign = yaw_est.signum();
+                if i >= 100 {
+                    let truth = cf.truth();
+                    max_rate_dps = max_rate_dps.max(cf.pid.rate_desired_dps[2].abs());
+                    max_motor = max_motor.max(*truth.motor_cmd.iter().max().unwrap_or(&0));
+                    let yaw_err = (truth.rpy_rad[2] - start_yaw + PI).rem_euclid(2.0 * PI) - PI;
+                    max_yaw_err = max_yaw_err.max(yaw_err.abs());
+                }
+                if i >= 400 {
+                    max_z_err = max_z_err.max((cf.truth().position_m[2] - 0.5).abs());
+                }
+            }
+            println!(
+                "yaw {start_yaw:.4}: {crossings} ±180° crossings, max yaw rate setpoint \
+                 {max_rate_dps:.1} °/s, max motor {max_motor}, max yaw error {max_yaw_err:.4} rad"
+            );
+            if start_yaw.abs() == PI {
+                assert!(crossings > 0, "the test must cross ±180°");
+            }
+            assert!(max_rate_dps < 50.0, "yaw rate setpoint {max_rate_dps} °/s");
+            assert!(max_motor < 60_000, "motors saturate: {max_motor}");
+            assert!(max_yaw_err < 0.05, "heading lost: {max_yaw_err}");
+            assert!(max_z_err < 0.05, "height lost: {max_z_err}");
+            assert_eq!(cf.supervisor.state(), SupervisorState::Flying);
+        }
+    }
+
+    #[test]
+    fn random_parameter_writes_never_panic() {
+        // Random values (NaN, ±∞, negative, huge, random bits) into random parameters while
+        // the cascade flies: every limit is applied like the firmware's `constrain`.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let specials = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -1e30,
+            1e30,
+            -1.0,
+            0.0,
+            -0.0,
+            f32::MIN_POSITIVE,
+        ];
+        let mut writes = 0;
+        for round in 0..8u64 {
+            let mut cf = VirtualCrazyflie::new(VirtualParams::new("fuzz", [0.0; 3], 0.0));
+            for i in 0..2500u64 {
+                let t = (i * 2 + 1) * MS;
+                if i % 5 == 0 {
+                    cf.handle_uplink(t, &hover(0.5));
+                    continue;
+                }
+                let id = (next() % PARAM_TYPES.len() as u64) as usize;
+                let p = P::ALL[id];
+                if p == P::StabStop {
+                    continue; // would lock the drone and end the round's flying
+                }
+                let ty = PARAM_TYPES[id];
+                let bytes = if ty == PType::F32 && next() % 2 == 0 {
+                    specials[(next() % specials.len() as u64) as usize]
+                        .to_le_bytes()
+                        .to_vec()
+                } else {
+                    next().to_le_bytes()[..ty.size()].to_vec()
+                };
+                cf.handle_uplink(t, &param_write(p, &bytes));
+                writes += 1;
+                while cf.pop_downlink().is_some() {}
+            }
+            let truth = cf.truth();
+            assert!(
+                truth.position_m.iter().all(|v| v.is_finite()),
+                "round {round}: {truth:?}"
+            );
+            // Still answering: a platform version request gets its reply.
+            cf.handle_uplink(5100 * MS, &Packet::new(13, 1, vec![0]));
+            assert!(
+                std::iter::from_fn(|| cf.pop_downlink()).any(|p| p.get_port() == 13),
+                "no answer after round {round}"
+            );
+        }
+        assert!(writes > 15_000);
+    }
+
+    #[test]
+    fn controller_and_estimator_choices_are_applied_or_refused_like_the_firmware() {
+        let mut cf = VirtualCrazyflie::new(VirtualParams::new("ctl", [0.0; 3], 0.0));
+        console_text(&mut cf);
+        let cases = [
+            (
+                P::StabController,
+                2u8,
+                1.0,
+                Some("Mellinger (2) not available"),
+            ),
+            (P::StabController, 5, 1.0, Some("Lee (5) not available")),
+            (P::StabController, 0, 1.0, Some("Using PID (1) controller")),
+            (P::StabController, 1, 1.0, None),
+            // Past the last controller: ignored silently, the parameter falls back.
+            (P::StabController, 9, 1.0, None),
+            (
+                P::StabEstimator,
+                1,
+                2.0,
+                Some("Complementary (1) not available"),
+            ),
+            (
+                P::StabEstimator,
+                0,
+                2.0,
+                Some("Complementary (1) not available"),
+            ),
+            (P::StabEstimator, 2, 2.0, None),
+            (P::StabEstimator, 3, 2.0, None),
+        ];
+        let mut t = 10 * MS;
+        for (p, value, read_back, message) in cases {
+            cf.handle_uplink(t, &param_write(p, &[value]));
+            assert_eq!(cf.params.f(p), value as f64, "stored until the next tick");
+            t += 5 * MS;
+            cf.advance_to(t);
+            assert_eq!(cf.params.f(p), read_back, "{p:?} = {value}");
+            let text = console_text(&mut cf);
+            match message {
+                Some(m) => assert!(text.contains(m), "{p:?} = {value}: {text:?}"),
+                None => assert!(!text.contains("CONTROLLER") && !text.contains("ESTIMATOR")),
+            }
+        }
+        // And it still flies its PID cascade.
+        for i in 0..300u64 {
+            cf.handle_uplink(t + i * 10 * MS, &hover(0.4));
+        }
+        assert!(cf.truth().position_m[2] > 0.3);
+    }
+
+    #[test]
+    fn a_stop_setpoint_then_silence_locks_instead_of_landing() {
+        let mut cf = VirtualCrazyflie::new(VirtualParams::new("trap", [0.0; 3], 0.0));
+        set_origin(&mut cf, 0.0);
+        let mut t = 0;
+        for i in 0..300u64 {
+            t = i * 10 * MS;
+            cf.handle_uplink(t, &hover(0.3));
+        }
+        assert_eq!(cf.supervisor.state(), SupervisorState::Flying);
+        // `setpoint_stop()` without `notify_setpoint_stop()`, then nothing.
+        cf.handle_uplink(t, &Packet::new(7, 0, vec![0]));
+        let stop_ms = t / MS;
+        let mut seen = vec![];
+        for ms in 1..3000 {
+            cf.advance_to(t + ms * MS);
+            let s = cf.supervisor.state();
+            if seen.last() != Some(&s) {
+                seen.push(s);
+            }
+        }
+        assert_eq!(
+            seen,
+            [
+                SupervisorState::Flying,
+                SupervisorState::WarningLevelOut,
+                SupervisorState::ExceptFreeFall,
+                SupervisorState::Locked
+            ],
+            "never Landed"
+        );
+        assert!(cf.commander.age_ms(cf.tick_ms) > 2000);
+        assert!(cf.tick_ms - stop_ms > 2000);
+        // Locked: the HL commander refuses with EBUSY, motors stay off.
+        while cf.pop_downlink().is_some() {}
+        // COMMAND_TAKEOFF_2: group, height, yaw, use current yaw, duration.
+        let mut takeoff = vec![7u8, 0];
+        takeoff.extend_from_slice(&0.5f32.to_le_bytes());
+        takeoff.extend_from_slice(&0.0f32.to_le_bytes());
+        takeoff.push(1);
+        takeoff.extend_from_slice(&1.0f32.to_le_bytes());
+        cf.handle_uplink(t + 3100 * MS, &Packet::new(8, 0, takeoff));
+        let reply = std::iter::from_fn(|| cf.pop_downlink()).find(|p| p.get_port() == 8);
+        assert_eq!(reply.map(|p| p.get_data()[3]), Some(16), "EBUSY");
+        cf.advance_to(t + 4000 * MS);
+        assert_eq!(cf.truth().motor_cmd, [0; 4]);
     }
 }

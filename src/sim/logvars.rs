@@ -190,7 +190,8 @@ log_table! {
     StabYaw = "stabilizer"."yaw": F32, StabThrust = "stabilizer"."thrust": F32,
     GyroX = "gyro"."x": F32, GyroY = "gyro"."y": F32, GyroZ = "gyro"."z": F32,
     AccX = "acc"."x": F32, AccY = "acc"."y": F32, AccZ = "acc"."z": F32,
-    M1 = "motor"."m1": U32, M2 = "motor"."m2": U32, M3 = "motor"."m3": U32, M4 = "motor"."m4": U32,
+    // `motors.c` logs m1..m4 as LOG_UINT16 (the PWM ratio).
+    M1 = "motor"."m1": U16, M2 = "motor"."m2": U16, M3 = "motor"."m3": U16, M4 = "motor"."m4": U16,
     CmdThrust = "controller"."cmd_thrust": F32, CmdRoll = "controller"."cmd_roll": F32,
     CmdPitch = "controller"."cmd_pitch": F32, CmdYaw = "controller"."cmd_yaw": F32,
     CtlActThrust = "controller"."actuatorThrust": F32,

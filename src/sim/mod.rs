@@ -18,6 +18,7 @@ mod battery;
 pub mod codec;
 pub mod config;
 mod estimator;
+mod filter;
 mod firmware;
 mod log;
 mod logvars;

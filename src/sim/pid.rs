@@ -4,13 +4,24 @@
 //! rates deg/s (500 Hz) → int16 roll/pitch/yaw commands → four 16-bit motor commands.
 //! x/y loops run in the yaw-rotated body frame; pitch uses the legacy sign (positive = nose
 //! up), so the pitch-rate loop measures `−gyro.y`. The mixer is in [`super::mixer`]. PID derivative terms act on the
-//! measurement, integrals are clamped to `i_limit` before the gain, as in `pid.c`.
+//! measurement, integrals are clamped to `i_limit` before the gain, as in `pid.c`. The yaw
+//! attitude loop wraps both its error and its derivative's measurement step at ±180°
+//! (`pid.c` `pidUpdate(…, isYawAngle = true)`, called so by `attitude_pid_controller.c`), so a
+//! drone facing −x sees no spike when its yaw estimate crosses ±180°. The position and
+//! velocity loops low-pass their D terms (20 Hz second-order at 100 Hz,
+//! `position_controller_pid.c` with `platform_defaults.h` `PID_*_FILT_ENABLE/CUTOFF`); the
+//! attitude and rate loops do not (`ATTITUDE_LPF_ENABLE`, `ATTITUDE_RATE_LPF_ENABLE` false).
+//!
+//! Every limit that comes from a parameter is applied the way the firmware's `constrain`
+//! (`num.c`: `fminf(max, fmaxf(min, v))`) does, which never fails: a client may write any
+//! value (NaN, negative, huge) and the cascade keeps running, as on the real drone.
 //!
 //! The seed's Table 1 gains are the defaults (see [`crate::vehicle::FirmwareGains`]); the
 //! live values come from the parameter store on every update.
 
 use crate::vehicle::FirmwareGains;
 
+use super::filter::Lpf2p;
 use super::params::{P, ParamStore};
 use super::setpoint::{Mode, Modes, Setpoint};
 
@@ -19,6 +30,29 @@ pub const ATTITUDE_DT_S: f64 = 1.0 / 500.0;
 pub const POSITION_DT_S: f64 = 1.0 / 100.0;
 const VEL_MAX_OVERHEAD: f64 = 1.10;
 const RP_LIMIT_OVERHEAD: f64 = 1.10;
+/// D-term low-pass of the position and velocity loops: sampled at `POSITION_RATE`, cut-off
+/// `PID_POS_XY_FILT_CUTOFF` = `PID_POS_Z_FILT_CUTOFF` = `PID_VEL_XY_FILT_CUTOFF` =
+/// `PID_VEL_Z_FILT_CUTOFF` = 20 Hz, all enabled (`platform_defaults.h`).
+pub const POSITION_D_FILTER_SAMPLE_HZ: f64 = 100.0;
+pub const POSITION_D_FILTER_CUTOFF_HZ: f64 = 20.0;
+
+/// The firmware's `constrain` (`num.c`): `fminf(max, fmaxf(min, v))`. Unlike `f64::clamp`
+/// it cannot panic: with `min > max` it returns `max`, NaN bounds are ignored, a NaN value
+/// gives `min`.
+pub fn constrain(v: f64, min: f64, max: f64) -> f64 {
+    v.max(min).min(max)
+}
+
+/// `±180°` wrap applied once, as `pid.c` does for the yaw error and measurement step.
+fn wrap_once_deg(a: f64) -> f64 {
+    if a > 180.0 {
+        a - 360.0
+    } else if a < -180.0 {
+        a + 360.0
+    } else {
+        a
+    }
+}
 
 /// One loop's gains; `limit_*` of 0 means "no limit", as in the firmware.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -30,32 +64,71 @@ pub struct Gains {
     pub output_limit: f64,
 }
 
-/// A PID loop's memory.
+/// A PID loop's memory (`PidObject`), with its optional D-term low-pass.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Pid {
     integ: f64,
     prev_measured: f64,
+    /// D-term filter design (sample Hz, cut-off Hz) and state, when enabled.
+    d_filter: Option<(f64, f64, Lpf2p)>,
 }
 
 impl Pid {
-    /// One update; `error` is `desired − measured` unless overridden (yaw wraps it).
-    pub fn update(&mut self, g: &Gains, error: f64, measured: f64, dt: f64) -> f64 {
-        let deriv = -(measured - self.prev_measured) / dt;
+    /// A loop whose D term is low-passed (`pidInit(…, enableDFilter = true)`).
+    pub fn with_d_filter(sample_hz: f64, cutoff_hz: f64) -> Self {
+        Self {
+            d_filter: Some((sample_hz, cutoff_hz, Lpf2p::new(sample_hz, cutoff_hz))),
+            ..Self::default()
+        }
+    }
+
+    /// One update (`pidUpdate`); `error` is `desired − measured`. With `yaw_angle` the error
+    /// and the measurement step are wrapped at ±180° (`pid.c`: "take care of spikes when
+    /// crossing 180deg <-> -180deg").
+    pub fn update(
+        &mut self,
+        g: &Gains,
+        error: f64,
+        measured: f64,
+        dt: f64,
+        yaw_angle: bool,
+    ) -> f64 {
+        let mut error = error;
+        let mut delta = -(measured - self.prev_measured);
+        if yaw_angle {
+            error = wrap_once_deg(error);
+            delta = wrap_once_deg(delta);
+        }
+        let mut deriv = delta / dt;
+        if let Some((_, _, f)) = &mut self.d_filter {
+            deriv = f.apply(deriv);
+        }
+        if deriv.is_nan() {
+            deriv = 0.0;
+        }
         self.integ += error * dt;
         if g.i_limit != 0.0 {
-            self.integ = self.integ.clamp(-g.i_limit, g.i_limit);
+            self.integ = constrain(self.integ, -g.i_limit, g.i_limit);
         }
         let mut out = g.kp * error + g.kd * deriv + g.ki * self.integ;
         if g.output_limit != 0.0 {
-            out = out.clamp(-g.output_limit, g.output_limit);
+            out = constrain(out, -g.output_limit, g.output_limit);
         }
         self.prev_measured = measured;
         out
     }
 
+    /// `pidReset`: integral and derivative memory (the D filter keeps its state).
     pub fn reset(&mut self, actual: f64) {
         self.integ = 0.0;
         self.prev_measured = actual;
+    }
+
+    /// `filterReset`: re-initialise the D filter (zeroed delay elements).
+    pub fn reset_filter(&mut self) {
+        if let Some((sample_hz, cutoff_hz, f)) = &mut self.d_filter {
+            *f = Lpf2p::new(*sample_hz, *cutoff_hz);
+        }
     }
 }
 
@@ -81,12 +154,16 @@ fn cap_angle_deg(a: f64) -> f64 {
     (a + 180.0).rem_euclid(360.0) - 180.0
 }
 
+/// `saturateSignedInt16` (`attitude_pid_controller.c`); NaN (undefined in C) gives 0.
 fn sat_i16(v: f64) -> f64 {
+    if v.is_nan() {
+        return 0.0;
+    }
     v.clamp(-32767.0, 32767.0).trunc()
 }
 
 /// The cascade's memory and outputs (some are logged).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct PidController {
     pos: [Pid; 3],
     vel: [Pid; 3],
@@ -229,11 +306,33 @@ impl Cascade {
     }
 }
 
+impl Default for PidController {
+    fn default() -> Self {
+        let filtered = Pid::with_d_filter(POSITION_D_FILTER_SAMPLE_HZ, POSITION_D_FILTER_CUTOFF_HZ);
+        Self {
+            pos: [filtered; 3],
+            vel: [filtered; 3],
+            att: [Pid::default(); 3],
+            rate: [Pid::default(); 3],
+            prev_modes: None,
+            attitude_desired_deg: [0.0; 3],
+            rate_desired_dps: [0.0; 3],
+            actuator_thrust: 0.0,
+            position_target: [0.0; 3],
+            velocity_target: [0.0; 3],
+            control: Control::default(),
+        }
+    }
+}
+
 impl PidController {
+    /// `controllerPidReinitialize`: every PID reset, the position/velocity D filters too.
     fn reset_all(&mut self, st: &ControlState) {
         for i in 0..3 {
             self.pos[i].reset(st.position_m[i]);
+            self.pos[i].reset_filter();
             self.vel[i].reset(0.0);
+            self.vel[i].reset_filter();
             self.att[i].reset(st.attitude_deg[i]);
             self.rate[i].reset(0.0);
         }
@@ -290,12 +389,11 @@ impl PidController {
             }
             let d = ATTITUDE_DT_S;
             for i in 0..3 {
-                let mut error = self.attitude_desired_deg[i] - st.attitude_deg[i];
-                if i == 2 {
-                    error = cap_angle_deg(error);
-                }
+                // Yaw (i = 2) wraps error and D step (`attitudeControllerCorrectAttitudePID`
+                // passes isYawAngle = true for yaw only).
+                let error = self.attitude_desired_deg[i] - st.attitude_deg[i];
                 self.rate_desired_dps[i] =
-                    self.att[i].update(&c.att[i], error, st.attitude_deg[i], d);
+                    self.att[i].update(&c.att[i], error, st.attitude_deg[i], d, i == 2);
             }
             if sp.mode.roll == Mode::Velocity {
                 self.rate_desired_dps[0] = sp.attitude_rate_dps[0];
@@ -307,7 +405,7 @@ impl PidController {
             let mut out = [0.0; 3];
             for i in 0..3 {
                 let error = self.rate_desired_dps[i] - measured[i];
-                out[i] = sat_i16(self.rate[i].update(&c.rate[i], error, measured[i], d));
+                out[i] = sat_i16(self.rate[i].update(&c.rate[i], error, measured[i], d, false));
             }
             self.control.roll = out[0];
             self.control.pitch = out[1];
@@ -340,27 +438,31 @@ impl PidController {
         }
         self.position_target = [sp_bx, sp_by, sp.position_m[2]];
         if sp.mode.x == Mode::Abs {
-            vel_sp[0] = self.pos[0].update(&c.pos[0], sp_bx - st_bx, st_bx, dt);
+            vel_sp[0] = self.pos[0].update(&c.pos[0], sp_bx - st_bx, st_bx, dt, false);
         }
         if sp.mode.y == Mode::Abs {
-            vel_sp[1] = self.pos[1].update(&c.pos[1], sp_by - st_by, st_by, dt);
+            vel_sp[1] = self.pos[1].update(&c.pos[1], sp_by - st_by, st_by, dt, false);
         }
         if sp.mode.z == Mode::Abs {
             let z = st.position_m[2];
-            vel_sp[2] = self.pos[2].update(&c.pos[2], sp.position_m[2] - z, z, dt);
+            vel_sp[2] = self.pos[2].update(&c.pos[2], sp.position_m[2] - z, z, dt, false);
         }
         self.velocity_target = vel_sp;
         // Velocity loop (seed Figure 4.4): body vx → pitch (negated), vy → roll (negated).
         let (st_bvx, st_bvy) = to_body(st.velocity_mps[0], st.velocity_mps[1]);
-        let pitch = -self.vel[0].update(&c.vel[0], vel_sp[0] - st_bvx, st_bvx, dt);
-        let roll = -self.vel[1].update(&c.vel[1], vel_sp[1] - st_bvy, st_bvy, dt);
-        self.attitude_desired_deg[0] = roll.clamp(-c.rp_limit[0], c.rp_limit[0]);
-        self.attitude_desired_deg[1] = pitch.clamp(-c.rp_limit[1], c.rp_limit[1]);
-        // Height (seed Figure 4.3): vz → thrust = out × 1000 + thrustBase, floor thrustMin.
+        let pitch = -self.vel[0].update(&c.vel[0], vel_sp[0] - st_bvx, st_bvx, dt, false);
+        let roll = -self.vel[1].update(&c.vel[1], vel_sp[1] - st_bvy, st_bvy, dt, false);
+        self.attitude_desired_deg[0] = constrain(roll, -c.rp_limit[0], c.rp_limit[0]);
+        self.attitude_desired_deg[1] = constrain(pitch, -c.rp_limit[1], c.rp_limit[1]);
+        // Height (seed Figure 4.3): vz → thrust = out × 1000 + thrustBase, floor thrustMin,
+        // then saturated to 0 ..= 65535 (`velocityController`).
         let vz = st.velocity_mps[2];
-        let raw = self.vel[2].update(&c.vel[2], vel_sp[2] - vz, vz, dt);
-        let thrust = (raw * c.thrust_scale + c.thrust_base).max(c.thrust_min);
-        self.actuator_thrust = thrust.clamp(0.0, 65535.0);
+        let raw = self.vel[2].update(&c.vel[2], vel_sp[2] - vz, vz, dt, false);
+        let mut thrust = raw * c.thrust_scale + c.thrust_base;
+        if thrust < c.thrust_min {
+            thrust = c.thrust_min;
+        }
+        self.actuator_thrust = constrain(thrust, 0.0, 65535.0);
     }
 }
 
@@ -381,10 +483,10 @@ mod tests {
         };
         let mut pid = Pid::default();
         pid.reset(0.0);
-        let out = pid.update(&g, 1.0, 0.0, 1.0);
+        let out = pid.update(&g, 1.0, 0.0, 1.0, false);
         assert_eq!(out, 1.0 + 10.0 * 0.1);
         // Measurement moved up by 0.2 in 0.1 s: D = −0.5 × 2.
-        let out = pid.update(&g, 1.0, 0.2, 0.1);
+        let out = pid.update(&g, 1.0, 0.2, 0.1, false);
         assert!((out - (1.0 - 1.0 + 1.0)).abs() < 1e-12);
     }
 

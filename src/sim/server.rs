@@ -94,7 +94,8 @@ impl VirtualCrazyflie {
             }
             Uplink::NotifySetpointStop { .. } => {
                 let e = self.estimator.out;
-                self.planner.tell_state(e.position_m, e.rpy_rad[2]);
+                self.planner
+                    .tell_state(e.position_m, e.velocity_mps, e.rpy_rad[2]);
                 self.commander.relax_priority();
             }
             Uplink::HighLevel { command, raw } => self.high_level(&command, &raw),
@@ -135,11 +136,10 @@ impl VirtualCrazyflie {
         }
     }
 
+    /// `crtp_supervisor.c`: the request is remembered and acted on at the next 25 Hz
+    /// supervisor step (free fall, then locked).
     fn emergency_stop(&mut self) {
-        if self.supervisor.state() != super::supervisor::SupervisorState::Locked {
-            self.supervisor.emergency_stop();
-            self.on_supervisor_change(self.supervisor.state());
-        }
+        self.supervisor.emergency_stop();
     }
 
     fn platform_command(&mut self, data: &[u8]) {
@@ -171,6 +171,7 @@ impl VirtualCrazyflie {
                     vtoff_mps: self.params.f(P::HlVtoff),
                     vland_mps: self.params.f(P::HlVland),
                     group_mask: self.params.f(P::HlGroupMask) as u8,
+                    blocked: !self.supervisor.can_fly(),
                 };
                 let now_s = self.now_s();
                 self.planner.handle(command, now_s, params)
@@ -182,8 +183,8 @@ impl VirtualCrazyflie {
     }
 
     fn on_param_written(&mut self, p: P) {
+        // `stabilizer.stop` is read by the supervisor at every step (`paramEmergencyStop`).
         match p {
-            P::StabStop if self.params.f(P::StabStop) != 0.0 => self.emergency_stop(),
             P::SupInfoDump if self.params.f(P::SupInfoDump) != 0.0 => {
                 let line = format!(
                     "SUP: state {:?}, info 0x{:04x}",
