@@ -103,12 +103,17 @@ async fn watchdog_levels_out_after_500_ms_and_locks_after_2_s() {
             assert_eq!(m1, 0.0);
             locked_at.get_or_insert(silent_at.elapsed());
         } else {
-            assert!(info & FLYING_BIT != 0);
+            // Levelling out (flying), or the one free-fall step before Locked (motors off)
+            // (`supervisor_state_machine.c`: WarningLevelOut → ExceptFreeFall → Locked).
+            assert!(
+                info & FLYING_BIT != 0 || m1 == 0.0,
+                "info {info:#x}, m1 {m1}"
+            );
         }
     }
     let locked_at = locked_at.expect("locked");
     println!("locked {locked_at:?} after the last setpoint");
-    assert!(locked_at > Duration::from_millis(2000) && locked_at < Duration::from_millis(2100));
+    assert!(locked_at > Duration::from_millis(2040) && locked_at < Duration::from_millis(2160));
     // Locked for good: setpoints do nothing.
     hover(&cf, &h, 1.0, |_| 0.5, |_, _| {}).await;
     let truth = h.truth_now();
@@ -233,7 +238,11 @@ async fn emergency_stop_locks_the_drone() {
     hover(&cf, &h, 3.0, ramp(0.5), |_, _| {}).await;
     assert!(h.truth_now().position_m[2] > 0.4);
     cf.supervisor.send_emergency_stop().await.expect("estop");
-    sleep(Duration::from_millis(20)).await;
+    // Acted on at the next 25 Hz supervisor step (free fall, motors off), locked at the one
+    // after (`crtp_supervisor.c`, `supervisor_state_machine.c`).
+    sleep(Duration::from_millis(45)).await;
+    assert_eq!(h.truth_now().motor_cmd, [0; 4]);
+    sleep(Duration::from_millis(45)).await;
     assert_eq!(h.truth_now().supervisor, SupervisorState::Locked);
     assert_eq!(h.truth_now().motor_cmd, [0; 4]);
     let info = cf.supervisor.read_bitfield().await.expect("bitfield");
@@ -263,8 +272,12 @@ async fn a_hard_fall_tips_it_over_and_the_supervisor_reports_a_crash() {
     let (cf, h) = connect(quiet("crash")).await.expect("connect");
     hover(&cf, &h, 9.0, ramp(1.6), |_, _| {}).await;
     assert!(h.truth_now().position_m[2] > 1.5);
-    cf.commander.setpoint_stop().await.expect("stop");
-    sleep(Duration::from_millis(1000)).await;
+    // Motors off with fresh stop setpoints (silence would lock it at 2 s, or at once when
+    // it tumbles while levelling out).
+    for _ in 0..100 {
+        cf.commander.setpoint_stop().await.expect("stop");
+        sleep(Duration::from_millis(10)).await;
+    }
     let t = h.truth_now();
     assert!(t.on_ground);
     assert_eq!(t.supervisor, SupervisorState::Crashed);
@@ -286,25 +299,50 @@ async fn a_hard_fall_tips_it_over_and_the_supervisor_reports_a_crash() {
 }
 
 #[tokio::test(start_paused = true)]
-async fn disarmed_drones_ignore_setpoints_until_armed_again() {
+async fn a_disarm_is_undone_by_auto_arming_and_cuts_a_flying_drone() {
+    // A brushed Crazyflie 2.1 arms itself (`supervisor.c` AUTO_ARMING): a disarm passes
+    // through the pre-flight checks and is re-armed within a few 25 Hz steps.
     let (cf, h) = connect(quiet("arm")).await.expect("connect");
     cf.supervisor
         .send_arming_request(false)
         .await
         .expect("disarm");
-    sleep(Duration::from_millis(50)).await;
-    let t = h.truth_now();
-    assert_eq!(t.supervisor, SupervisorState::PreFlightChecksPassed);
+    let mut seen = vec![h.truth_now().supervisor];
+    for _ in 0..50 {
+        sleep(Duration::from_millis(5)).await;
+        let s = h.truth_now().supervisor;
+        if seen.last() != Some(&s) {
+            seen.push(s);
+        }
+    }
     assert_eq!(
-        t.supervisor_info & 0b1010,
-        0,
-        "neither armed nor able to fly"
+        seen,
+        [
+            SupervisorState::ReadyToFly,
+            SupervisorState::PreFlightChecksNotPassed,
+            SupervisorState::PreFlightChecksPassed,
+            SupervisorState::Arming,
+            SupervisorState::ReadyToFly
+        ]
     );
-    hover(&cf, &h, 1.0, |_| 0.5, |_, _| {}).await;
-    assert_eq!(h.truth_now().motor_cmd, [0; 4]);
-    cf.supervisor.send_arming_request(true).await.expect("arm");
-    sleep(Duration::from_millis(50)).await;
-    assert_eq!(h.truth_now().supervisor, SupervisorState::ReadyToFly);
+    assert_ne!(h.truth_now().supervisor_info & 0b1010, 0, "armed again");
     hover(&cf, &h, 2.0, ramp(0.3), |_, _| {}).await;
     assert!(h.truth_now().position_m[2] > 0.2);
+    // Disarmed in flight: Reset, motors off at once.
+    cf.supervisor
+        .send_arming_request(false)
+        .await
+        .expect("disarm");
+    let mut seen_off = false;
+    hover(
+        &cf,
+        &h,
+        0.1,
+        |_| 0.3,
+        |_, t| {
+            seen_off |= t.motor_cmd == [0; 4] && t.supervisor != SupervisorState::Flying;
+        },
+    )
+    .await;
+    assert!(seen_off, "motors cut by the disarm");
 }
