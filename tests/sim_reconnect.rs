@@ -94,10 +94,7 @@ async fn after_cflibs_closing_setpoint_only_a_notify_stop_gives_the_hl_commander
     let t = handle.truth_now();
     assert!(t.position_m[2] < 0.05 && t.motor_cmd == [0; 4], "{t:?}");
     cf.high_level_commander.stop(None).await.expect("stop");
-    cf.commander
-        .notify_setpoint_stop(0)
-        .await
-        .expect("notify");
+    cf.commander.notify_setpoint_stop(0).await.expect("notify");
     sleep(Duration::from_millis(100)).await;
     let held = hl_flight(&cf, &handle).await;
     assert!(held > 0.4, "flies after the notify: {held}");

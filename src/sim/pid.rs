@@ -491,6 +491,90 @@ mod tests {
     }
 
     #[test]
+    fn yaw_wraps_error_and_derivative_step_other_axes_do_not() {
+        let g = Gains {
+            kp: 0.0,
+            ki: 0.0,
+            kd: 1.0,
+            i_limit: 0.0,
+            output_limit: 0.0,
+        };
+        let mut yaw = Pid::default();
+        yaw.reset(179.9);
+        // 179.9° → −179.9° is a 0.2° turn, not −359.8° (`pid.c` isYawAngle).
+        let out = yaw.update(&g, 0.0, -179.9, 0.002, true);
+        assert!((out - -100.0).abs() < 1e-6, "{out}");
+        let mut roll = Pid::default();
+        roll.reset(179.9);
+        let out = roll.update(&g, 0.0, -179.9, 0.002, false);
+        assert!((out - 179_900.0).abs() < 1e-6, "{out}");
+        let p = Gains {
+            kp: 1.0,
+            kd: 0.0,
+            ..g
+        };
+        let mut yaw = Pid::default();
+        assert!((yaw.update(&p, 350.0, 0.0, 0.002, true) - -10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn position_and_velocity_d_terms_are_low_passed_at_20_hz() {
+        let g = Gains {
+            kp: 0.0,
+            ki: 0.0,
+            kd: 1.0,
+            i_limit: 0.0,
+            output_limit: 0.0,
+        };
+        // A 1 m measurement step: unfiltered D = −100 at once; through the 20 Hz / 100 Hz
+        // biquad the first sample is b0 × (−100) with b0 = Ω²/(1 + √2 Ω + Ω²),
+        // Ω = tan(π · 20/100).
+        let mut raw = Pid::default();
+        assert!((raw.update(&g, 0.0, 1.0, POSITION_DT_S, false) + 100.0).abs() < 1e-9);
+        let mut filtered =
+            Pid::with_d_filter(POSITION_D_FILTER_SAMPLE_HZ, POSITION_D_FILTER_CUTOFF_HZ);
+        let w = (std::f64::consts::PI * 0.2).tan();
+        let b0 = w * w / (1.0 + std::f64::consts::SQRT_2 * w + w * w);
+        let first = filtered.update(&g, 0.0, 1.0, POSITION_DT_S, false);
+        assert!((first + 100.0 * b0).abs() < 1e-9, "{first}");
+        // The cascade's position and velocity loops carry the filter, attitude/rate not.
+        let c = PidController::default();
+        assert!(c.pos.iter().chain(&c.vel).all(|p| p.d_filter.is_some()));
+        assert!(c.att.iter().chain(&c.rate).all(|p| p.d_filter.is_none()));
+    }
+
+    #[test]
+    fn constrain_never_panics_and_matches_fminf_fmaxf() {
+        assert_eq!(constrain(5.0, -1.0, 1.0), 1.0);
+        assert_eq!(constrain(0.5, 1.0, -1.0), -1.0, "min > max gives max");
+        assert_eq!(constrain(f64::NAN, -1.0, 1.0), -1.0);
+        assert_eq!(constrain(0.3, f64::NAN, f64::NAN), 0.3);
+        // A negative roll/pitch limit from a parameter write no longer panics the cascade.
+        let mut params = ParamStore::new(&FirmwareGains::default());
+        params.set(P::PosRLimit, -5.0);
+        params.set(P::PosXVelMax, -1.0);
+        let mut pid = PidController::default();
+        let sp = from_generic(&Generic::Hover {
+            vx: 0.3,
+            vy: 0.0,
+            yaw_rate: 0.0,
+            z: 0.5,
+            legacy: false,
+        });
+        for tick in 0..50 {
+            let c = pid.update(
+                tick,
+                &sp,
+                &ControlState::default(),
+                [0.0; 3],
+                &params,
+                &FirmwareGains::default(),
+            );
+            assert!(c.thrust.is_finite() && c.roll.is_finite());
+        }
+    }
+
+    #[test]
     fn hover_setpoint_on_the_ground_asks_for_climb_thrust() {
         let params = ParamStore::new(&FirmwareGains::default());
         let mut pid = PidController::default();
