@@ -129,7 +129,7 @@ fn toc_info_is_the_same_for_every_drone_and_answers_like_the_firmware() {
     };
     assert_eq!(ask(13, 1, &[0]), [vec![0, 12, 0, 0, 0]]);
     assert_eq!(ask(5, 1, &[5]), [vec![5, 0, 0]]);
-    assert_eq!(ask(4, 0, &[1]), [vec![1, 0]]);
+    assert_eq!(ask(4, 0, &[1]), [vec![1, 1]], "one memory: the trajectory memory");
     assert_eq!(
         ask(2, 1, &[0xFF, 0xFF]),
         [vec![0xFF, 0xFF, 2]],

@@ -24,6 +24,7 @@ use super::planner::Planner;
 use super::rng::SimRng;
 use super::setpoint::{Commander, PRIORITY_HIGH_LEVEL, Setpoint, level_out};
 use super::supervisor::{Supervisor, SupervisorInput, SupervisorParams, SupervisorState};
+use super::trajectory::Trajectories;
 use super::{TruthState, VirtualParams};
 
 const NS_PER_MS: u64 = 1_000_000;
@@ -45,6 +46,8 @@ pub struct VirtualCrazyflie {
     pub(super) log: LogServer,
     pub(super) commander: Commander,
     pub(super) planner: Planner,
+    /// Trajectory memory and definitions of the high-level commander.
+    pub(super) trajectories: Trajectories,
     pub(super) supervisor: Supervisor,
     pid: PidController,
     pub(super) battery: Battery,
@@ -81,6 +84,7 @@ impl VirtualCrazyflie {
             log: LogServer::new(),
             commander: Commander::default(),
             planner: Planner::default(),
+            trajectories: Trajectories::default(),
             supervisor: Supervisor::default(),
             pid: PidController::default(),
             vbat_measured_v: battery.voltage_v(),

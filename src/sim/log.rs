@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use super::logvars::{L, LOG_TOC, LOG_TYPES, LType, Telemetry, value};
+use super::logvars::{self, LType, Telemetry, value_of_id};
 use super::toc;
 
 /// Firmware limits (`LOG_MAX_BLOCKS`, `LOG_MAX_OPS`, `LOG_MAX_LEN`).
@@ -31,7 +31,8 @@ const START_V2: u8 = 8;
 
 #[derive(Clone, Debug)]
 struct Op {
-    var: L,
+    /// TOC id of the variable.
+    var: u16,
     fetch: LType,
 }
 
@@ -66,7 +67,7 @@ impl LogServer {
     pub fn new() -> Self {
         Self {
             blocks: BTreeMap::new(),
-            crc: toc::layout_crc(LOG_TOC),
+            crc: toc::layout_crc(&logvars::table().toc),
         }
     }
 
@@ -92,7 +93,7 @@ impl LogServer {
         match channel {
             0 => {
                 let tail = [MAX_BLOCKS as u8, MAX_OPS as u8];
-                if let Some(reply) = toc::answer(data, LOG_TOC, self.crc, &tail) {
+                if let Some(reply) = toc::answer(data, &logvars::table().toc, self.crc, &tail) {
                     out.push((0, reply));
                 }
             }
@@ -171,9 +172,9 @@ impl LogServer {
             let &[ty, lo, hi] = el else {
                 return ENOENT;
             };
-            let var_id = u16::from_le_bytes([lo, hi]) as usize;
+            let var = u16::from_le_bytes([lo, hi]);
             // id 0xFFFF (raw memory) and unknown ids are not served.
-            let (Some(&var), Some(&stored)) = (L::ALL.get(var_id), LOG_TYPES.get(var_id)) else {
+            let Some(&stored) = logvars::table().types.get(var as usize) else {
                 return ENOENT;
             };
             // The low nibble is the fetch type; 0 means "as stored".
@@ -238,7 +239,7 @@ fn encode(id: u8, block: &Block, now_ms: u64, tm: &Telemetry) -> Vec<u8> {
     out.push(id);
     out.extend_from_slice(&(now_ms as u32 & 0x00FF_FFFF).to_le_bytes()[..3]);
     for op in &block.ops {
-        op.fetch.encode(value(op.var, tm), &mut out);
+        op.fetch.encode(value_of_id(op.var, tm), &mut out);
     }
     out
 }
@@ -246,10 +247,11 @@ fn encode(id: u8, block: &Block, now_ms: u64, tm: &Telemetry) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::logvars::L;
 
     fn el(var: L) -> [u8; 3] {
-        let id = (var as u16).to_le_bytes();
-        [LOG_TYPES[var as usize] as u8, id[0], id[1]]
+        let id = var.id().to_le_bytes();
+        [logvars::table().types[var.id() as usize] as u8, id[0], id[1]]
     }
 
     fn run(s: &mut LogServer, data: &[u8], now_ms: u64) -> Vec<(u8, Vec<u8>)> {
@@ -317,7 +319,7 @@ mod tests {
     #[test]
     fn fetch_type_converts_float_to_half() {
         let mut s = LogServer::new();
-        let id = (L::SeZ as u16).to_le_bytes();
+        let id = L::SeZ.id().to_le_bytes();
         assert_eq!(
             run(&mut s, &[6, 3, 8 | (7 << 4), id[0], id[1]], 0),
             [(1, vec![6, 3, 0])]

@@ -3,7 +3,10 @@
 //! degrees, the legacy inverted pitch of `stateEstimate.pitch`, mm for `stateEstimateZ` and
 //! `range.zrange`, g for accelerations, 16-bit motor commands.
 //!
-//! The TOC order is the order of the table below; appending keeps old ids stable.
+//! The TOC is `toc_logs.txt` (the firmware's names, types and order); the table below names
+//! the variables the simulator computes, every other one logs 0.
+
+use std::sync::OnceLock;
 
 use super::codec::compress_quaternion;
 use super::toc::TocItem;
@@ -134,25 +137,116 @@ pub struct Telemetry {
     pub radio_connected: bool,
 }
 
+/// The whole log TOC: `group.name type` per line, firmware order.
+const TOC_TEXT: &str = include_str!("toc_logs.txt");
+
 macro_rules! log_table {
     ($($var:ident = $group:literal . $name:literal : $ty:ident),* $(,)?) => {
-        /// A log variable; `L::ALL[id]` is the variable with TOC id `id`.
+        /// A log variable the simulator computes (the TOC serves many more, see
+        /// `toc_logs.txt`; those log 0). Its TOC id is [`L::id`].
         #[derive(Clone, Copy, Debug, PartialEq, Eq)]
         pub enum L { $($var),* }
 
         impl L {
-            /// Every variable, in TOC order.
+            /// Every computed variable.
             pub const ALL: &'static [L] = &[$(L::$var),*];
         }
 
-        /// The log TOC, in id order.
-        pub const LOG_TOC: &[TocItem] = &[
-            $(TocItem { group: $group, name: $name, type_byte: LType::$ty as u8 }),*
-        ];
-
-        /// The stored type of each variable, in id order.
-        pub const LOG_TYPES: &[LType] = &[$(LType::$ty),*];
+        /// Name and type of each [`L`], in enum order (checked against the TOC table; a
+        /// name missing from the table is appended to the TOC with this type).
+        const L_NAMES: &[(&str, &str, LType)] = &[$(($group, $name, LType::$ty)),*];
     };
+}
+
+/// The parsed log TOC, by TOC id.
+#[derive(Debug)]
+pub struct LogTable {
+    pub toc: Vec<TocItem>,
+    pub types: Vec<LType>,
+    /// The computed variable at each TOC id, if any.
+    pub var_at: Vec<Option<L>>,
+    #[cfg_attr(not(test), allow(dead_code))]
+    id_of: Vec<u16>,
+}
+
+fn ltype(word: &str) -> Option<LType> {
+    Some(match word {
+        "u8" => LType::U8,
+        "u16" => LType::U16,
+        "u32" => LType::U32,
+        "i8" => LType::I8,
+        "i16" => LType::I16,
+        "i32" => LType::I32,
+        "f32" => LType::F32,
+        "f16" => LType::F16,
+        _ => return None,
+    })
+}
+
+fn parse_line(line: &'static str) -> Option<(&'static str, &'static str, LType)> {
+    let line = line.trim();
+    if line.is_empty() || line.starts_with('#') {
+        return None;
+    }
+    let mut w = line.split_whitespace();
+    let (group, name) = w.next()?.split_once('.')?;
+    Some((group, name, ltype(w.next()?)?))
+}
+
+/// The log TOC (parsed once).
+pub fn table() -> &'static LogTable {
+    static TABLE: OnceLock<LogTable> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = LogTable {
+            toc: Vec::new(),
+            types: Vec::new(),
+            var_at: Vec::new(),
+            id_of: Vec::new(),
+        };
+        for (group, name, ty) in TOC_TEXT.lines().filter_map(parse_line) {
+            t.toc.push(TocItem {
+                group,
+                name,
+                type_byte: ty as u8,
+            });
+            t.types.push(ty);
+            t.var_at.push(None);
+        }
+        for (i, &(group, name, ty)) in L_NAMES.iter().enumerate() {
+            let id = match t.toc.iter().position(|it| it.group == group && it.name == name) {
+                Some(id) => id,
+                None => {
+                    t.toc.push(TocItem {
+                        group,
+                        name,
+                        type_byte: ty as u8,
+                    });
+                    t.types.push(ty);
+                    t.var_at.push(None);
+                    t.toc.len() - 1
+                }
+            };
+            t.id_of.push(id as u16);
+            t.var_at[id] = Some(L::ALL[i]);
+        }
+        t
+    })
+}
+
+impl L {
+    /// This variable's TOC id.
+    #[cfg(test)]
+    pub fn id(self) -> u16 {
+        table().id_of[self as usize]
+    }
+}
+
+/// The value of the variable with TOC id `id` (0 for the ones not modelled).
+pub fn value_of_id(id: u16, t: &Telemetry) -> f64 {
+    match table().var_at.get(id as usize) {
+        Some(Some(var)) => value(*var, t),
+        _ => 0.0,
+    }
 }
 
 log_table! {
@@ -190,7 +284,7 @@ log_table! {
     StabYaw = "stabilizer"."yaw": F32, StabThrust = "stabilizer"."thrust": F32,
     GyroX = "gyro"."x": F32, GyroY = "gyro"."y": F32, GyroZ = "gyro"."z": F32,
     AccX = "acc"."x": F32, AccY = "acc"."y": F32, AccZ = "acc"."z": F32,
-    M1 = "motor"."m1": U32, M2 = "motor"."m2": U32, M3 = "motor"."m3": U32, M4 = "motor"."m4": U32,
+    M1 = "motor"."m1": U16, M2 = "motor"."m2": U16, M3 = "motor"."m3": U16, M4 = "motor"."m4": U16,
     CmdThrust = "controller"."cmd_thrust": F32, CmdRoll = "controller"."cmd_roll": F32,
     CmdPitch = "controller"."cmd_pitch": F32, CmdYaw = "controller"."cmd_yaw": F32,
     CtlActThrust = "controller"."actuatorThrust": F32,
@@ -320,19 +414,28 @@ mod tests {
 
     #[test]
     fn table_is_consistent_and_within_firmware_limits() {
-        assert_eq!(L::ALL.len(), LOG_TOC.len());
-        assert_eq!(L::ALL.len(), LOG_TYPES.len());
-        for (i, v) in L::ALL.iter().enumerate() {
-            assert_eq!(*v as usize, i);
+        let lines = TOC_TEXT
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .count();
+        let t = table();
+        assert_eq!(t.toc.len(), lines, "a malformed or missing line");
+        for (&v, &(group, name, ty)) in L::ALL.iter().zip(L_NAMES) {
+            let id = v.id() as usize;
+            assert_eq!((t.toc[id].group, t.toc[id].name), (group, name));
+            assert_eq!(t.types[id], ty, "{group}.{name}: firmware type");
         }
-        super::super::toc::names_within_limit(LOG_TOC).expect("names fit");
-        let mut names: Vec<String> = LOG_TOC
+        super::super::toc::names_within_limit(&t.toc).expect("names fit");
+        let mut names: Vec<String> = t
+            .toc
             .iter()
             .map(|t| format!("{}.{}", t.group, t.name))
             .collect();
         names.sort();
         names.dedup();
-        assert_eq!(names.len(), LOG_TOC.len(), "duplicate log names");
+        assert_eq!(names.len(), t.toc.len(), "duplicate log names");
+        assert!(t.toc.len() > 300, "{}", t.toc.len());
+        assert_eq!(t.types[L::M1.id() as usize], LType::U16);
     }
 
     #[test]

@@ -21,6 +21,7 @@ mod estimator;
 mod firmware;
 mod log;
 mod logvars;
+mod memory;
 mod mixer;
 mod params;
 mod physics;
@@ -33,6 +34,7 @@ mod server;
 mod setpoint;
 mod supervisor;
 mod toc;
+mod trajectory;
 mod transport;
 
 use serde::Serialize;

@@ -2,8 +2,9 @@
 //! trajectories evaluated at 100 Hz and submitted at priority 1. Like the firmware's
 //! planner, a go-to is a 7th-order polynomial with zero velocity, acceleration and jerk at
 //! both ends (`linear` = constant velocity); take-off and landing are vertical go-tos. The
-//! planner boots idle; idle means "motors off" (it feeds null setpoints). Multi-piece
-//! uploaded trajectories and spirals are not flown (no trajectory memory is advertised).
+//! planner boots idle; idle means "motors off" (it feeds null setpoints). Uploaded
+//! trajectories (`super::trajectory`, started by the CRTP service) are flown through
+//! [`Planner::start_trajectory`]; spirals are not flown.
 //!
 //! Units: m, m/s, rad inside; setpoints leave in the firmware's units (yaw in deg).
 //! Time: seconds since boot.
@@ -11,6 +12,7 @@
 use std::f64::consts::PI;
 
 use super::codec::{HlCommand, HlTiming};
+use super::trajectory::RunningTrajectory;
 use super::setpoint::{Mode, Setpoint};
 
 const ENOEXEC: u8 = 8;
@@ -80,6 +82,8 @@ impl Trajectory {
 pub struct Planner {
     state: PlanState,
     traj: Option<Trajectory>,
+    /// An uploaded trajectory being flown (START_TRAJECTORY); replaces `traj` while set.
+    uploaded: Option<RunningTrajectory>,
     /// Last known setpoint (or state, while idle): position m, yaw rad.
     pos_m: [f64; 3],
     yaw_rad: f64,
@@ -90,6 +94,7 @@ impl Default for Planner {
         Self {
             state: PlanState::Idle,
             traj: None,
+            uploaded: None,
             pos_m: [0.0; 3],
             yaw_rad: 0.0,
         }
@@ -121,6 +126,9 @@ impl Planner {
 
     /// The current take-off / go-to has reached its end.
     pub fn is_finished(&self, now_s: f64) -> bool {
+        if let Some(u) = &self.uploaded {
+            return self.state == PlanState::Flying && u.finished(now_s);
+        }
         self.state == PlanState::Flying && self.traj.is_some_and(|t| t.finished(now_s))
     }
 
@@ -128,6 +136,18 @@ impl Planner {
     pub fn stop(&mut self) {
         self.state = PlanState::Idle;
         self.traj = None;
+        self.uploaded = None;
+    }
+
+    /// The last planned position and yaw (where a started trajectory is placed from).
+    pub fn planned_pose(&self) -> ([f64; 3], f64) {
+        (self.pos_m, self.yaw_rad)
+    }
+
+    /// Fly an uploaded trajectory from now on (the firmware's `plan_start_trajectory`).
+    pub fn start_trajectory(&mut self, run: RunningTrajectory) {
+        self.uploaded = Some(run);
+        self.state = PlanState::Flying;
     }
 
     /// `crtpCommanderHighLevelTellState`: plan the next command from this pose.
@@ -137,6 +157,7 @@ impl Planner {
     }
 
     fn plan(&mut self, now_s: f64, p1: [f64; 3], yaw1: f64, duration_s: f64, linear: bool) {
+        self.uploaded = None;
         self.traj = Some(Trajectory {
             t0_s: now_s,
             duration_s: duration_s.max(0.0),
@@ -249,7 +270,12 @@ impl Planner {
                 self.state = PlanState::Flying;
                 0
             }
-            HlCommand::Unsupported(_) | HlCommand::Unknown(_) => ENOEXEC,
+            // Trajectories are defined and started by the CRTP service (server.rs) with the
+            // trajectory memory, then run here through `start_trajectory`.
+            HlCommand::DefineTrajectory { .. }
+            | HlCommand::StartTrajectory { .. }
+            | HlCommand::Unsupported(_)
+            | HlCommand::Unknown(_) => ENOEXEC,
         }
     }
 
@@ -257,6 +283,24 @@ impl Planner {
     /// pose (`state_pos_m`, `state_yaw_rad`) so that the next take-off starts from it, and
     /// asks for the motors to be off.
     pub fn setpoint(&mut self, now_s: f64, state_pos_m: [f64; 3], state_yaw_rad: f64) -> Setpoint {
+        if let Some(u) = self.uploaded.as_ref().filter(|_| self.state != PlanState::Idle) {
+            let q = u.eval(now_s);
+            self.pos_m = q.position_m;
+            self.yaw_rad = q.yaw_rad;
+            let mut sp = Setpoint {
+                position_m: q.position_m,
+                velocity_mps: q.velocity_mps,
+                acceleration_mps2: q.acceleration_mps2,
+                ..Setpoint::default()
+            };
+            sp.mode.x = Mode::Abs;
+            sp.mode.y = Mode::Abs;
+            sp.mode.z = Mode::Abs;
+            sp.mode.yaw = Mode::Abs;
+            sp.attitude_deg[2] = q.yaw_rad.to_degrees();
+            sp.attitude_rate_dps[2] = q.yaw_rate_rps.to_degrees();
+            return sp;
+        }
         let Some(traj) = self.traj.filter(|_| self.state != PlanState::Idle) else {
             self.tell_state(state_pos_m, state_yaw_rad);
             return Setpoint::default();

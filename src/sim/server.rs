@@ -1,12 +1,15 @@
 //! The CRTP services of the virtual firmware: what each decoded uplink packet does and what
 //! is answered, byte for byte as the protocol reference describes (platform version 12 and
-//! version strings, link echo/source, log, param, memory count 0, commanders, high-level
-//! commander replies, localization, supervisor queries and commands). Packets the firmware
+//! version strings, link echo/source, log, param, memory with the trajectory memory,
+//! commanders, high-level commander with uploaded trajectories, localization, supervisor
+//! queries and commands). Packets the firmware
 //! would ignore are ignored; nothing here can panic on input.
 
 use crazyflie_lib::crazyflie_link::Packet;
 
 use super::codec::{self, HlCommand, Uplink};
+use super::memory;
+use super::trajectory::StartRequest;
 use super::firmware::VirtualCrazyflie;
 use super::params::P;
 use super::planner::HlParams;
@@ -69,13 +72,13 @@ impl VirtualCrazyflie {
                     self.on_param_written(p);
                 }
             }
-            Uplink::Memory { channel: 0, data } => {
-                // No memories (no EEPROM, decks' memories or trajectory memory advertised).
-                if data.first() == Some(&1) {
-                    self.send(4, 0, vec![1, 0]);
+            Uplink::Memory { channel, data } => {
+                let mut out = Vec::new();
+                memory::handle(channel, &data, &mut self.trajectories, &mut out);
+                for (ch, d) in out {
+                    self.send(4, ch, d);
                 }
             }
-            Uplink::Memory { .. } => {}
             Uplink::Rpyt(v) => {
                 if self.supervisor.motors_allowed() {
                     let modes = StabModes {
@@ -165,6 +168,47 @@ impl VirtualCrazyflie {
                 let update = self.params.value_update(P::HlGroupMask);
                 self.send(2, 3, update);
                 0
+            }
+            HlCommand::DefineTrajectory {
+                id,
+                location,
+                kind,
+                offset,
+                n_pieces,
+            } => self
+                .trajectories
+                .define(id, location, kind, offset, n_pieces),
+            HlCommand::StartTrajectory {
+                group,
+                relative_position,
+                relative_yaw,
+                reversed,
+                id,
+                timescale,
+            } => {
+                let mask = self.params.f(P::HlGroupMask) as u8;
+                if group != 0 && group & mask == 0 {
+                    0
+                } else {
+                    let req = StartRequest {
+                        id,
+                        timescale: timescale as f64,
+                        reversed,
+                        relative_position,
+                        relative_yaw,
+                    };
+                    // Placed from where the planner is (the current plan, or the estimate
+                    // while idle), as plan_start_trajectory uses the planner's state.
+                    let (pos, yaw) = self.planner.planned_pose();
+                    match self.trajectories.start(&req, self.now_s(), pos, yaw) {
+                        Ok(Some(run)) => {
+                            self.planner.start_trajectory(run);
+                            0
+                        }
+                        Ok(None) => 0,
+                        Err(code) => code,
+                    }
+                }
             }
             _ => {
                 let params = HlParams {

@@ -1,4 +1,5 @@
-//! High-level commander packets (port 8): take-off, land, go-to, stop and group mask, in
+//! High-level commander packets (port 8): take-off, land, go-to, stop, group mask and
+//! trajectory define/start, in
 //! the wire layout of `crtp_commander_high_level.c` (heights and positions m, yaw rad,
 //! durations s, velocities m/s).
 
@@ -38,7 +39,25 @@ pub enum HlCommand {
         yaw: f32,
         duration: f32,
     },
-    /// Known commands this virtual firmware does not fly (trajectories, spiral): the byte.
+    /// DEFINE_TRAJECTORY: trajectory `id` is `n_pieces` pieces at `offset` of the
+    /// trajectory memory (`location` 1 = memory; `kind` 0 = poly4d, 1 = compressed).
+    DefineTrajectory {
+        id: u8,
+        location: u8,
+        kind: u8,
+        offset: u32,
+        n_pieces: u8,
+    },
+    /// START_TRAJECTORY (v1: no relative yaw) and START_TRAJECTORY_2.
+    StartTrajectory {
+        group: u8,
+        relative_position: bool,
+        relative_yaw: bool,
+        reversed: bool,
+        id: u8,
+        timescale: f32,
+    },
+    /// Known commands this virtual firmware does not fly (spiral): the byte.
     Unsupported(u8),
     /// Unknown command byte.
     Unknown(u8),
@@ -139,7 +158,37 @@ pub(super) fn decode_high_level(data: &[u8]) -> Option<HlCommand> {
                 duration,
             }
         }
-        5 | 6 | 11 | 13 => HlCommand::Unsupported(cmd),
+        5 => {
+            let (group, relative, reversed, id) = (r.u8()?, b(r.u8()?), b(r.u8()?), r.u8()?);
+            HlCommand::StartTrajectory {
+                group,
+                relative_position: relative,
+                relative_yaw: false,
+                reversed,
+                id,
+                timescale: r.f32()?,
+            }
+        }
+        6 => HlCommand::DefineTrajectory {
+            id: r.u8()?,
+            location: r.u8()?,
+            kind: r.u8()?,
+            offset: r.u32()?,
+            n_pieces: r.u8()?,
+        },
+        13 => {
+            let (group, relative_position, relative_yaw, reversed, id) =
+                (r.u8()?, b(r.u8()?), b(r.u8()?), b(r.u8()?), r.u8()?);
+            HlCommand::StartTrajectory {
+                group,
+                relative_position,
+                relative_yaw,
+                reversed,
+                id,
+                timescale: r.f32()?,
+            }
+        }
+        11 => HlCommand::Unsupported(cmd),
         other => HlCommand::Unknown(other),
     })
 }
@@ -170,5 +219,36 @@ mod tests {
             ),
             other => panic!("unexpected {other:?}"),
         }
+    }
+
+    #[test]
+    fn trajectory_layouts_match_cflib() {
+        // define_trajectory(1, 0, 10): '<BBBBIB' = [6, id, location 1, type 0, offset, n].
+        let d = [6u8, 1, 1, 0, 0x10, 0, 0, 0, 10];
+        assert_eq!(
+            decode_high_level(&d),
+            Some(HlCommand::DefineTrajectory {
+                id: 1,
+                location: 1,
+                kind: 0,
+                offset: 16,
+                n_pieces: 10
+            })
+        );
+        // start_trajectory(1, 1.0, relative_position=True, relative_yaw=True): '<BBBBBBf'.
+        let mut s = vec![13u8, 0, 1, 1, 0, 1];
+        s.extend_from_slice(&1.0f32.to_le_bytes());
+        assert_eq!(
+            decode_high_level(&s),
+            Some(HlCommand::StartTrajectory {
+                group: 0,
+                relative_position: true,
+                relative_yaw: true,
+                reversed: false,
+                id: 1,
+                timescale: 1.0
+            })
+        );
+        assert_eq!(decode_high_level(&s[..5]), None);
     }
 }
