@@ -45,7 +45,7 @@ use tokio::time::Instant;
 
 use super::udp::MAX_PACKET_BYTES;
 use crate::sim::codec::{packet_from_wire, packet_to_wire};
-use crate::sim::{VirtualHandle, VirtualParams, spawn};
+use crate::sim::{ROUTE_MARKER_TAG, VirtualHandle, VirtualParams, spawn};
 
 /// How long a route marker may take to come back before the route switches anyway.
 pub const MARKER_TIMEOUT: Duration = Duration::from_millis(200);
@@ -53,8 +53,9 @@ pub const MARKER_TIMEOUT: Duration = Duration::from_millis(200);
 pub const SOCKET_BUFFER_BYTES: usize = 1 << 20;
 /// How often a drone's socket task checks whether its link has been cut.
 const CUT_POLL: Duration = Duration::from_millis(20);
-/// Payload prefix of route markers (link echo, port 15 channel 0).
-const MARKER_TAG: &[u8; 8] = b"cfswarm\x01";
+/// Payload prefix of route markers (link echo, port 15 channel 0; the virtual firmware
+/// echoes them at once even when `crtpsrv.echoDelay` is set).
+const MARKER_TAG: &[u8; 8] = ROUTE_MARKER_TAG;
 
 /// A running server: the drones and their addresses.
 pub struct SimServer {

@@ -45,7 +45,7 @@ use crate::vehicle::{FirmwareGains, VehicleParams};
 pub use config::{BatteryConfig, FaultConfig, NoiseConfig, SimConfig};
 pub use firmware::VirtualCrazyflie;
 pub use runner::{LinkStats, SimControl, VirtualHandle, spawn};
-pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION};
+pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION, ROUTE_MARKER_TAG};
 pub use supervisor::SupervisorState;
 pub use transport::{Transport, TransportStats};
 

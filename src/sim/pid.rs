@@ -30,6 +30,14 @@ pub struct Gains {
     pub output_limit: f64,
 }
 
+/// `v` limited to `±|limit|`. Limits come from parameters a client may write with any
+/// value (negative, NaN): `f64::clamp` would panic on those (found by tests/sim_fuzz.rs); a
+/// NaN limit leaves `v` unlimited.
+fn clamp_sym(v: f64, limit: f64) -> f64 {
+    let l = limit.abs();
+    v.max(-l).min(l)
+}
+
 /// A PID loop's memory.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Pid {
@@ -43,11 +51,11 @@ impl Pid {
         let deriv = -(measured - self.prev_measured) / dt;
         self.integ += error * dt;
         if g.i_limit != 0.0 {
-            self.integ = self.integ.clamp(-g.i_limit, g.i_limit);
+            self.integ = clamp_sym(self.integ, g.i_limit);
         }
         let mut out = g.kp * error + g.kd * deriv + g.ki * self.integ;
         if g.output_limit != 0.0 {
-            out = out.clamp(-g.output_limit, g.output_limit);
+            out = clamp_sym(out, g.output_limit);
         }
         self.prev_measured = measured;
         out
@@ -354,8 +362,8 @@ impl PidController {
         let (st_bvx, st_bvy) = to_body(st.velocity_mps[0], st.velocity_mps[1]);
         let pitch = -self.vel[0].update(&c.vel[0], vel_sp[0] - st_bvx, st_bvx, dt);
         let roll = -self.vel[1].update(&c.vel[1], vel_sp[1] - st_bvy, st_bvy, dt);
-        self.attitude_desired_deg[0] = roll.clamp(-c.rp_limit[0], c.rp_limit[0]);
-        self.attitude_desired_deg[1] = pitch.clamp(-c.rp_limit[1], c.rp_limit[1]);
+        self.attitude_desired_deg[0] = clamp_sym(roll, c.rp_limit[0]);
+        self.attitude_desired_deg[1] = clamp_sym(pitch, c.rp_limit[1]);
         // Height (seed Figure 4.3): vz → thrust = out × 1000 + thrustBase, floor thrustMin.
         let vz = st.velocity_mps[2];
         let raw = self.vel[2].update(&c.vel[2], vel_sp[2] - vz, vz, dt);

@@ -22,13 +22,17 @@ pub const FIRMWARE_VERSION: &str = "2026.08";
 /// Device type string (platform version channel, command 2).
 pub const DEVICE_TYPE: &str = "Crazyflie 2.1";
 const SOURCE_BANNER: &[u8] = b"Bitcraze Crazyflie";
+/// Payload prefix of the echo packets `cfswarm sim` uses as reply-route markers.
+pub const ROUTE_MARKER_TAG: &[u8; 8] = b"cfswarm\x01";
 
 impl VirtualCrazyflie {
     pub(super) fn dispatch(&mut self, packet: &Packet) {
         match codec::decode(packet) {
             Uplink::Echo(data) => {
                 let delay_ms = self.params.f(P::CrtpEchoDelay) as u64;
-                if delay_ms == 0 {
+                // A route marker of `cfswarm sim` (link::server) must come back in order
+                // with the replies around it, so `crtpsrv.echoDelay` does not apply to it.
+                if delay_ms == 0 || data.starts_with(ROUTE_MARKER_TAG) {
                     self.send(15, 0, data);
                 } else {
                     let due = self.tick_ms + delay_ms;
