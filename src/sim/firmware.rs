@@ -30,6 +30,7 @@ use super::planner::Planner;
 use super::rng::SimRng;
 use super::setpoint::{Commander, PRIORITY_HIGH_LEVEL, Setpoint, level_out};
 use super::supervisor::{Supervisor, SupervisorInput, SupervisorParams, SupervisorState};
+use super::trajectory::Trajectories;
 use super::{TruthState, VirtualParams};
 
 const NS_PER_MS: u64 = 1_000_000;
@@ -63,6 +64,8 @@ pub struct VirtualCrazyflie {
     pub(super) log: LogServer,
     pub(super) commander: Commander,
     pub(super) planner: Planner,
+    /// Trajectory memory and definitions of the high-level commander.
+    pub(super) trajectories: Trajectories,
     pub(super) supervisor: Supervisor,
     pid: PidController,
     pub(super) battery: Battery,
@@ -105,6 +108,7 @@ impl VirtualCrazyflie {
             log: LogServer::new(),
             commander: Commander::default(),
             planner: Planner::default(),
+            trajectories: Trajectories::default(),
             supervisor: Supervisor::default(),
             pid: PidController::default(),
             vbat_measured_v: battery.voltage_v(),
@@ -457,7 +461,6 @@ impl VirtualCrazyflie {
 mod tests {
     use std::f64::consts::{FRAC_PI_2, PI};
 
-    use super::super::params::PARAM_TYPES;
     use super::super::pvalue::PType;
     use super::*;
 
@@ -473,7 +476,7 @@ mod tests {
     }
 
     fn param_write(p: P, bytes: &[u8]) -> Packet {
-        let mut d = (p as u16).to_le_bytes().to_vec();
+        let mut d = p.id().to_le_bytes().to_vec();
         d.extend_from_slice(bytes);
         Packet::new(2, 2, d)
     }
@@ -572,12 +575,12 @@ mod tests {
                     cf.handle_uplink(t, &hover(0.5));
                     continue;
                 }
-                let id = (next() % PARAM_TYPES.len() as u64) as usize;
+                let id = (next() % P::ALL.len() as u64) as usize;
                 let p = P::ALL[id];
                 if p == P::StabStop {
                     continue; // would lock the drone and end the round's flying
                 }
-                let ty = PARAM_TYPES[id];
+                let ty = p.ptype();
                 let bytes = if ty == PType::F32 && next() % 2 == 0 {
                     specials[(next() % specials.len() as u64) as usize]
                         .to_le_bytes()

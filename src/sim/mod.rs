@@ -22,6 +22,7 @@ mod filter;
 mod firmware;
 mod log;
 mod logvars;
+mod memory;
 mod mixer;
 mod params;
 mod physics;
@@ -34,6 +35,7 @@ mod server;
 mod setpoint;
 mod supervisor;
 mod toc;
+mod trajectory;
 mod transport;
 
 use serde::Serialize;
@@ -44,7 +46,7 @@ use crate::vehicle::{FirmwareGains, VehicleParams};
 pub use config::{BatteryConfig, FaultConfig, NoiseConfig, SimConfig};
 pub use firmware::VirtualCrazyflie;
 pub use runner::{LinkStats, SimControl, VirtualHandle, spawn};
-pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION};
+pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION, ROUTE_MARKER_TAG};
 pub use supervisor::SupervisorState;
 pub use transport::{Transport, TransportStats};
 

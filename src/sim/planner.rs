@@ -9,8 +9,9 @@
 //! known state. `linear` go-tos keep a constant velocity. Past its end a plan holds the end
 //! point with zero velocity (`piecewise_eval`). The planner boots idle; idle means "motors
 //! off" (it feeds null setpoints). While the supervisor keeps the drone from flying,
-//! take-off, landing and go-to are refused with EBUSY (`crtpCommanderBlock`). Multi-piece
-//! uploaded trajectories and spirals are not flown (no trajectory memory is advertised).
+//! take-off, landing and go-to are refused with EBUSY (`crtpCommanderBlock`). Uploaded
+//! trajectories (`super::trajectory`, started by the CRTP service) are flown through
+//! [`Planner::start_trajectory`]; spirals are not flown.
 //!
 //! Units: m, m/s, m/s², rad inside; setpoints leave in the firmware's units (yaw in deg).
 //! Time: seconds since boot.
@@ -19,6 +20,7 @@ use std::f64::consts::PI;
 
 use super::codec::{HlCommand, HlTiming};
 use super::setpoint::{Mode, Setpoint};
+use super::trajectory::RunningTrajectory;
 
 const ENOEXEC: u8 = 8;
 const EBUSY: u8 = 16;
@@ -201,6 +203,8 @@ impl Trajectory {
 pub struct Planner {
     state: PlanState,
     traj: Option<Trajectory>,
+    /// An uploaded trajectory being flown (START_TRAJECTORY); replaces `traj` while set.
+    uploaded: Option<RunningTrajectory>,
     /// Last known setpoint (or state, while idle): position m, velocity m/s, yaw rad
     /// (`crtp_commander_high_level.c` `pos`, `vel`, `yaw`).
     pos_m: [f64; 3],
@@ -213,6 +217,7 @@ impl Default for Planner {
         Self {
             state: PlanState::Idle,
             traj: None,
+            uploaded: None,
             pos_m: [0.0; 3],
             vel_mps: [0.0; 3],
             yaw_rad: 0.0,
@@ -249,6 +254,9 @@ impl Planner {
     /// `plan_is_finished` (`supervisor.info` bit 9): no plan yet (boot), or the last plan's
     /// time is up — whatever the state, as in the firmware.
     pub fn is_finished(&self, now_s: f64) -> bool {
+        if let Some(u) = &self.uploaded {
+            return u.finished(now_s);
+        }
         self.traj.is_none_or(|t| t.finished(now_s))
     }
 
@@ -256,6 +264,17 @@ impl Planner {
     /// The plan is kept for `is_finished`, as the firmware keeps its trajectory pointer.
     pub fn stop(&mut self) {
         self.state = PlanState::Idle;
+    }
+
+    /// The last planned position and yaw (where a started trajectory is placed from).
+    pub fn planned_pose(&self) -> ([f64; 3], f64) {
+        (self.pos_m, self.yaw_rad)
+    }
+
+    /// Fly an uploaded trajectory from now on (the firmware's `plan_start_trajectory`).
+    pub fn start_trajectory(&mut self, run: RunningTrajectory) {
+        self.uploaded = Some(run);
+        self.state = PlanState::Flying;
     }
 
     /// `crtpCommanderHighLevelTellState`: plan the next command from this state.
@@ -268,6 +287,20 @@ impl Planner {
     /// Where a new go-to starts: the running plan's current goal, or (idle) the last known
     /// setpoint/state with zero acceleration and yaw rate.
     fn current(&self, now_s: f64) -> Eval {
+        if let Some(u) = self
+            .uploaded
+            .as_ref()
+            .filter(|_| self.state != PlanState::Idle)
+        {
+            let q = u.eval(now_s);
+            return Eval {
+                pos: q.position_m,
+                vel: q.velocity_mps,
+                acc: q.acceleration_mps2,
+                yaw: q.yaw_rad,
+                yaw_rate: q.yaw_rate_rps,
+            };
+        }
         match self.traj {
             Some(t) if self.state != PlanState::Idle => t.eval(now_s),
             _ => Eval {
@@ -293,6 +326,7 @@ impl Planner {
             yaw: yaw0 + wrap_pi(wrap_pi(yaw1) - yaw0),
             ..Eval::default()
         };
+        self.uploaded = None;
         self.traj = Some(Trajectory::plan(now_s, duration_s, &from, &to));
     }
 
@@ -323,6 +357,7 @@ impl Planner {
             end.vel = v;
             end.yaw_rate = omega;
         }
+        self.uploaded = None;
         self.traj = Some(Trajectory::plan(now_s, duration_s, &start, &end));
     }
 
@@ -434,12 +469,17 @@ impl Planner {
                 self.state = PlanState::Flying;
                 0
             }
-            HlCommand::Unsupported(_) | HlCommand::Unknown(_) => ENOEXEC,
+            // Trajectories are defined and started by the CRTP service (server.rs) with the
+            // trajectory memory, then run here through `start_trajectory`.
+            HlCommand::DefineTrajectory { .. }
+            | HlCommand::StartTrajectory { .. }
+            | HlCommand::Unsupported(_)
+            | HlCommand::Unknown(_) => ENOEXEC,
         }
     }
 
-    /// The setpoint for this 100 Hz step (`crtpCommanderHighLevelGetSetpoint`). While idle
-    /// the planner follows the estimated state (`state_*`) so that the next plan starts
+    /// The setpoint for this 100 Hz step (`crtpCommanderHighLevelGetSetpoint`); an uploaded
+    /// trajectory, while one runs, comes first. While idle the planner follows the estimated state (`state_*`) so that the next plan starts
     /// from it, and asks for the motors to be off.
     pub fn setpoint(
         &mut self,
@@ -448,6 +488,29 @@ impl Planner {
         state_vel_mps: [f64; 3],
         state_yaw_rad: f64,
     ) -> Setpoint {
+        if let Some(u) = self
+            .uploaded
+            .as_ref()
+            .filter(|_| self.state != PlanState::Idle)
+        {
+            let q = u.eval(now_s);
+            self.pos_m = q.position_m;
+            self.vel_mps = q.velocity_mps;
+            self.yaw_rad = q.yaw_rad;
+            let mut sp = Setpoint {
+                position_m: q.position_m,
+                velocity_mps: q.velocity_mps,
+                acceleration_mps2: q.acceleration_mps2,
+                ..Setpoint::default()
+            };
+            sp.mode.x = Mode::Abs;
+            sp.mode.y = Mode::Abs;
+            sp.mode.z = Mode::Abs;
+            sp.mode.yaw = Mode::Abs;
+            sp.attitude_deg[2] = q.yaw_rad.to_degrees();
+            sp.attitude_rate_dps[2] = q.yaw_rate_rps.to_degrees();
+            return sp;
+        }
         let Some(traj) = self.traj.filter(|_| self.state != PlanState::Idle) else {
             self.tell_state(state_pos_m, state_vel_mps, state_yaw_rad);
             return Setpoint::default();
