@@ -23,9 +23,11 @@
 //! - [`mission`]  fleet connect + origin, control loops, safety, ladder test, headless runs
 //! - [`record`]   MCAP recording, reading, review summaries
 //! - [`ui`]       ratatui screens: fleet, map, separations, review
+//! - [`contain`]  panics of third-party decoders (mcap, crazyflie-lib) as errors
 
 pub mod cli;
 pub mod config;
+pub mod contain;
 pub mod control;
 pub mod link;
 pub mod mission;

@@ -109,3 +109,136 @@ fn uris_parse_in_profiles() {
     );
     assert_eq!(p.drones[0].start_m, [0.0, 0.0, 0.0]);
 }
+
+/// One problem a fixture expects, from its `# expect` comments: the key, a fragment of the
+/// reason and the line it must be reported at (`None`: a key the file cannot point at).
+#[derive(Debug)]
+struct Expected {
+    line: Option<usize>,
+    key: String,
+    fragment: String,
+}
+
+/// The `# expect` comments of a fixture: `… # expect: KEY: FRAGMENT` at the end of a line
+/// (several may follow each other), or a comment line `# expect next line: KEY: FRAGMENT` or
+/// `# expect no line: KEY: FRAGMENT`.
+fn expectations(text: &str) -> Vec<Expected> {
+    let parse = |line: Option<usize>, s: &str| {
+        let (key, fragment) = s
+            .split_once(": ")
+            .unwrap_or_else(|| panic!("expectation `{s}` is not KEY: FRAGMENT"));
+        Expected {
+            line,
+            key: key.trim().to_string(),
+            fragment: fragment.trim().to_string(),
+        }
+    };
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let n = i + 1;
+        if let Some(s) = l.trim().strip_prefix("# expect next line:") {
+            out.push(parse(Some(n + 1), s));
+        } else if let Some(s) = l.trim().strip_prefix("# expect no line:") {
+            out.push(parse(None, s));
+        } else {
+            out.extend(l.split("# expect: ").skip(1).map(|s| parse(Some(n), s)));
+        }
+    }
+    out
+}
+
+/// A problem as `cfswarm check` printed it: `FILE[:LINE:COL]: KEY: REASON`, alone (TOML
+/// errors) or as an item under `FILE: N problems in the profile:`.
+#[derive(Debug)]
+struct Reported {
+    line: Option<usize>,
+    key: String,
+    reason: String,
+}
+
+fn reported(stderr: &str, file: &str) -> Vec<Reported> {
+    let mut out = Vec::new();
+    for l in stderr.lines() {
+        let l = l.strip_prefix("  - ").unwrap_or(l);
+        let Some(rest) = l.strip_prefix(file).and_then(|r| r.strip_prefix(':')) else {
+            continue;
+        };
+        let (line, rest) = match rest.split_once(':') {
+            Some((n, r)) if n.parse::<usize>().is_ok() => {
+                let (col, r) = r.split_once(':').expect("FILE:LINE:COL");
+                assert!(col.parse::<usize>().is_ok(), "column in `{l}`");
+                (n.parse().ok(), r)
+            }
+            _ => (None, rest),
+        };
+        let rest = rest.trim_start();
+        if rest.ends_with("in the profile:") {
+            continue; // the header of a problem list
+        }
+        let (key, reason) = rest.split_once(": ").expect("KEY: REASON");
+        out.push(Reported {
+            line,
+            key: key.to_string(),
+            reason: reason.to_string(),
+        });
+    }
+    out
+}
+
+/// Every validation rule has a fixture `tests/profiles/bad-*.toml` whose comments say which
+/// problems it must raise. One `cfswarm check` on all of them: each problem must be reported
+/// with the file, the line of its key, the key and the reason, and nothing else is.
+#[test]
+fn every_bad_fixture_is_reported_by_check_with_file_line_key_and_reason() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/profiles");
+    let mut fixtures: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("bad-"))
+        })
+        .collect();
+    fixtures.sort();
+    assert!(fixtures.len() >= 20, "{} fixtures", fixtures.len());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+        .arg("check")
+        .args(&fixtures)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(out.stdout.is_empty(), "no fixture may pass");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for path in &fixtures {
+        let file = path.display().to_string();
+        let expected = expectations(&std::fs::read_to_string(path).unwrap());
+        assert!(!expected.is_empty(), "{file} has no `# expect` comment");
+        let got = reported(&stderr, &file);
+        for e in &expected {
+            let hit = got
+                .iter()
+                .any(|r| r.key == e.key && r.line == e.line && r.reason.contains(&e.fragment));
+            if !hit {
+                failures.push(format!("{file}: expected {e:?}; reported {got:#?}"));
+            }
+        }
+        if got.len() != expected.len() {
+            failures.push(format!(
+                "{file}: {} problems expected, {} reported: {got:#?}",
+                expected.len(),
+                got.len()
+            ));
+        }
+        checked += expected.len();
+    }
+    assert!(
+        failures.is_empty(),
+        "{}\n\nstderr:\n{stderr}",
+        failures.join("\n")
+    );
+    assert!(checked >= 100, "only {checked} rules checked");
+}

@@ -1,7 +1,12 @@
-//! Damaged recordings: files cut short at many offsets, a corrupt chunk, files that are not
-//! MCAP at all, a copy taken while recording, a recorder process killed with SIGKILL, and a
-//! panic unwinding through the recorder's owner. Expected counts come from the `mcap` crate's
-//! own reader over the intact file, not from our reader.
+//! Damaged recordings: files cut short at many offsets and in every region (header, chunk,
+//! summary, footer, end magic), a corrupt chunk, chunk headers and inner records claiming
+//! absurd sizes (the `mcap` crate's own chunk reader panics on the latter), wrong schemas and
+//! wrong JSON on known topics, seeded random damage, files that are not MCAP at all, a copy
+//! taken while recording, a recorder process killed with SIGKILL, and a panic unwinding
+//! through the recorder's owner. Expected counts come from the `mcap` crate's own reader over
+//! the intact file, not from our reader.
+
+mod damage_support;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -329,4 +334,276 @@ fn a_panic_unwinding_through_the_owner_still_finishes_the_file() {
     assert!(log.is_complete(), "{:?}", log.warnings());
     assert!(log.warnings().is_empty());
     assert_eq!(counters(&log), (0..500).collect::<Vec<_>>());
+}
+
+/// Everything `cfswarm review` derives from a log, so a damaged file exercises it all.
+fn derive_all(log: &record::FlightLog) -> (String, String) {
+    let review = log.review();
+    let text = review.to_string();
+    let json = serde_json::to_string(&review).expect("the review encodes as JSON");
+    (text, json)
+}
+
+/// No warning may come from a contained panic: the checks must catch bad bytes before the
+/// crate does.
+fn assert_no_contained_panic(log: &record::FlightLog, what: &str) {
+    for w in log.warnings() {
+        assert!(!w.contains("mcap crate failed"), "{what}: {w}");
+    }
+}
+
+#[test]
+fn a_cut_in_every_region_reads_a_clean_prefix_and_says_where() {
+    use damage_support::Layout;
+    let dir = damage_support::scratch("damage_regions");
+    let (path, bytes, records) = damage_support::small_flight(&dir);
+    let l = Layout::of(&bytes);
+    assert!(
+        l.chunks.len() >= 4,
+        "want several chunks, got {}",
+        l.chunks.len()
+    );
+    let header_end = l.records[0].at + 9 + l.records[0].len;
+    let (c0, c0_len, _) = l.chunks[0];
+    let all = records.len();
+    // (cut, what the one warning must say)
+    let cases: Vec<(usize, String)> = vec![
+        (12, "file ends inside a record at byte 8".into()),
+        (header_end - 3, "file ends inside a record at byte 8".into()),
+        (c0 + 20, format!("file ends inside a chunk at byte {c0}")),
+        (
+            c0 + c0_len - 1,
+            format!("file ends inside a chunk at byte {c0}"),
+        ),
+        (
+            l.data_end_at + 5,
+            format!("file ends inside a record at byte {}", l.data_end_at),
+        ),
+        (
+            l.summary_start + 1,
+            format!("inside the summary section at byte {}", l.summary_start),
+        ),
+        (
+            (l.summary_start + l.footer_at) / 2,
+            format!("the index is incomplete, but all {all} messages were recovered"),
+        ),
+        (
+            l.footer_at + 10,
+            format!(
+                "file ends inside the summary section at byte {}",
+                l.footer_at
+            ),
+        ),
+        (
+            l.len - 3,
+            format!(
+                "file ends after the footer at byte {} without the closing magic",
+                l.len - 8
+            ),
+        ),
+    ];
+    for (cut, says) in cases {
+        let log = record::read_bytes(&path, &bytes[..cut]).unwrap();
+        let complete = if cut > l.data_end_at {
+            all
+        } else {
+            l.messages_before(cut)
+        };
+        assert_eq!(
+            log.messages(),
+            &records[..complete],
+            "cut at {cut}: a clean prefix"
+        );
+        assert!(!log.is_complete(), "cut at {cut}");
+        assert_eq!(
+            log.warnings().len(),
+            1,
+            "cut at {cut}: {:?}",
+            log.warnings()
+        );
+        assert!(
+            log.warnings()[0].contains(&says),
+            "cut at {cut}: {:?}",
+            log.warnings()
+        );
+        derive_all(&log);
+    }
+}
+
+#[test]
+fn chunk_headers_that_claim_absurd_sizes_cost_only_their_chunk() {
+    use damage_support::{Layout, with_chunk_size};
+    let dir = damage_support::scratch("damage_chunk_size");
+    let (path, bytes, records) = damage_support::small_flight(&dir);
+    let l = Layout::of(&bytes);
+    let (c0, _, lost) = l.chunks[0];
+    for (size, says) in [
+        (
+            u64::MAX,
+            "more than the 268435456 bytes a chunk may hold".to_string(),
+        ),
+        (
+            1 << 40,
+            "more than the 268435456 bytes a chunk may hold".to_string(),
+        ),
+        (200 << 20, "(over 1000:1)".to_string()),
+        (1, "is corrupt".to_string()),
+    ] {
+        let log = record::read_bytes(&path, &with_chunk_size(&bytes, &l, size)).unwrap();
+        assert_eq!(log.messages(), &records[lost..], "size {size}");
+        let w = &log.warnings()[0];
+        assert!(
+            w.starts_with(&format!("chunk at byte {c0} is corrupt")),
+            "{w}"
+        );
+        assert!(w.contains(&says), "size {size}: {w}");
+        assert!(w.ends_with("its messages are lost"), "{w}");
+        assert!(log.is_complete(), "the rest of the file is read");
+        assert_no_contained_panic(&log, &format!("size {size}"));
+    }
+}
+
+/// The `mcap` crate (0.26) sizes a buffer from the length of a record inside a decompressed
+/// chunk before checking anything: "capacity overflow" for a length near 2^63, an allocation
+/// of the claimed size otherwise. Our reader bounds it by the chunk's declared size first.
+#[test]
+fn an_inner_record_claiming_an_absurd_length_is_refused_before_the_crate_allocates() {
+    use damage_support::{Layout, hostile_chunk, with_record_before_first_chunk};
+    let dir = damage_support::scratch("damage_inner_len");
+    let (path, bytes, records) = damage_support::small_flight(&dir);
+    let l = Layout::of(&bytes);
+    let at = l.chunks[0].0;
+    for (inner_len, with_crc) in [
+        (0x7FFF_FFFF_FFFF_FF00u64, true),
+        (0x7FFF_FFFF_FFFF_FF00, false),
+        (u64::MAX - 4, true),
+        (1 << 36, false), // 64 GiB: an allocation the crate would attempt
+    ] {
+        let damaged =
+            with_record_before_first_chunk(&bytes, &l, &hostile_chunk(inner_len, with_crc));
+        let log = record::read_bytes(&path, &damaged).unwrap();
+        assert_eq!(
+            log.messages(),
+            &records[..],
+            "every real chunk is still read"
+        );
+        let w = &log.warnings()[0];
+        assert!(
+            w.starts_with(&format!("chunk at byte {at} is corrupt")),
+            "{w}"
+        );
+        assert!(
+            w.contains("too large") || w.contains("record"),
+            "{inner_len}: {w}"
+        );
+        assert_no_contained_panic(&log, &format!("inner length {inner_len}"));
+        derive_all(&log);
+    }
+}
+
+#[test]
+fn wrong_schemas_and_wrong_json_on_known_topics_are_kept_raw_with_a_warning() {
+    let dir = damage_support::scratch("damage_json");
+    let path = dir.join("wrong.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&path).unwrap(),
+    ))
+    .unwrap();
+    let good = w.add_schema("foxglove.Log", "jsonschema", b"{}").unwrap();
+    let wrong = w.add_schema("not.TheSchema", "jsonschema", b"{}").unwrap();
+    let state = w
+        .add_channel(wrong, "/cf1/state", "json", &Default::default())
+        .unwrap();
+    let events = w
+        .add_channel(good, "/events", "json", &Default::default())
+        .unwrap();
+    let status_schema = w
+        .add_schema("cfswarm.DroneStatus", "jsonschema", b"{}")
+        .unwrap();
+    let status = w
+        .add_channel(status_schema, "/cf2/status", "json", &Default::default())
+        .unwrap();
+    let cbor = w
+        .add_channel(status_schema, "/cf3/status", "cbor", &Default::default())
+        .unwrap();
+    let mut n = 0;
+    let mut send = |w: &mut mcap::Writer<_>, channel: u16, data: &[u8]| {
+        n += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: n,
+            log_time: u64::from(n) * 1_000_000,
+            publish_time: u64::from(n) * 1_000_000,
+        };
+        w.write_to_known_channel(&header, data).unwrap();
+    };
+    send(&mut w, state, br#"{"cf_time_ms": 1}"#); // wrong schema name
+    send(&mut w, events, br#"{"level": "loud", "message": 7}"#); // wrong JSON types
+    send(&mut w, events, b"\xff\xfe not json at all");
+    send(&mut w, status, br#"{"battery_v": 1e999}"#); // a number JSON cannot hold
+    send(&mut w, cbor, b"\xa1\x61a\x01");
+    w.finish().unwrap();
+    drop(w);
+
+    let log = record::open(&path).unwrap();
+    assert!(log.is_complete());
+    assert_eq!(log.messages().len(), 5, "every message is kept");
+    assert!(
+        log.messages()
+            .iter()
+            .all(|m| matches!(m.record, Record::Other { .. }))
+    );
+    let warnings = log.warnings().join("\n");
+    for (topic, why) in [
+        ("/cf1/state", "schema `not.TheSchema` where `"),
+        ("/events", "2 messages on /events could not be decoded"),
+        ("/cf2/status", "could not be decoded"),
+        ("/cf3/status", "message encoding `cbor` is not json"),
+    ] {
+        assert!(
+            warnings
+                .lines()
+                .any(|l| l.contains(topic) && l.contains(why)),
+            "{topic}: {warnings}"
+        );
+    }
+    derive_all(&log);
+}
+
+/// Seeded random damage, a few hundred cases: every case reads (or is refused with a clear
+/// error if the magic itself is gone), loses records but never invents or alters one, and
+/// everything `review` derives from it works.
+#[test]
+fn seeded_random_damage_never_panics_and_never_invents_a_record() {
+    use damage_support::{Layout, is_subsequence, random_damage};
+    use rand::SeedableRng;
+    let dir = damage_support::scratch("damage_random");
+    let (path, bytes, records) = damage_support::small_flight(&dir);
+    let l = Layout::of(&bytes);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x0DA3_A6ED);
+    let (mut lossy, mut warned) = (0, 0);
+    for case in 0..400 {
+        let (what, damaged) = random_damage(&mut rng, &bytes, &l);
+        let result = std::panic::catch_unwind(|| {
+            let log = record::read_bytes(&path, &damaged)
+                .unwrap_or_else(|e| panic!("a file with its magic intact is read: {e}"));
+            derive_all(&log);
+            if case % 40 == 0 {
+                let out = dir.join(format!("csv-{case}"));
+                record::export_csv(&log, &out).expect("CSV export of what was read");
+            }
+            log
+        });
+        let log = result.unwrap_or_else(|_| panic!("case {case} ({what}) panicked"));
+        assert!(
+            is_subsequence(log.messages(), &records),
+            "case {case} ({what}): a record was invented or altered"
+        );
+        assert_no_contained_panic(&log, &format!("case {case} ({what})"));
+        lossy += usize::from(log.messages().len() < records.len());
+        warned += usize::from(!log.warnings().is_empty());
+    }
+    // The damage must be real: most cases lose messages and all of those say so.
+    assert!(lossy > 150, "only {lossy} of 400 cases lost anything");
+    assert!(warned >= lossy, "{warned} warned, {lossy} lost");
 }

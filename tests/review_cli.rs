@@ -1,7 +1,10 @@
 //! `cfswarm review` as a user runs it: the real binary on synthetic recordings written by
 //! the real recorder — complete, cut short in the middle of a chunk, not MCAP, missing —
-//! with `--summary`, `--json`, `--csv DIR` and with stdout not a terminal.
+//! with `--summary`, `--json`, `--csv DIR` and with stdout not a terminal — and damaged in
+//! every region, with absurd chunk headers and a chunk the `mcap` crate itself panics on, in
+//! every output mode.
 
+mod damage_support;
 mod review_support;
 
 use std::path::{Path, PathBuf};
@@ -189,4 +192,93 @@ fn json_csv_and_a_pipe_without_flags() {
         text(&out.stderr)
     );
     assert!(text(&out.stdout).contains("Flight: profile synthetic-3"));
+}
+
+/// Damaged copies of a recording through `review --summary`, `--json` and `--csv`: a file with
+/// its magic intact exits 0 with what it lost on stderr (first) and the rest reviewed; one
+/// without is refused with exit 1 and a clear message; never a panic.
+#[test]
+fn damaged_files_in_every_output_mode_warn_and_exit_sensibly_never_panic() {
+    use damage_support::{Layout, hostile_chunk, with_chunk_size, with_record_before_first_chunk};
+    let dir = scratch("review_cli_damaged");
+    let (_, bytes, _) = damage_support::small_flight(&dir);
+    let l = Layout::of(&bytes);
+    let (c1, c1_len, _) = l.chunks[1];
+    let mut flipped = bytes.clone();
+    for b in &mut flipped[c1 + c1_len / 2..c1 + c1_len / 2 + 4] {
+        *b ^= 0xA5;
+    }
+    let mut no_magic = bytes.clone();
+    no_magic[1] = b'X';
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "cut-header",
+            bytes[..20].to_vec(),
+            "file ends inside a record at byte 8",
+        ),
+        (
+            "cut-chunk",
+            bytes[..c1 + c1_len / 2].to_vec(),
+            "file ends inside a chunk",
+        ),
+        (
+            "cut-summary",
+            bytes[..l.summary_start + 3].to_vec(),
+            "inside the summary section",
+        ),
+        (
+            "cut-footer",
+            bytes[..l.footer_at + 12].to_vec(),
+            "inside the summary section",
+        ),
+        ("flipped", flipped, "is corrupt"),
+        (
+            "absurd-size",
+            with_chunk_size(&bytes, &l, u64::MAX - 1),
+            "bytes a chunk may hold",
+        ),
+        (
+            "inner-length",
+            with_record_before_first_chunk(&bytes, &l, &hostile_chunk(0x7FFF_FFFF_FFFF_FF00, true)),
+            "is corrupt",
+        ),
+        ("no-magic", no_magic, "is not an MCAP file (bad magic)"),
+    ];
+    for (name, damaged, says) in &cases {
+        let path = dir.join(format!("{name}.mcap"));
+        std::fs::write(&path, damaged).unwrap();
+        let csv = dir.join(format!("{name}-csv"));
+        for mode in [vec!["--summary"], vec!["--json"], vec!["--csv", s(&csv)]] {
+            let mut args = vec!["review", s(&path)];
+            args.extend(&mode);
+            let out = cfswarm(&args);
+            let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+            let what = format!("{name} {mode:?}: exit {:?}\n{stderr}", out.status.code());
+            assert!(!stderr.contains("panicked"), "{what}");
+            assert!(stderr.contains(says), "{what}");
+            assert!(
+                stderr.contains(&format!("{name}.mcap")),
+                "names the file: {what}"
+            );
+            if *name == "no-magic" {
+                assert_eq!(out.status.code(), Some(1), "{what}");
+                assert!(stdout.is_empty(), "{what}");
+                continue;
+            }
+            assert_eq!(out.status.code(), Some(0), "{what}");
+            assert!(stderr.starts_with("warning: "), "{what}");
+            match mode[0] {
+                "--json" => {
+                    let v: serde_json::Value = serde_json::from_str(&stdout)
+                        .unwrap_or_else(|e| panic!("{what}: --json is not JSON: {e}"));
+                    assert!(
+                        v["warnings"].as_array().is_some_and(|w| !w.is_empty()),
+                        "{what}"
+                    );
+                }
+                "--summary" => assert!(stdout.contains("Flight: "), "{what}\n{stdout}"),
+                _ => assert!(stdout.starts_with("wrote "), "{what}\n{stdout}"),
+            }
+        }
+    }
 }

@@ -10,12 +10,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crazyflie_lib::Crazyflie;
-use crazyflie_lib::subsystems::log::{LogPeriod, LogStream};
+use crazyflie_lib::subsystems::log::{LogData, LogPeriod, LogStream};
 use futures::StreamExt;
 use tokio::sync::mpsc;
 
 use super::telemetry::{
-    self, STATE_VARIABLES, STATUS_VARIABLES, StateSample, StatusSample, VARIANCE_VARIABLES,
+    self, STATE_VARIABLES, STATUS_VARIABLES, SampleScreen, StateSample, StatusSample,
+    TelemetryError, VARIANCE_VARIABLES,
 };
 use crate::link::{self, LinkEnv, LinkProbe};
 use crate::profile::{DroneConfig, FlightConfig};
@@ -166,33 +167,10 @@ async fn bring_up_inner(
         .await
         .map_err(|e| format!("cannot start the status log block: {e}"))?;
 
-    let mut tasks = Vec::new();
-    let tx = events.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Ok(sample) = state_stream.next().await {
-            match telemetry::decode_state(sample.timestamp, &sample.data) {
-                Ok(s) => {
-                    if tx.send(DroneEvent::State(index, s)).is_err() {
-                        break;
-                    }
-                }
-                Err(e) => {
-                    let _ = tx.send(DroneEvent::Warning(index, e.to_string()));
-                    break;
-                }
-            }
-        }
-    }));
-    let tx = events.clone();
-    tasks.push(tokio::spawn(async move {
-        while let Ok(sample) = status_stream.next().await {
-            if let Ok(s) = telemetry::decode_status(sample.timestamp, &sample.data)
-                && tx.send(DroneEvent::Status(index, s)).is_err()
-            {
-                break;
-            }
-        }
-    }));
+    let mut tasks = vec![
+        tokio::spawn(forward_state(index, state_stream, events.clone())),
+        tokio::spawn(forward_status(index, status_stream, events.clone())),
+    ];
     let tx = events.clone();
     let console_cf = cf.clone();
     tasks.push(tokio::spawn(async move {
@@ -231,6 +209,69 @@ async fn bring_up_inner(
     }));
 
     Ok(DroneLink { cf, probe, tasks })
+}
+
+/// The next sample of `stream`: `Ok(None)` when the link is gone, `Err` for a packet that could
+/// not be decoded. crazyflie-lib (0.8.2, `LogStream::decode_packet`) slices a log data packet by
+/// the block's variable sizes without checking its length, so a short packet panics inside it;
+/// that panic is contained here ([`crate::contain`]) and the packet counted as malformed.
+pub async fn next_sample(stream: &LogStream) -> Result<Option<LogData>, TelemetryError> {
+    match crate::contain::guard(stream.next()).await {
+        Ok(Ok(sample)) => Ok(Some(sample)),
+        Ok(Err(crazyflie_lib::Error::Disconnected)) => Ok(None),
+        Ok(Err(e)) => Err(TelemetryError::Malformed(e.to_string())),
+        Err(panic) => Err(TelemetryError::Malformed(format!(
+            "crazyflie-lib failed on it: {panic}"
+        ))),
+    }
+}
+
+/// Forward drone `index`'s state block as [`DroneEvent::State`] until the link or the
+/// receiver is gone. Samples that fail [`telemetry::decode_state`] are not forwarded (the
+/// drone's state goes stale); [`SampleScreen`] decides which rejections become warnings.
+pub async fn forward_state(index: usize, stream: LogStream, tx: mpsc::UnboundedSender<DroneEvent>) {
+    forward(index, &stream, &tx, "state", |s| {
+        telemetry::decode_state(s.timestamp, &s.data).map(|s| DroneEvent::State(index, s))
+    })
+    .await
+}
+
+/// [`forward_state`] for the status block.
+pub async fn forward_status(
+    index: usize,
+    stream: LogStream,
+    tx: mpsc::UnboundedSender<DroneEvent>,
+) {
+    forward(index, &stream, &tx, "status", |s| {
+        telemetry::decode_status(s.timestamp, &s.data).map(|s| DroneEvent::Status(index, s))
+    })
+    .await
+}
+
+async fn forward(
+    index: usize,
+    stream: &LogStream,
+    tx: &mpsc::UnboundedSender<DroneEvent>,
+    what: &str,
+    decode: impl Fn(&LogData) -> Result<DroneEvent, TelemetryError>,
+) {
+    let mut screen = SampleScreen::default();
+    loop {
+        let event = match next_sample(stream).await {
+            Ok(None) => return,
+            Ok(Some(sample)) => decode(&sample),
+            Err(e) => Err(e),
+        };
+        let (note, event) = match event {
+            Ok(event) => (screen.accepted(what), Some(event)),
+            Err(e) => (screen.rejected(what, &e), None),
+        };
+        let sent = note.is_none_or(|n| tx.send(DroneEvent::Warning(index, n)).is_ok())
+            && event.is_none_or(|e| tx.send(e).is_ok());
+        if !sent {
+            return;
+        }
+    }
 }
 
 /// Create and start a log block with `variables` at `period_ms`.
@@ -285,7 +326,11 @@ async fn set_origin(
     let mut windows: [Vec<f64>; 3] = Default::default();
     let watch = async {
         loop {
-            let sample = stream.next().await.map_err(|e| e.to_string())?;
+            let sample = match next_sample(&stream).await {
+                Ok(Some(sample)) => sample,
+                Ok(None) => return Err(crazyflie_lib::Error::Disconnected.to_string()),
+                Err(_) => continue, // a malformed packet: wait for the next one
+            };
             for (w, name) in windows.iter_mut().zip(VARIANCE_VARIABLES) {
                 let v = sample.data.get(name).map_or(f64::NAN, |v| v.to_f64_lossy());
                 w.push(v);

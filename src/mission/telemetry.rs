@@ -5,6 +5,13 @@
 //! quaternion, body rates mrad/s with the legacy inverted pitch rate) at up to 100 Hz; a
 //! slower status block carries battery, supervisor and range. Output: metres, m/s, radians,
 //! rad/s, world frame (x forward, y left, z up), right-handed ZYX Euler angles.
+//!
+//! Garbage is stopped here: a sample with a variable missing, not finite (NaN, ±inf: possible
+//! whenever a variable is a float in the firmware's TOC) or outside what the Crazyflie can
+//! report is a [`TelemetryError`], never a [`StateSample`]; so nothing downstream (planner,
+//! controllers, setpoints, the log) ever sees it. The drone's last valid state then ages and
+//! the mission's stale-telemetry rule holds it, and [`SampleScreen`] says when to put the
+//! rejection (and the recovery) in the event log without flooding it.
 
 use std::collections::HashMap;
 
@@ -51,7 +58,8 @@ pub struct StateSample {
 pub struct StatusSample {
     pub cf_time_ms: u32,
     pub battery_v: f64,
-    /// Firmware `pm.state`: 0 battery, 1 charging, 2 charged, 3 low power, 4 shut down.
+    /// Firmware `pm.state` (int8; crazyflie-firmware `src/hal/interface/pm.h`): 0 battery,
+    /// 1 charging, 2 charged, 3 low power, 4 shut down.
     pub battery_state: i8,
     /// Firmware `supervisor.info` bitfield.
     pub supervisor_bits: u16,
@@ -59,45 +67,110 @@ pub struct StatusSample {
     pub range_z_m: f64,
 }
 
-/// Why a log sample could not be decoded.
-#[derive(Debug, thiserror::Error)]
-#[error("log sample is missing `{0}`")]
-pub struct MissingVariable(pub &'static str);
-
-fn get(data: &HashMap<String, Value>, name: &'static str) -> Result<f64, MissingVariable> {
-    data.get(name)
-        .map(|v| v.to_f64_lossy())
-        .ok_or(MissingVariable(name))
+/// Why a log sample is not used.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TelemetryError {
+    #[error("log sample is missing `{0}`")]
+    Missing(&'static str),
+    #[error("`{name}` is {value}, not a number")]
+    NotFinite { name: &'static str, value: f64 },
+    #[error("`{name}` is {value} {unit}, outside the ±{limit} {unit} a Crazyflie can report")]
+    Implausible {
+        name: &'static str,
+        value: f64,
+        limit: f64,
+        unit: &'static str,
+    },
+    /// The packet could not be decoded at all (crazyflie-lib failed on it).
+    #[error("malformed log packet ({0})")]
+    Malformed(String),
 }
 
-/// Decode a state-block sample (see [`STATE_VARIABLES`]).
+/// Largest position magnitude accepted, m. `stateEstimateZ.x/y/z` are int16 mm
+/// (crazyflie-firmware `src/modules/src/stabilizer.c`, the `stateEstimateZ` log group filled by
+/// `compressState`), so the firmware cannot report more than 32.767 m; beyond is garbage.
+pub const MAX_POSITION_M: f64 = 32.768;
+/// Largest velocity magnitude accepted, m/s (int16 mm/s, as above).
+pub const MAX_VELOCITY_MPS: f64 = 32.768;
+/// Largest body rate magnitude accepted, rad/s (int16 mrad/s, as above).
+pub const MAX_RATE_RAD_S: f64 = 32.768;
+/// Highest battery voltage accepted, V: `pm.vbat` is a float of a single-cell LiPo's voltage
+/// (crazyflie-firmware `src/hal/src/pm_stm32f4.c`), 4.2 V when full (4.35 V for HV cells);
+/// above this it is garbage.
+pub const MAX_BATTERY_V: f64 = 6.0;
+
+fn get(data: &HashMap<String, Value>, name: &'static str) -> Result<f64, TelemetryError> {
+    let value = data
+        .get(name)
+        .map(|v| v.to_f64_lossy())
+        .ok_or(TelemetryError::Missing(name))?;
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(TelemetryError::NotFinite { name, value })
+    }
+}
+
+/// `get` scaled to SI by `scale`, and within ±`limit` (SI, `unit`).
+fn get_si(
+    data: &HashMap<String, Value>,
+    name: &'static str,
+    scale: f64,
+    limit: f64,
+    unit: &'static str,
+) -> Result<f64, TelemetryError> {
+    let value = get(data, name)? * scale;
+    if value.abs() > limit {
+        return Err(TelemetryError::Implausible {
+            name,
+            value,
+            limit,
+            unit,
+        });
+    }
+    Ok(value)
+}
+
+/// `get` as an integer in `lo ..= hi` (a bitfield or enum the firmware logs as an integer).
+fn get_int(
+    data: &HashMap<String, Value>,
+    name: &'static str,
+    lo: f64,
+    hi: f64,
+) -> Result<f64, TelemetryError> {
+    let value = get(data, name)?;
+    if value.fract() != 0.0 || value < lo || value > hi {
+        return Err(TelemetryError::Implausible {
+            name,
+            value,
+            limit: hi,
+            unit: "(integer)",
+        });
+    }
+    Ok(value)
+}
+
+/// Decode a state-block sample (see [`STATE_VARIABLES`]); every value finite and within
+/// what the firmware can report, or an error.
 pub fn decode_state(
     cf_time_ms: u32,
     data: &HashMap<String, Value>,
-) -> Result<StateSample, MissingVariable> {
+) -> Result<StateSample, TelemetryError> {
     let mm = 1e-3;
-    let position_m = [
-        get(data, STATE_VARIABLES[0])? * mm,
-        get(data, STATE_VARIABLES[1])? * mm,
-        get(data, STATE_VARIABLES[2])? * mm,
-    ];
-    let velocity_mps = [
-        get(data, STATE_VARIABLES[3])? * mm,
-        get(data, STATE_VARIABLES[4])? * mm,
-        get(data, STATE_VARIABLES[5])? * mm,
-    ];
-    let quat = match data.get(STATE_VARIABLES[6]) {
+    let v = STATE_VARIABLES;
+    let position = |i: usize| get_si(data, v[i], mm, MAX_POSITION_M, "m");
+    let velocity = |i: usize| get_si(data, v[i], mm, MAX_VELOCITY_MPS, "m/s");
+    let rate = |i: usize| get_si(data, v[i], mm, MAX_RATE_RAD_S, "rad/s");
+    let position_m = [position(0)?, position(1)?, position(2)?];
+    let velocity_mps = [velocity(3)?, velocity(4)?, velocity(5)?];
+    let quat = match data.get(v[6]) {
         Some(Value::U32(q)) => *q,
-        Some(other) => other.to_f64_lossy() as u32,
-        None => return Err(MissingVariable(STATE_VARIABLES[6])),
+        Some(_) => get_int(data, v[6], 0.0, u32::MAX as f64)? as u32,
+        None => return Err(TelemetryError::Missing(v[6])),
     };
     let quaternion = decompress_quaternion(quat);
     // The firmware logs −gyro.y as `ratePitch` (legacy convention): undo it here.
-    let rates_rad_s = [
-        get(data, STATE_VARIABLES[7])? * 1e-3,
-        -get(data, STATE_VARIABLES[8])? * 1e-3,
-        get(data, STATE_VARIABLES[9])? * 1e-3,
-    ];
+    let rates_rad_s = [rate(7)?, -rate(8)?, rate(9)?];
     Ok(StateSample {
         cf_time_ms,
         position_m,
@@ -108,18 +181,72 @@ pub fn decode_state(
     })
 }
 
-/// Decode a status-block sample (see [`STATUS_VARIABLES`]).
+/// Decode a status-block sample (see [`STATUS_VARIABLES`]); finite, in range, or an error.
 pub fn decode_status(
     cf_time_ms: u32,
     data: &HashMap<String, Value>,
-) -> Result<StatusSample, MissingVariable> {
+) -> Result<StatusSample, TelemetryError> {
+    let v = STATUS_VARIABLES;
+    let battery_v = get(data, v[0])?;
+    if !(0.0..=MAX_BATTERY_V).contains(&battery_v) {
+        return Err(TelemetryError::Implausible {
+            name: v[0],
+            value: battery_v,
+            limit: MAX_BATTERY_V,
+            unit: "V",
+        });
+    }
+    let range_z_m = get(data, v[3])? * 1e-3;
+    if !(0.0..=65.535).contains(&range_z_m) {
+        // `range.zrange` is uint16 mm (crazyflie-firmware `src/modules/src/range.c`).
+        return Err(TelemetryError::Implausible {
+            name: v[3],
+            value: range_z_m,
+            limit: 65.535,
+            unit: "m",
+        });
+    }
     Ok(StatusSample {
         cf_time_ms,
-        battery_v: get(data, STATUS_VARIABLES[0])?,
-        battery_state: get(data, STATUS_VARIABLES[1])? as i8,
-        supervisor_bits: get(data, STATUS_VARIABLES[2])? as u16,
-        range_z_m: get(data, STATUS_VARIABLES[3])? * 1e-3,
+        battery_v,
+        battery_state: get_int(data, v[1], i8::MIN as f64, i8::MAX as f64)? as i8,
+        supervisor_bits: get_int(data, v[2], 0.0, u16::MAX as f64)? as u16,
+        range_z_m,
     })
+}
+
+/// One telemetry stream's rejected samples: when to say so in the event log. The first
+/// rejection of a run warns, then every [`SampleScreen::WARN_EVERY`]-th of the same run (about
+/// once a second at 100 Hz), and the first valid sample after a run says it is over.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SampleScreen {
+    /// Rejected samples since the last valid one.
+    pub run: u64,
+    /// Rejected samples in all.
+    pub total: u64,
+}
+
+impl SampleScreen {
+    pub const WARN_EVERY: u64 = 100;
+
+    /// A sample of `what` (`state`, `status`) was rejected; the warning to log, if one is due.
+    pub fn rejected(&mut self, what: &str, error: &TelemetryError) -> Option<String> {
+        self.run += 1;
+        self.total += 1;
+        (self.run == 1 || self.run.is_multiple_of(Self::WARN_EVERY)).then(|| {
+            format!(
+                "{what} telemetry rejected: {error} ({} in a row); not used: the drone is \
+                 treated as stale until a valid sample arrives",
+                self.run
+            )
+        })
+    }
+
+    /// A valid sample of `what` arrived; the note to log if it ends a run of rejections.
+    pub fn accepted(&mut self, what: &str) -> Option<String> {
+        let run = std::mem::take(&mut self.run);
+        (run > 0).then(|| format!("{what} telemetry valid again after {run} rejected samples"))
+    }
 }
 
 /// Undo the firmware's quaternion compression (`quatcompress.h` layout): the top two bits
@@ -215,5 +342,179 @@ mod tests {
         assert!(s.attitude_rad.iter().all(|a| a.abs() < 1e-9));
         d.remove(STATE_VARIABLES[2]);
         assert!(decode_state(0, &d).is_err());
+    }
+
+    fn state_data(values: [Value; 10]) -> HashMap<String, Value> {
+        STATE_VARIABLES
+            .iter()
+            .zip(values)
+            .map(|(n, v)| (n.to_string(), v))
+            .collect()
+    }
+
+    fn status_data(values: [Value; 4]) -> HashMap<String, Value> {
+        STATUS_VARIABLES
+            .iter()
+            .zip(values)
+            .map(|(n, v)| (n.to_string(), v))
+            .collect()
+    }
+
+    fn level_state() -> [Value; 10] {
+        let mut v = [Value::I16(0); 10];
+        v[6] = Value::U32(compress([0.0, 0.0, 0.0, 1.0]));
+        v
+    }
+
+    #[test]
+    fn nan_inf_and_implausible_state_values_are_rejected_by_name() {
+        let cases: [(usize, Value, &str); 7] = [
+            (
+                0,
+                Value::F32(f32::NAN),
+                "`stateEstimateZ.x` is NaN, not a number",
+            ),
+            (
+                4,
+                Value::F32(f32::INFINITY),
+                "`stateEstimateZ.vy` is inf, not a number",
+            ),
+            (
+                2,
+                Value::F64(f64::NEG_INFINITY),
+                "`stateEstimateZ.z` is -inf, not a number",
+            ),
+            (
+                1,
+                Value::F32(1e9),
+                "`stateEstimateZ.y` is 1000000 m, outside the ±32.768 m",
+            ),
+            (
+                9,
+                Value::I32(-40_000),
+                "`stateEstimateZ.rateYaw` is -40 rad/s, outside",
+            ),
+            (6, Value::F32(f32::NAN), "`stateEstimateZ.quat` is NaN"),
+            (6, Value::F32(1.5), "`stateEstimateZ.quat` is 1.5 (integer)"),
+        ];
+        for (i, value, says) in cases {
+            let mut v = level_state();
+            v[i] = value;
+            let e = decode_state(0, &state_data(v)).unwrap_err().to_string();
+            assert!(e.starts_with(says), "{i}: {e}");
+        }
+        // Valid floats (a firmware that logs these as floats) decode.
+        let mut v = level_state();
+        v[0] = Value::F32(1500.0);
+        assert_eq!(decode_state(0, &state_data(v)).unwrap().position_m[0], 1.5);
+    }
+
+    #[test]
+    fn nan_inf_and_implausible_status_values_are_rejected_by_name() {
+        let good = [
+            Value::F32(3.9),
+            Value::I8(0),
+            Value::U16(0x10),
+            Value::U16(500),
+        ];
+        let s = decode_status(7, &status_data(good)).unwrap();
+        assert_eq!(
+            (s.battery_v as f32, s.supervisor_bits, s.range_z_m),
+            (3.9, 0x10, 0.5)
+        );
+        let cases: [(usize, Value, &str); 6] = [
+            (0, Value::F32(f32::NAN), "`pm.vbat` is NaN"),
+            (0, Value::F32(12.0), "`pm.vbat` is 12 V, outside"),
+            (0, Value::F32(-0.5), "`pm.vbat` is -0.5 V, outside"),
+            (1, Value::I32(300), "`pm.state` is 300 (integer)"),
+            (2, Value::F32(f32::INFINITY), "`supervisor.info` is inf"),
+            (3, Value::F32(-1.0), "`range.zrange` is -0.001 m, outside"),
+        ];
+        for (i, value, says) in cases {
+            let mut v = good;
+            v[i] = value;
+            let e = decode_status(0, &status_data(v)).unwrap_err().to_string();
+            assert!(e.starts_with(says), "{i}: {e}");
+        }
+        let mut d = status_data(good);
+        d.remove("pm.state");
+        assert_eq!(
+            decode_status(0, &d).unwrap_err(),
+            TelemetryError::Missing("pm.state")
+        );
+    }
+
+    #[test]
+    fn the_screen_warns_on_the_first_rejection_then_once_per_hundred_and_on_recovery() {
+        let mut s = SampleScreen::default();
+        let e = TelemetryError::Missing("x");
+        assert_eq!(s.accepted("state"), None);
+        let first = s.rejected("state", &e).expect("the first rejection warns");
+        assert!(
+            first.starts_with("state telemetry rejected: log sample is missing `x` (1 in a row)")
+        );
+        assert!(first.contains("treated as stale"), "{first}");
+        let warned: Vec<u64> = (2..=250)
+            .filter(|_| s.rejected("state", &e).is_some())
+            .collect();
+        assert_eq!(warned.len(), 2, "at 100 and 200 in a row");
+        assert_eq!(
+            s.accepted("state").as_deref(),
+            Some("state telemetry valid again after 250 rejected samples")
+        );
+        assert_eq!(s.accepted("state"), None);
+        assert!(s.rejected("state", &e).unwrap().contains("(1 in a row)"));
+        assert_eq!(s.total, 251);
+    }
+
+    fn any_value() -> impl proptest::strategy::Strategy<Value = Value> {
+        use proptest::prelude::*;
+        prop_oneof![
+            any::<i16>().prop_map(Value::I16),
+            any::<i32>().prop_map(Value::I32),
+            any::<u32>().prop_map(Value::U32),
+            any::<f32>().prop_map(Value::F32),
+            any::<f64>().prop_map(Value::F64),
+            Just(Value::F32(f32::NAN)),
+            Just(Value::F64(f64::INFINITY)),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Whatever the values and types, decoding never panics, and a decoded sample is
+        /// all finite and within the limits: garbage never becomes a state.
+        #[test]
+        fn decoded_samples_are_finite_and_bounded_whatever_comes_in(
+            values in proptest::array::uniform10(any_value()),
+            status in proptest::array::uniform4(any_value()),
+        ) {
+            if let Ok(s) = decode_state(0, &state_data(values)) {
+                let all = s.position_m.iter().chain(&s.velocity_mps).chain(&s.rates_rad_s)
+                    .chain(&s.attitude_rad).chain(&s.quaternion);
+                proptest::prop_assert!(all.clone().all(|v| v.is_finite()), "{s:?}");
+                proptest::prop_assert!(s.position_m.iter().all(|v| v.abs() <= MAX_POSITION_M));
+                proptest::prop_assert!(s.velocity_mps.iter().all(|v| v.abs() <= MAX_VELOCITY_MPS));
+                proptest::prop_assert!(s.rates_rad_s.iter().all(|v| v.abs() <= MAX_RATE_RAD_S));
+            }
+            if let Ok(s) = decode_status(0, &status_data(status)) {
+                proptest::prop_assert!((0.0..=MAX_BATTERY_V).contains(&s.battery_v));
+                proptest::prop_assert!(s.range_z_m.is_finite() && s.range_z_m >= 0.0);
+            }
+        }
+
+        /// The firmware's own types (int16 mm, mm/s, mrad/s and a uint32 quaternion) always
+        /// decode: the limits never reject a real sample.
+        #[test]
+        fn every_sample_the_firmware_can_send_decodes(
+            ints in proptest::array::uniform9(proptest::prelude::any::<i16>()),
+            quat in proptest::prelude::any::<u32>(),
+        ) {
+            let mut v = [Value::I16(0); 10];
+            for (k, i) in [0, 1, 2, 3, 4, 5, 7, 8, 9].into_iter().enumerate() {
+                v[i] = Value::I16(ints[k]);
+            }
+            v[6] = Value::U32(quat);
+            proptest::prop_assert!(decode_state(0, &state_data(v)).is_ok());
+        }
     }
 }

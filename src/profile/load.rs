@@ -1,6 +1,8 @@
 //! Loading: TOML text → [`ProfileFile`] (serde, unknown keys rejected) → validated
 //! [`Profile`]. Every failure becomes a [`ProfileError`] that names the file, the dotted key
-//! and the reason, with line and column where the TOML parser gives a position.
+//! and the reason, with the line and column: from the TOML parser for syntax and type errors,
+//! and for range and cross-field problems from the position of the key they name (or, for a
+//! key left at its default, of the nearest enclosing table that is written).
 
 use std::path::{Path, PathBuf};
 
@@ -28,11 +30,20 @@ pub enum ProfileError {
     },
     /// Values that parse but are not acceptable (ranges, cross-field rules).
     #[error("{file}: {} problem{} in the profile:\n{}", .problems.len(),
-        if .problems.len() == 1 { "" } else { "s" }, list(.problems))]
+        if .problems.len() == 1 { "" } else { "s" }, list(.file, .problems))]
     Invalid {
         file: String,
-        problems: Vec<ConfigProblem>,
+        problems: Vec<Located>,
     },
+}
+
+/// A [`ConfigProblem`] and where in the file its key is (1-based line and column), if the
+/// key or a table enclosing it is written there.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Located {
+    pub problem: ConfigProblem,
+    pub line: Option<usize>,
+    pub column: Option<usize>,
 }
 
 fn at(line: &Option<usize>, column: &Option<usize>) -> String {
@@ -43,10 +54,10 @@ fn at(line: &Option<usize>, column: &Option<usize>) -> String {
     }
 }
 
-fn list(problems: &[ConfigProblem]) -> String {
+fn list(file: &str, problems: &[Located]) -> String {
     problems
         .iter()
-        .map(|p| format!("  - {p}"))
+        .map(|p| format!("  - {file}{}: {}", at(&p.line, &p.column), p.problem))
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -57,7 +68,9 @@ impl ProfileError {
         match self {
             Self::Io { .. } => vec![],
             Self::Parse { key, .. } => vec![key.clone()],
-            Self::Invalid { problems, .. } => problems.iter().map(|p| p.key.clone()).collect(),
+            Self::Invalid { problems, .. } => {
+                problems.iter().map(|p| p.problem.key.clone()).collect()
+            }
         }
     }
 }
@@ -110,6 +123,50 @@ fn parse(text: &str, file: &str) -> Result<ProfileFile, ProfileError> {
         };
         parse_error(key, e.inner())
     })
+}
+
+/// Where the dotted `key` (`mpc.horizon`, `drone[1].faults.cut_at_s`,
+/// `formation[0].targets.cf3`, `lqr.q_position[2]`) is written in `text`: the deepest part of it
+/// that is, as a 1-based (line, column). `None` when not even its first part is written.
+fn locate(text: &str, key: &str) -> Option<(usize, usize)> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table: &DeTable<'_> = root.get_ref();
+    let mut found: Option<usize> = None;
+    for part in key.split('.') {
+        let (name, indices) = part.split_once('[').unwrap_or((part, ""));
+        let Some((k, mut value)) = table.get_key_value(name) else {
+            break;
+        };
+        found = Some(k.span().start);
+        let mut complete = true;
+        for index in indices.split('[').filter(|i| !i.is_empty()) {
+            let element =
+                index
+                    .trim_end_matches(']')
+                    .parse::<usize>()
+                    .ok()
+                    .and_then(|i| match value.get_ref() {
+                        DeValue::Array(a) => a.get(i),
+                        _ => None,
+                    });
+            match element {
+                Some(e) => {
+                    found = Some(e.span().start);
+                    value = e;
+                }
+                None => {
+                    complete = false;
+                    break;
+                }
+            }
+        }
+        match value.get_ref() {
+            DeValue::Table(t) if complete => table = t,
+            _ => break,
+        }
+    }
+    found.map(|pos| line_col(text, pos))
 }
 
 /// 1-based line and column of byte offset `pos` in `text`.
@@ -343,6 +400,17 @@ fn validate(
     }
 
     if !problems.is_empty() {
+        let problems = problems
+            .into_iter()
+            .map(|problem| {
+                let at = locate(text, &problem.key);
+                Located {
+                    line: at.map(|a| a.0),
+                    column: at.map(|a| a.1),
+                    problem,
+                }
+            })
+            .collect();
         return Err(ProfileError::Invalid {
             file: file.to_string(),
             problems,

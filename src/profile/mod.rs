@@ -18,7 +18,7 @@ use std::path::PathBuf;
 
 use serde::Deserialize;
 
-pub use load::{ProfileError, load_file, load_str};
+pub use load::{Located, ProfileError, load_file, load_str};
 pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};

@@ -40,6 +40,7 @@ mod summary;
 pub mod synthetic;
 mod thread;
 pub mod types;
+mod untrusted;
 mod writer;
 
 pub use config::{Compression, RecordConfig, RecordError};

@@ -5,7 +5,9 @@
 //! yields everything in its complete chunks plus a warning that says where it ends and
 //! what is missing; a chunk that fails to decompress or fails its CRC is skipped whole (with
 //! a warning) and reading goes on after it. A missing file, an empty file or one without the
-//! MCAP magic is an error. Nothing here panics on bad bytes.
+//! MCAP magic is an error. Nothing here panics on bad bytes: every length the `mcap` crate
+//! would trust is checked first ([`super::untrusted`]), and a chunk or record the crate still
+//! fails on costs that chunk or record, with a warning.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -16,6 +18,7 @@ use super::config::RecordError;
 use super::log::{Attachment, FlightLog, LogParts};
 use super::message::{Record, Stamped};
 use super::run::{END_METADATA, RUN_METADATA, RunInfo};
+use super::untrusted;
 
 /// Read the recording at `path`.
 pub fn open(path: impl AsRef<Path>) -> Result<FlightLog, RecordError> {
@@ -127,8 +130,10 @@ impl Scan {
                 return;
             }
             let body = &bytes[pos + 9..end];
-            match mcap::parse_record(opcode, body) {
-                Ok(McapRecord::Chunk { header, data }) => self.chunk(pos, header, &data),
+            match untrusted::parse_record(opcode, body) {
+                Ok(McapRecord::Chunk { header, data }) => {
+                    self.chunk(pos, &header, data.len(), &bytes[pos..end])
+                }
                 Ok(rec) => self.record(rec),
                 Err(e) => self.warnings.push(format!(
                     "{} at byte {pos} is corrupt ({e}); skipped",
@@ -168,11 +173,16 @@ impl Scan {
         }
     }
 
-    /// Decode a whole chunk first; only a chunk that decompresses and passes its CRC counts.
-    fn chunk(&mut self, pos: usize, header: mcap::records::ChunkHeader, data: &[u8]) {
-        let inner: Result<Vec<McapRecord<'_>>, mcap::McapError> =
-            mcap::read::ChunkReader::new(header, data).and_then(|r| r.collect());
-        match inner {
+    /// Decode a whole chunk first; only a chunk whose header is plausible and that
+    /// decompresses and passes its CRC counts. `record` is the whole chunk record.
+    fn chunk(
+        &mut self,
+        pos: usize,
+        header: &mcap::records::ChunkHeader,
+        compressed_len: usize,
+        record: &[u8],
+    ) {
+        match untrusted::chunk_records(header, compressed_len, record) {
             Ok(records) => records.into_iter().for_each(|r| self.record(r)),
             Err(e) => self.warnings.push(format!(
                 "chunk at byte {pos} is corrupt ({e}); its messages are lost"
