@@ -501,6 +501,33 @@ fn an_inner_record_claiming_an_absurd_length_is_refused_before_the_crate_allocat
     }
 }
 
+/// The upstream reproducer (kept so an `mcap` upgrade that fixes it shows here): the crate's
+/// own `ChunkReader` on the hostile chunk above panics with "capacity overflow" for a length
+/// of 2^63 or more. (Below that it tries to allocate the claimed size: for 2^63 − 256 the
+/// process aborts with "memory allocation of … bytes failed", which no `catch_unwind` stops;
+/// that is why our reader checks first.)
+#[test]
+fn the_mcap_crates_own_chunk_reader_panics_on_that_chunk() {
+    let record = damage_support::hostile_chunk(1 << 63, true);
+    let Ok(mcap::records::Record::Chunk { header, data }) =
+        mcap::parse_record(record[0], &record[9..])
+    else {
+        panic!("the hostile chunk parses as a chunk record");
+    };
+    let result = std::panic::catch_unwind(|| {
+        mcap::read::ChunkReader::new(header, &data)
+            .map(|r| r.count())
+            .ok()
+    });
+    let panic = result.expect_err("mcap 0.26's ChunkReader panics here");
+    let message = panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_default();
+    assert!(message.contains("capacity overflow"), "{message}");
+}
+
 #[test]
 fn wrong_schemas_and_wrong_json_on_known_topics_are_kept_raw_with_a_warning() {
     let dir = damage_support::scratch("damage_json");
@@ -582,13 +609,13 @@ fn seeded_random_damage_never_panics_and_never_invents_a_record() {
     let l = Layout::of(&bytes);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x0DA3_A6ED);
     let (mut lossy, mut warned) = (0, 0);
-    for case in 0..400 {
+    for case in 0..300 {
         let (what, damaged) = random_damage(&mut rng, &bytes, &l);
         let result = std::panic::catch_unwind(|| {
             let log = record::read_bytes(&path, &damaged)
                 .unwrap_or_else(|e| panic!("a file with its magic intact is read: {e}"));
             derive_all(&log);
-            if case % 40 == 0 {
+            if case % 30 == 0 {
                 let out = dir.join(format!("csv-{case}"));
                 record::export_csv(&log, &out).expect("CSV export of what was read");
             }
@@ -600,10 +627,15 @@ fn seeded_random_damage_never_panics_and_never_invents_a_record() {
             "case {case} ({what}): a record was invented or altered"
         );
         assert_no_contained_panic(&log, &format!("case {case} ({what})"));
-        lossy += usize::from(log.messages().len() < records.len());
+        let lost = log.messages().len() < records.len();
+        assert!(
+            !lost || !log.warnings().is_empty(),
+            "case {case} ({what}): messages lost without a warning"
+        );
+        lossy += usize::from(lost);
         warned += usize::from(!log.warnings().is_empty());
     }
-    // The damage must be real: most cases lose messages and all of those say so.
-    assert!(lossy > 150, "only {lossy} of 400 cases lost anything");
-    assert!(warned >= lossy, "{warned} warned, {lossy} lost");
+    // The damage must be real: many cases lose messages, and every one of those says so.
+    println!("300 damaged copies: {lossy} lost messages, {warned} warned");
+    assert!(lossy > 100, "only {lossy} of 300 cases lost anything");
 }

@@ -208,3 +208,109 @@ async fn dropping_every_handle_or_shutdown_ends_the_task() {
     assert!(!reason.is_empty());
     println!("after shutdown: `{reason}`");
 }
+
+/// A `sim://` link that cuts the next `truncate` log data packets (port 5, channel 2) to their
+/// block id and two bytes: shorter than the 3-byte timestamp crazyflie-lib slices first.
+struct ShortLogPackets {
+    inner: cfswarm::link::sim::SimConnection,
+    truncate: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+#[async_trait::async_trait]
+impl crazyflie_lib::crazyflie_link::ConnectionTrait for ShortLogPackets {
+    async fn wait_close(&self) -> String {
+        self.inner.wait_close().await
+    }
+    async fn close(&self) {
+        self.inner.close().await
+    }
+    async fn status(&self) -> crazyflie_lib::crazyflie_link::ConnectionStatus {
+        self.inner.status().await
+    }
+    async fn wait_disconnect(&self) {
+        self.inner.wait_disconnect().await
+    }
+    async fn send_packet(
+        &self,
+        packet: crazyflie_lib::crazyflie_link::Packet,
+    ) -> crazyflie_lib::crazyflie_link::error::Result<()> {
+        self.inner.send_packet(packet).await
+    }
+    async fn recv_packet(
+        &self,
+    ) -> crazyflie_lib::crazyflie_link::error::Result<crazyflie_lib::crazyflie_link::Packet> {
+        use std::sync::atomic::Ordering::SeqCst;
+        let pk = self.inner.recv_packet().await?;
+        let log_data = pk.get_port() == 5 && pk.get_channel() == 2;
+        if log_data
+            && self
+                .truncate
+                .fetch_update(SeqCst, SeqCst, |n| n.checked_sub(1))
+                .is_ok()
+        {
+            let short = pk.get_data()[..3].to_vec();
+            return Ok(crazyflie_lib::crazyflie_link::Packet::new(5, 2, short));
+        }
+        Ok(pk)
+    }
+    async fn link_statistics(&self) -> Option<crazyflie_lib::crazyflie_link::RadioLinkStatistics> {
+        self.inner.link_statistics().await
+    }
+}
+
+/// Short log packets panic inside crazyflie-lib's decoder: the console's state stream
+/// contains that, says so once, forwards nothing for them and goes on with the next valid
+/// samples (saying so too).
+#[tokio::test(start_paused = true)]
+async fn short_log_packets_are_one_warning_and_the_state_stream_goes_on() {
+    use cfswarm::mission::bringup::{self, DroneEvent};
+    use cfswarm::mission::telemetry::STATE_VARIABLES;
+    use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+    let handle = cfswarm::sim::spawn(VirtualParams::new("cf1", [0.0, 0.0, 0.0], 0.0));
+    let truncate = std::sync::Arc::new(AtomicUsize::new(0));
+    let conn = crazyflie_lib::crazyflie_link::Connection::new(Box::new(ShortLogPackets {
+        inner: cfswarm::link::sim::SimConnection::new(handle.clone()),
+        truncate: truncate.clone(),
+    }));
+    let cf = crazyflie_lib::Crazyflie::connect_from_link(conn, crazyflie_lib::NoTocCache)
+        .await
+        .expect("connect");
+    let stream = bringup::start_block(&cf, &STATE_VARIABLES, 10)
+        .await
+        .expect("state block");
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let task = tokio::spawn(bringup::forward_state(0, stream, tx));
+    let mut states = 0;
+    while states < 3 {
+        if let Some(DroneEvent::State(0, _)) = rx.recv().await {
+            states += 1;
+        }
+    }
+    truncate.store(5, SeqCst);
+    let (mut warnings, mut after) = (Vec::new(), 0);
+    while after < 3 {
+        match rx.recv().await.expect("the stream goes on") {
+            DroneEvent::Warning(0, w) => warnings.push(w),
+            DroneEvent::State(0, s) if truncate.load(SeqCst) == 0 => {
+                assert!(s.position_m.iter().all(|v| v.is_finite()));
+                after += 1;
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(warnings.len(), 2, "{warnings:#?}");
+    assert!(
+        warnings[0].starts_with(
+            "state telemetry rejected: malformed log packet (crazyflie-lib failed on it"
+        ),
+        "{}",
+        warnings[0]
+    );
+    assert!(warnings[0].contains("(1 in a row)"), "{}", warnings[0]);
+    assert_eq!(
+        warnings[1],
+        "state telemetry valid again after 5 rejected samples"
+    );
+    assert!(!task.is_finished());
+    task.abort();
+}

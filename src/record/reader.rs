@@ -56,6 +56,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8]) -> Result<FlightLog, RecordError> {
             bytes.len()
         ));
     } else {
+        scan.summary_names(bytes);
         scan.walk(bytes);
     }
     Ok(scan.into_log(path, bytes.len() as u64))
@@ -139,6 +140,58 @@ impl Scan {
                     "{} at byte {pos} is corrupt ({e}); skipped",
                     what(opcode)
                 )),
+            }
+            pos = end;
+        }
+    }
+
+    /// Schemas and channels from the summary section of a complete file whose summary passes
+    /// its CRC: then the messages after a lost chunk (which may have held their channel's
+    /// first definition) still decode. A file without a valid footer has only its data.
+    fn summary_names(&mut self, bytes: &[u8]) {
+        let len = bytes.len();
+        // Footer record: opcode, length 20, summary_start u64, summary_offset_start u64,
+        // summary_crc u32; then the closing magic (MCAP spec, "Footer").
+        let magic = mcap::MAGIC.len();
+        let Some(footer_at) = len.checked_sub(magic + 9 + 20) else {
+            return;
+        };
+        if !bytes[len - magic..].starts_with(mcap::MAGIC)
+            || bytes[footer_at] != op::FOOTER
+            || bytes[footer_at + 1..footer_at + 9] != 20u64.to_le_bytes()
+        {
+            return;
+        }
+        let field = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap_or([0; 8]));
+        let start = field(footer_at + 9) as usize;
+        let saved_crc = u32::from_le_bytes(
+            bytes[footer_at + 25..footer_at + 29]
+                .try_into()
+                .unwrap_or([0; 4]),
+        );
+        if start < magic || start >= footer_at || saved_crc == 0 {
+            return;
+        }
+        // The CRC covers the summary up to and including summary_offset_start.
+        if untrusted::crc32(&bytes[start..footer_at + 25]) != saved_crc {
+            return;
+        }
+        let mut pos = start;
+        while pos + 9 <= footer_at {
+            let opcode = bytes[pos];
+            let body_len = field(pos + 1) as usize;
+            let Some(end) = body_len.checked_add(pos + 9).filter(|e| *e <= footer_at) else {
+                return;
+            };
+            match untrusted::parse_record(opcode, &bytes[pos + 9..end]) {
+                Ok(McapRecord::Schema { header, .. }) => {
+                    self.schemas.insert(header.id, header.name);
+                }
+                Ok(McapRecord::Channel(c)) => {
+                    self.channels
+                        .insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+                }
+                _ => {}
             }
             pos = end;
         }

@@ -161,6 +161,22 @@ fn attachment_short(body: &[u8]) -> Option<String> {
     None
 }
 
+/// CRC-32 (IEEE 802.3, reflected, as MCAP uses), bitwise: for the small summary section.
+pub fn crc32(data: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &byte in data {
+        crc ^= u32::from(byte);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
 /// [`crate::contain::guarded`], with the panic named as the crate's.
 fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     crate::contain::guarded(f).map_err(|e| format!("the mcap crate failed on it ({e})"))
@@ -210,6 +226,11 @@ mod tests {
         // A header that runs past the body is the crate's error, not a panic.
         let e = parse_record(op::ATTACHMENT, &[0xff; 20]).unwrap_err();
         assert!(!e.contains("mcap crate failed"), "{e}");
+    }
+
+    #[test]
+    fn crc32_matches_the_check_value() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
     }
 
     #[test]

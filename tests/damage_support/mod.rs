@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use cfswarm::record::synthetic::SyntheticFlight;
-use cfswarm::record::{RecordConfig, Recorder, Stamped};
+use cfswarm::record::{Record, RecordConfig, Recorder, Stamped};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
@@ -25,11 +25,12 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A complete 2 s, 3-drone recording in 8 KiB chunks: its path, bytes and records.
+/// A complete 1 s, 3-drone recording (about 100 KB) in 8 KiB chunks: its path, bytes and
+/// records.
 pub fn small_flight(dir: &Path) -> (PathBuf, Vec<u8>, Vec<Stamped>) {
     let flight = SyntheticFlight {
         drones: 3,
-        duration_s: 2.0,
+        duration_s: 1.0,
         ..Default::default()
     };
     let records = flight.records();
@@ -267,9 +268,16 @@ pub fn random_damage(rng: &mut ChaCha8Rng, bytes: &[u8], layout: &Layout) -> (St
     (what, b)
 }
 
-/// True if `part` is `all` with some elements left out (order kept): damage may lose
-/// records but never invents or alters one.
-pub fn is_subsequence<T: PartialEq>(part: &[T], all: &[T]) -> bool {
+/// True if `got` is `all` with some records left out (order kept), where a record may also
+/// come back as raw JSON on its own topic at its own time (its schema was in a lost chunk):
+/// damage may lose records or their typing, never invent or alter one.
+pub fn is_subsequence(got: &[Stamped], all: &[Stamped]) -> bool {
+    let same = |g: &Stamped, a: &Stamped| {
+        g == a
+            || (matches!(g.record, Record::Other { .. })
+                && g.log_time_ns == a.log_time_ns
+                && g.record.topic() == a.record.topic())
+    };
     let mut it = all.iter();
-    part.iter().all(|p| it.any(|a| a == p))
+    got.iter().all(|g| it.any(|a| same(g, a)))
 }
