@@ -5,7 +5,9 @@
 //! yields everything in its complete chunks plus a warning that says where it ends and
 //! what is missing; a chunk that fails to decompress or fails its CRC is skipped whole (with
 //! a warning) and reading goes on after it. A missing file, an empty file or one without the
-//! MCAP magic is an error. Nothing here panics on bad bytes.
+//! MCAP magic is an error. Nothing here panics on bad bytes: every length the `mcap` crate
+//! would trust is checked first ([`super::untrusted`]), and a chunk or record the crate still
+//! fails on costs that chunk or record, with a warning.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -16,6 +18,7 @@ use super::config::RecordError;
 use super::log::{Attachment, FlightLog, LogParts};
 use super::message::{Record, Stamped};
 use super::run::{END_METADATA, RUN_METADATA, RunInfo};
+use super::untrusted;
 
 /// Read the recording at `path`.
 pub fn open(path: impl AsRef<Path>) -> Result<FlightLog, RecordError> {
@@ -53,6 +56,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8]) -> Result<FlightLog, RecordError> {
             bytes.len()
         ));
     } else {
+        scan.summary_names(bytes);
         scan.walk(bytes);
     }
     Ok(scan.into_log(path, bytes.len() as u64))
@@ -127,13 +131,67 @@ impl Scan {
                 return;
             }
             let body = &bytes[pos + 9..end];
-            match mcap::parse_record(opcode, body) {
-                Ok(McapRecord::Chunk { header, data }) => self.chunk(pos, header, &data),
+            match untrusted::parse_record(opcode, body) {
+                Ok(McapRecord::Chunk { header, data }) => {
+                    self.chunk(pos, &header, data.len(), &bytes[pos..end])
+                }
                 Ok(rec) => self.record(rec),
                 Err(e) => self.warnings.push(format!(
                     "{} at byte {pos} is corrupt ({e}); skipped",
                     what(opcode)
                 )),
+            }
+            pos = end;
+        }
+    }
+
+    /// Schemas and channels from the summary section of a complete file whose summary passes
+    /// its CRC: then the messages after a lost chunk (which may have held their channel's
+    /// first definition) still decode. A file without a valid footer has only its data.
+    fn summary_names(&mut self, bytes: &[u8]) {
+        let len = bytes.len();
+        // Footer record: opcode, length 20, summary_start u64, summary_offset_start u64,
+        // summary_crc u32; then the closing magic (MCAP spec, "Footer").
+        let magic = mcap::MAGIC.len();
+        let Some(footer_at) = len.checked_sub(magic + 9 + 20) else {
+            return;
+        };
+        if !bytes[len - magic..].starts_with(mcap::MAGIC)
+            || bytes[footer_at] != op::FOOTER
+            || bytes[footer_at + 1..footer_at + 9] != 20u64.to_le_bytes()
+        {
+            return;
+        }
+        let field = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap_or([0; 8]));
+        let start = field(footer_at + 9) as usize;
+        let saved_crc = u32::from_le_bytes(
+            bytes[footer_at + 25..footer_at + 29]
+                .try_into()
+                .unwrap_or([0; 4]),
+        );
+        if start < magic || start >= footer_at || saved_crc == 0 {
+            return;
+        }
+        // The CRC covers the summary up to and including summary_offset_start.
+        if untrusted::crc32(&bytes[start..footer_at + 25]) != saved_crc {
+            return;
+        }
+        let mut pos = start;
+        while pos + 9 <= footer_at {
+            let opcode = bytes[pos];
+            let body_len = field(pos + 1) as usize;
+            let Some(end) = body_len.checked_add(pos + 9).filter(|e| *e <= footer_at) else {
+                return;
+            };
+            match untrusted::parse_record(opcode, &bytes[pos + 9..end]) {
+                Ok(McapRecord::Schema { header, .. }) => {
+                    self.schemas.insert(header.id, header.name);
+                }
+                Ok(McapRecord::Channel(c)) => {
+                    self.channels
+                        .insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+                }
+                _ => {}
             }
             pos = end;
         }
@@ -168,11 +226,16 @@ impl Scan {
         }
     }
 
-    /// Decode a whole chunk first; only a chunk that decompresses and passes its CRC counts.
-    fn chunk(&mut self, pos: usize, header: mcap::records::ChunkHeader, data: &[u8]) {
-        let inner: Result<Vec<McapRecord<'_>>, mcap::McapError> =
-            mcap::read::ChunkReader::new(header, data).and_then(|r| r.collect());
-        match inner {
+    /// Decode a whole chunk first; only a chunk whose header is plausible and that
+    /// decompresses and passes its CRC counts. `record` is the whole chunk record.
+    fn chunk(
+        &mut self,
+        pos: usize,
+        header: &mcap::records::ChunkHeader,
+        compressed_len: usize,
+        record: &[u8],
+    ) {
+        match untrusted::chunk_records(header, compressed_len, record) {
             Ok(records) => records.into_iter().for_each(|r| self.record(r)),
             Err(e) => self.warnings.push(format!(
                 "chunk at byte {pos} is corrupt ({e}); its messages are lost"
