@@ -334,6 +334,7 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
         headless = true;
     }
     opts.virtual_time = args.fast;
+    opts.inject = crate::mission::inject::InjectedFault::from_env().map_err(anyhow::Error::msg)?;
     opts.run_kind = if headless {
         "headless".into()
     } else {
@@ -350,15 +351,24 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
             .enable_all()
             .build()?
     };
+    // Signals, a lost terminal and panics anywhere land the fleet (mission::exits).
+    let exits = crate::mission::exits::ExitWatch::install();
+    let listener = exits.clone();
     if headless {
-        let outcome = runtime.block_on(crate::mission::headless::fly(profile, opts, true));
+        let outcome = runtime.block_on(async move {
+            tokio::spawn(listener.listen());
+            crate::mission::headless::fly_watched(profile, opts, true, None, Some(exits)).await
+        });
         Ok(if outcome.failures.is_empty() {
             ExitCode::SUCCESS
         } else {
             ExitCode::FAILURE
         })
     } else {
-        runtime.block_on(crate::mission::console::fly(profile, opts, args.auto))
+        runtime.block_on(async move {
+            tokio::spawn(listener.listen());
+            crate::mission::console::fly(profile, opts, args.auto, Some(exits)).await
+        })
     }
 }
 
@@ -399,6 +409,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
             .clone()
             .unwrap_or_else(|| profile.record.dir.clone()),
         print: !args.json,
+        exits: Some(crate::mission::exits::ExitWatch::install()),
     };
     let runtime = if args.fast {
         tokio::runtime::Builder::new_current_thread()
@@ -411,7 +422,13 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
             .enable_all()
             .build()?
     };
-    let reports = runtime.block_on(ladder::run(&profile, &opts));
+    let listener = opts.exits.clone();
+    let reports = runtime.block_on(async {
+        if let Some(l) = listener {
+            tokio::spawn(l.listen());
+        }
+        ladder::run(&profile, &opts).await
+    });
     let failed = reports.iter().any(|r| !r.failures.is_empty());
     if args.json {
         out(&serde_json::to_string_pretty(&reports)?);

@@ -20,6 +20,7 @@ fn run(integral: bool, mode: LadderMode, tag: &str) -> (LadderReport, std::path:
         record: true,
         record_dir: dir.clone(),
         print: false,
+        exits: None,
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -92,6 +92,15 @@ fn a_finished_flight_log_passes_the_python_reader_and_reviews_to_the_same_figure
     let summary = String::from_utf8_lossy(&review.stdout);
     assert!(review.status.success(), "{summary}");
     let reviewed = figure_after(&summary, "Minimum separation");
+    // The planner's budget figures, printed by the flight and read back by the review.
+    assert!(
+        stdout.contains("0 missed deadlines, 0 over budget"),
+        "planner figures in the flight's summary:\n{stdout}"
+    );
+    assert!(
+        summary.contains("deadline misses 0; over budget 0"),
+        "planner figures in the review summary:\n{summary}"
+    );
     assert!(
         (reviewed - flown).abs() < 5e-4,
         "review says {reviewed} m, the flight printed {flown} m\n{summary}"

@@ -39,6 +39,7 @@ fn offboard_hover_and_steps_through_the_mission() {
     opts.record = false;
     let (out, truth) = common::fly_virtual(p, opts);
     assert!(out.failures.is_empty(), "{:?}", out.failures);
+    common::assert_flight_figures(&out.report);
     let d = &out.report.summary.drones[0];
     let goals: Vec<_> = d
         .segments

@@ -35,13 +35,10 @@ fn fly_sim3_in(mode: FlightMode, solver: SolverKind, tag: &str) {
     let report = &out.report;
     assert!(out.failures.is_empty(), "flight failed: {:?}", out.failures);
 
-    // Separation: the console's estimate-based minimum and the simulator's truth.
-    let (_, a, b, est_min) = report.min_separation.clone().expect("three drones flew");
-    assert!(
-        est_min >= 0.95 * delta,
-        "estimated separation {est_min:.3} m ({a}–{b}) below 0.95 Δ = {:.3} m",
-        0.95 * delta
-    );
+    // Separation: the console's estimate-based minimum keeps Δ, the simulator's truth 0.95 Δ;
+    // and the planner's budget figures.
+    let (_, _, _, est_min) = report.min_separation.clone().expect("three drones flew");
+    common::assert_flight_figures(report);
     assert!(
         truth.min_separation_m >= 0.95 * delta,
         "true separation {:.3} m below 0.95 Δ",

@@ -34,7 +34,7 @@ fn ten_drones_swap_across_the_circle_at_10_hz_without_missed_deadlines() {
     );
     // The planner ran at 10 Hz through the formation (12 s hold → about 120 calls).
     assert!(r.planner_calls >= 110, "{} planner calls", r.planner_calls);
-    assert_eq!(r.deadline_misses, 0, "missed planner deadlines");
+    common::assert_flight_figures(r);
     assert!(r.failed.is_empty(), "{:?}", r.failed);
     let errors: Vec<(String, f64)> = r
         .summary

@@ -1,14 +1,19 @@
 //! `cfswarm fly` with the screen: the mission task and the ratatui console side by side. The
 //! console renders snapshots and sends actions; when it ends — quit, error or panic — the
 //! mission lands every drone before the process exits, and the terminal is restored first.
-//! SIGINT/SIGTERM (which raw mode does not swallow when sent with `kill`) count as quit.
+//! Signals (SIGINT/SIGTERM sent with `kill`, which raw mode does not swallow, and SIGHUP from
+//! a closed terminal) and panics reach the mission through the [`ExitWatch`]: the first lands
+//! every drone and ends the flight, a second signal stops every drone. Nothing printed after
+//! the terminal is gone may panic.
 
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use tokio::sync::{mpsc, watch};
 
 use crate::profile::Profile;
 
+use super::exits::{ExitWatch, say, say_out};
 use super::guard::FleetGuard;
 use super::runner::{self, MissionIo, MissionOptions};
 use super::snapshot::{Action, Snapshot};
@@ -18,13 +23,22 @@ pub const FRAME_RATE_HZ: f64 = 20.0;
 
 /// Fly `profile` with the console until the operator quits and every drone is down. With
 /// `auto`, the profile's mission script flies itself (take off, formations, land) while the
-/// operator watches; every key still works (space stops all, `l` lands, `q` quits).
-pub async fn fly(profile: Profile, opts: MissionOptions, auto: bool) -> anyhow::Result<ExitCode> {
+/// operator watches; every key still works (space stops all, `l` lands, `q` quits). `exits`:
+/// the process's exit events (`None`: signals keep their default action).
+pub async fn fly(
+    profile: Profile,
+    opts: MissionOptions,
+    auto: bool,
+    exits: Option<Arc<ExitWatch>>,
+) -> anyhow::Result<ExitCode> {
     let (action_tx, action_rx) = mpsc::channel(64);
     let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
     let guard = FleetGuard::new();
     let land_s = profile.flight.land_s;
     let profile_for_script = profile.clone();
+    if let Some(x) = &exits {
+        x.set_quiet(true); // the screen's event list says it
+    }
     let mission = tokio::spawn(runner::run(
         profile,
         opts,
@@ -32,10 +46,10 @@ pub async fn fly(profile: Profile, opts: MissionOptions, auto: bool) -> anyhow::
             actions: action_rx,
             snapshots: snap_tx,
             fleet: None,
+            exits: exits.clone(),
         },
         guard.clone(),
     ));
-    let signals = tokio::spawn(quit_on_signals(action_tx.clone()));
     let autopilot = auto.then(|| {
         tokio::spawn(super::headless::script(
             profile_for_script,
@@ -47,64 +61,46 @@ pub async fn fly(profile: Profile, opts: MissionOptions, auto: bool) -> anyhow::
     let quit_tx = action_tx.clone();
     let ui = crate::ui::run(snap_rx, action_tx, FRAME_RATE_HZ).await;
     // The screen is gone (and the terminal restored): make sure the mission lands and ends.
+    if let Some(x) = &exits {
+        x.set_quiet(false);
+    }
     let _ = quit_tx.send(Action::Quit).await;
     drop(quit_tx);
-    signals.abort();
     if let Some(a) = autopilot {
         a.abort();
     }
     if let Err(e) = &ui {
-        eprintln!("cfswarm: the console stopped: {e:#}");
+        say(&format!("cfswarm: the console stopped: {e:#}"));
     }
     if guard.airborne() > 0 {
-        eprintln!("cfswarm: landing every drone before exiting…");
+        say("cfswarm: landing every drone before exiting…");
     }
     let report = match mission.await {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("cfswarm: the mission task failed ({e}); landing every drone");
+            say(&format!(
+                "cfswarm: the mission task failed ({e}); landing every drone"
+            ));
             let n = guard.land_all(land_s).await;
-            eprintln!("cfswarm: {n} drone(s) landed by the guard");
+            say(&format!("cfswarm: {n} drone(s) landed by the guard"));
             return Ok(ExitCode::FAILURE);
         }
     };
-    println!("{}", report.summary);
+    say_out(&report.summary.to_string());
     if let Some(Ok(rec)) = &report.recording {
-        println!("recording: {}", rec.path.display());
+        say_out(&format!("recording: {}", rec.path.display()));
     }
-    Ok(if ui.is_ok() && report.failed.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
-}
-
-async fn quit_on_signals(actions: mpsc::Sender<Action>) {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        let (Ok(mut int), Ok(mut term)) = (
-            signal(SignalKind::interrupt()),
-            signal(SignalKind::terminate()),
-        ) else {
-            return;
-        };
-        loop {
-            tokio::select! {
-                _ = int.recv() => {}
-                _ = term.recv() => {}
-            }
-            if actions.send(Action::Quit).await.is_err() {
-                return;
-            }
-        }
+    for t in &report.truth {
+        say_out(&format!("truth {t}"));
     }
-    #[cfg(not(unix))]
-    {
-        while tokio::signal::ctrl_c().await.is_ok() {
-            if actions.send(Action::Quit).await.is_err() {
-                return;
-            }
-        }
+    if let Some(reason) = &report.fatal {
+        say(&format!("cfswarm: the flight was ended early: {reason}"));
     }
+    Ok(
+        if ui.is_ok() && report.failed.is_empty() && report.fatal.is_none() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        },
+    )
 }

@@ -4,14 +4,18 @@
 //! exactly as the console's operator would.
 //!
 //! Exit status: failure if separation was lost (a pair closer than Δ), a drone failed or was
-//! lost, or a drone is not down at the end.
+//! lost, a drone is not down at the end, or the flight was ended early (a signal, a panic, the
+//! recorder or the planner failing: [`super::exits`]). Output never panics on a closed
+//! terminal.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::sync::{mpsc, watch};
 
 use crate::profile::Profile;
 
+use super::exits::{ExitWatch, say, say_out};
 use super::guard::FleetGuard;
 use super::runner::{self, MissionIo, MissionOptions, MissionReport};
 use super::snapshot::{Action, EventLevel, Phase, Snapshot};
@@ -40,6 +44,17 @@ pub async fn fly_with(
     print: bool,
     fleet: Option<tokio::sync::oneshot::Sender<super::simfleet::SimFleet>>,
 ) -> HeadlessOutcome {
+    fly_watched(profile, opts, print, fleet, None).await
+}
+
+/// [`fly_with`], ending early on the process's exit events (`cfswarm fly --headless`).
+pub async fn fly_watched(
+    profile: Profile,
+    opts: MissionOptions,
+    print: bool,
+    fleet: Option<tokio::sync::oneshot::Sender<super::simfleet::SimFleet>>,
+    exits: Option<Arc<ExitWatch>>,
+) -> HeadlessOutcome {
     let (action_tx, action_rx) = mpsc::channel(64);
     let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
     let guard = FleetGuard::new();
@@ -51,6 +66,7 @@ pub async fn fly_with(
             actions: action_rx,
             snapshots: snap_tx,
             fleet,
+            exits: exits.clone(),
         },
         guard.clone(),
     ));
@@ -59,7 +75,9 @@ pub async fn fly_with(
         Ok(r) => r,
         Err(e) => {
             // The mission task died: land what is still flying, then report.
-            eprintln!("cfswarm: the mission task failed ({e}); landing every drone");
+            say(&format!(
+                "cfswarm: the mission task failed ({e}); landing every drone"
+            ));
             guard.land_all(2.5).await;
             script.abort();
             std::panic::resume_unwind(Box::new(format!("mission task failed: {e}")));
@@ -80,6 +98,9 @@ pub async fn fly_with(
     if !report.all_down {
         failures.push("a drone was not down at the end".into());
     }
+    if let Some(reason) = &report.fatal {
+        failures.push(format!("ended early: {reason}"));
+    }
     if print {
         print_report(&report, &failures);
     }
@@ -97,30 +118,9 @@ pub(super) async fn script(
     let mut printed = 0.0_f64;
     let mut step = Step::WaitReady;
     let mut step_t0 = 0.0;
-    let mut stop_requests = 0;
-    let mut ctrl_c = Box::pin(tokio::signal::ctrl_c());
     loop {
-        tokio::select! {
-            changed = snaps.changed() => {
-                if changed.is_err() {
-                    return;
-                }
-            }
-            _ = &mut ctrl_c => {
-                stop_requests += 1;
-                let a = if stop_requests == 1 { Action::Quit } else { Action::StopAll };
-                if print {
-                    println!("{}", if stop_requests == 1 {
-                        "interrupted: landing every drone (Ctrl-C again to stop all motors)"
-                    } else {
-                        "interrupted again: STOP ALL"
-                    });
-                }
-                let _ = actions.send(a).await;
-                ctrl_c = Box::pin(tokio::signal::ctrl_c());
-                step = Step::Done;
-                continue;
-            }
+        if snaps.changed().await.is_err() {
+            return;
         }
         let s = snaps.borrow_and_update().clone();
         if print {
@@ -130,7 +130,7 @@ pub(super) async fn script(
                     EventLevel::Warning => "WARN  ",
                     _ => "",
                 };
-                println!("[{:7.2} s] {lvl}{}", e.t_s, e.text);
+                say_out(&format!("[{:7.2} s] {lvl}{}", e.t_s, e.text));
             }
             if let Some(e) = s.events.last() {
                 printed = printed.max(e.t_s);
@@ -203,35 +203,38 @@ enum Step {
 }
 
 fn print_report(r: &MissionReport, failures: &[String]) {
-    println!();
-    println!("{}", r.summary);
+    say_out("");
+    say_out(&r.summary.to_string());
     match &r.min_separation {
-        Some((t, a, b, d)) => println!(
+        Some((t, a, b, d)) => say_out(&format!(
             "minimum separation: {d:.3} m ({a}–{b} at {t:.1} s), Δ = {:.2} m ({:.0} % of Δ)",
             r.delta_m,
             100.0 * d / r.delta_m
-        ),
-        None => println!("minimum separation: - (fewer than two drones flew)"),
+        )),
+        None => say_out("minimum separation: - (fewer than two drones flew)"),
     }
-    println!(
-        "planner: {} calls, solve p50 {:.2} ms, p99 {:.2} ms, {} missed deadlines",
-        r.planner_calls, r.planner_p50_ms, r.planner_p99_ms, r.deadline_misses
-    );
+    say_out(&format!(
+        "planner: {} calls, solve p50 {:.2} ms, p99 {:.2} ms, {} missed deadlines, {} over budget",
+        r.planner_calls, r.planner_p50_ms, r.planner_p99_ms, r.deadline_misses, r.over_budget
+    ));
+    for t in &r.truth {
+        say_out(&format!("truth {t}"));
+    }
     match &r.recording {
-        Some(Ok(rec)) => println!(
+        Some(Ok(rec)) => say_out(&format!(
             "recording: {} ({} messages, {} dropped)",
             rec.path.display(),
             rec.messages,
             rec.dropped
-        ),
-        Some(Err(e)) => println!("recording: FAILED: {e}"),
-        None => println!("recording: off"),
+        )),
+        Some(Err(e)) => say_out(&format!("recording: FAILED: {e}")),
+        None => say_out("recording: off"),
     }
     if failures.is_empty() {
-        println!("result: ok");
+        say_out("result: ok");
     } else {
         for f in failures {
-            println!("result: FAILED — {f}");
+            say_out(&format!("result: FAILED — {f}"));
         }
     }
 }

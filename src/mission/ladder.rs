@@ -8,7 +8,12 @@
 //! Everything goes to the MCAP log (`/ladder`, `/<drone>/state`, `/<drone>/setpoint`, …).
 //!
 //! Units: m, s; the control loop runs at 100 Hz and reports its measured period jitter.
+//!
+//! Exit events ([`super::exits`]: a signal, a panic) end the ladder early: the drone descends
+//! from where it is over the landing time and stops (the run fails with the reason); a
+//! further signal stops it at once. A virtual drone's truth is logged (`/<drone>/truth`).
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use serde::Serialize;
@@ -43,6 +48,8 @@ pub struct LadderOptions {
     pub record_dir: std::path::PathBuf,
     /// Print progress lines.
     pub print: bool,
+    /// The process's exit events (`None`: not watched).
+    pub exits: Option<Arc<super::exits::ExitWatch>>,
 }
 
 /// One step's metrics plus how well the model predicted it.
@@ -89,9 +96,12 @@ pub async fn run(profile: &Profile, opts: &LadderOptions) -> Vec<LadderReport> {
     } else {
         LinkEnv::with_sim(sim.opener())
     };
-    let mut out = Vec::new();
+    let mut out: Vec<LadderReport> = Vec::new();
     for mode in modes {
-        out.push(run_one(profile, mode, opts, &env).await);
+        if opts.exits.as_ref().is_some_and(|x| x.reason().is_some()) {
+            break; // ending: no further mode flies
+        }
+        out.push(run_one(profile, mode, opts, &env, &sim).await);
     }
     sim.shutdown();
     out
@@ -99,7 +109,7 @@ pub async fn run(profile: &Profile, opts: &LadderOptions) -> Vec<LadderReport> {
 
 fn say(opts: &LadderOptions, clock: &RunClock, text: &str) {
     if opts.print {
-        println!("[{:7.2} s] {text}", clock.now_s());
+        super::exits::say_out(&format!("[{:7.2} s] {text}", clock.now_s()));
     }
 }
 
@@ -108,6 +118,7 @@ async fn run_one(
     mode: FlightMode,
     opts: &LadderOptions,
     env: &LinkEnv,
+    sim: &SimFleet,
 ) -> LadderReport {
     let clock = RunClock::start_now();
     let lp = &profile.ladder;
@@ -271,6 +282,10 @@ async fn run_one(
     let mut last_tick: Option<tokio::time::Instant> = None;
     let (mut period_sum, mut periods, mut jitter_max) = (0.0, 0u64, 0.0f64);
     let mut step_announced = usize::MAX;
+    let mut truth = super::truth::TruthWatch::new(sim.clone(), std::iter::once(drone.name.clone()));
+    // An exit event: (t s, height m) the early landing starts from.
+    let mut abort: Option<(f64, f64)> = None;
+    let mut stopped = false;
     loop {
         let now = tick.tick().await;
         if let Some(prev) = last_tick {
@@ -302,7 +317,37 @@ async fn run_one(
             }
         }
         let t = (now - t0).as_secs_f64();
-        let z_ref = z_ref_at(t);
+        let tn = clock.now_ns();
+        for r in truth.sample(tn) {
+            book.log(tn, r);
+        }
+        if let Some(req) = opts.exits.as_ref().and_then(|x| x.poll()) {
+            use super::exits::ExitRequest;
+            match req {
+                ExitRequest::LandAndEnd { reason } => {
+                    let z = latest.map_or(z_ref_at(t), |s| s.position_m[2].max(0.0));
+                    abort.get_or_insert((t, z));
+                    let text = format!("{reason}: landing and ending the ladder");
+                    event(&mut book, LogLevel::Error, EventKind::Failsafe, &text);
+                    say(opts, &clock, &text);
+                    report.failures.push(format!("ended early: {reason}"));
+                }
+                ExitRequest::StopAll { reason } => {
+                    let text = format!("{reason} again: emergency stop");
+                    event(&mut book, LogLevel::Error, EventKind::Failsafe, &text);
+                    say(opts, &clock, &text);
+                    for h in super::estop::stop_every_drone(vec![cf.clone()]) {
+                        let _ = h.await;
+                    }
+                    stopped = true;
+                    break;
+                }
+            }
+        }
+        let z_ref = match abort {
+            Some((ta, za)) => (za * (1.0 - (t - ta) / land_s.max(0.5))).max(0.0),
+            None => z_ref_at(t),
+        };
         let Some(state) = latest else { continue };
         let k = if t >= takeoff_s && t < ladder_end_s {
             ((t - takeoff_s) / hold) as usize
@@ -367,18 +412,32 @@ async fn run_one(
                 step: None,
             }),
         );
-        let landing = t >= ladder_end_s;
+        let (landing, land_t0, land_dur) = match abort {
+            Some((ta, _)) => (true, ta, land_s.max(0.5)),
+            None => (t >= ladder_end_s, ladder_end_s, land_s),
+        };
         if landing
-            && (t >= ladder_end_s + land_s + 2.0
-                || (t >= ladder_end_s + land_s && state.position_m[2] < 0.06))
+            && (t >= land_t0 + land_dur + 2.0
+                || (t >= land_t0 + land_dur && state.position_m[2] < 0.06))
         {
             break;
         }
     }
-    if lqr.is_some() {
+    if lqr.is_some() && !stopped {
         control::send_rpyt_zero(&cf).await;
     }
     control::send_stop(&cf).await;
+    // The log ends on the drone's final true state (at most 0.5 s to come to rest).
+    for _ in 0..50 {
+        let tn = clock.now_ns();
+        for r in truth.sample(tn) {
+            book.log(tn, r);
+        }
+        if truth.all_down() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
     if mode == FlightMode::Offboard
         && let Err(e) = control::set_rate_mode(&cf, false).await
     {

@@ -6,11 +6,20 @@
 //! command flown during [t_k, t_k+T] (computed at tick k−1); the planner predicts the state at
 //! t_k+T and plans from there, so its first input is exactly what is flown from tick k+1. A
 //! result that is not back by tick k+1 is a missed deadline: the drones hold (zero velocity)
-//! for that period. In virtual time the mission waits for the result instead, so a solve takes
-//! no simulated time.
+//! for that period. A result over `mpc.time_budget_ms` is flown as its fallback and counted
+//! on its own (`over_budget`), next to the missed deadlines.
+//!
+//! Virtual time (`--fast`, tests): the mission waits for the result (the machine's speed must
+//! not decide the flight), then charges the solve's measured wall time to the virtual clock:
+//! a solve starts when the request is made or when the previous solve ended, whichever is
+//! later, and its plan is usable only if it ended by the tick that collects it — otherwise it
+//! is a missed deadline, as it would be in real time. So `--fast` sees the delays a real-time
+//! flight would (on this machine).
 //!
 //! Units: m, m/s, ms for timings; world frame.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use crate::plan::{
@@ -40,6 +49,8 @@ pub struct TickResult {
     pub outcome: Option<PlanOutcome>,
     /// True if the result was late (or the planner failed): the commands are a hold.
     pub deadline_missed: bool,
+    /// The planner thread died (a panic in the solver): the planner cannot run any more.
+    pub planner_died: bool,
     /// A planning error (bad request), in words.
     pub error: Option<String>,
 }
@@ -51,12 +62,19 @@ pub struct PlannerLink {
     worker: Option<Worker<PlanRequest, Job>>,
     /// Drone indices of the agents of the current planner, in agent order.
     agents: Vec<usize>,
-    pending: Option<u64>,
+    /// The request in flight: (id, virtual-clock time it was made).
+    pending: Option<(u64, tokio::time::Instant)>,
+    /// Virtual time only: when the solver thread is next free, on the virtual clock.
+    busy_until: Option<tokio::time::Instant>,
+    /// Test-only fault injection: the next solve panics.
+    panic_next: Arc<AtomicBool>,
     /// The command each agent flies during the coming period.
     applied: Vec<[f64; 2]>,
     solve_ms: Vec<f64>,
     pub calls: u64,
     pub deadline_misses: u64,
+    /// Results that came back over the time budget (status `time_budget_exceeded`).
+    pub over_budget: u64,
     virtual_time: bool,
 }
 
@@ -69,10 +87,13 @@ impl PlannerLink {
             worker: None,
             agents: Vec::new(),
             pending: None,
+            busy_until: None,
+            panic_next: Arc::new(AtomicBool::new(false)),
             applied: Vec::new(),
             solve_ms: Vec::new(),
             calls: 0,
             deadline_misses: 0,
+            over_budget: 0,
             virtual_time,
         }
     }
@@ -98,7 +119,13 @@ impl PlannerLink {
         self.worker = None;
         self.agents.clear();
         self.pending = None;
+        self.busy_until = None;
         self.applied.clear();
+    }
+
+    /// Test-only fault injection: make the planner's next solve panic on its thread.
+    pub fn inject_panic(&self) {
+        self.panic_next.store(true, Ordering::SeqCst);
     }
 
     pub fn is_running(&self) -> bool {
@@ -132,7 +159,11 @@ impl PlannerLink {
             match Planner::new(&self.config, self.model.clone(), drones.len()) {
                 Ok(planner) => {
                     let mut planner = planner;
+                    let panic_next = self.panic_next.clone();
                     self.worker = Some(Worker::spawn("cfswarm-planner", move |req| {
+                        if panic_next.swap(false, Ordering::SeqCst) {
+                            panic!("injected fault: planner panic ({})", super::inject::ENV_VAR);
+                        }
                         planner.plan(&req)
                     }));
                     self.agents = drones.clone();
@@ -143,6 +174,7 @@ impl PlannerLink {
                         commands: drones.iter().map(|d| (*d, [0.0; 2])).collect(),
                         outcome: None,
                         deadline_missed: false,
+                        planner_died: false,
                         error: Some(e.to_string()),
                     };
                 }
@@ -152,9 +184,24 @@ impl PlannerLink {
         // Collect the result of the request made one period ago.
         let mut outcome = None;
         let mut missed = false;
-        if let (Some(id), Some(worker)) = (self.pending.take(), self.worker.as_ref()) {
+        let now = tokio::time::Instant::now();
+        if let (Some((id, asked)), Some(worker)) = (self.pending.take(), self.worker.as_ref()) {
             let got = if self.virtual_time {
-                worker.wait_for(id, Duration::from_secs(30))
+                let got = worker.wait_for(id, Duration::from_secs(30));
+                // Charge the solve's wall time to the virtual clock (module docs).
+                if let Some(Ok(o)) = &got {
+                    let start = self.busy_until.map_or(asked, |b| b.max(asked));
+                    let compute = Duration::from_secs_f64(o.timings.total_ms.max(0.0) * 1e-3);
+                    let ready = start + compute;
+                    self.busy_until = Some(ready);
+                    if ready > now {
+                        None // would not have been back by this tick
+                    } else {
+                        got
+                    }
+                } else {
+                    got
+                }
             } else {
                 match worker.try_take() {
                     Some((rid, out)) if rid == id => Some(out),
@@ -174,6 +221,9 @@ impl PlannerLink {
         let commands: Vec<[f64; 2]> = match &outcome {
             Some(o) => {
                 self.solve_ms.push(o.timings.total_ms);
+                if o.status == crate::plan::PlanStatus::TimeBudgetExceeded {
+                    self.over_budget += 1;
+                }
                 let c = o.commands();
                 if c.len() == self.agents.len() {
                     c
@@ -203,11 +253,13 @@ impl PlannerLink {
                 .collect(),
             delta_m,
         };
+        let mut planner_died = false;
         if let Some(w) = self.worker.as_mut() {
             if w.is_alive() {
-                self.pending = Some(w.submit(req));
+                self.pending = Some((w.submit(req), now));
             } else {
                 error = Some("the planner thread stopped (a solver panic); holding".into());
+                planner_died = true;
                 self.worker = None;
             }
         }
@@ -215,6 +267,7 @@ impl PlannerLink {
             commands: self.agents.iter().copied().zip(commands).collect(),
             outcome,
             deadline_missed: missed,
+            planner_died,
             error,
         }
     }

@@ -29,14 +29,17 @@ use crate::time::RunClock;
 
 use super::bringup::{self, DroneEvent};
 use super::control::{self, hold_velocity};
+use super::exits::{ExitRequest, ExitWatch};
 use super::fleet::{DroneFlight, DroneSlot, TRAIL_LEN, battery_name, supervisor_name};
 use super::guard::FleetGuard;
+use super::inject::{FaultKind, InjectedFault};
 use super::planning::{AgentInput, PlannerLink};
 use super::separation::SeparationMonitor;
 use super::simfleet::SimFleet;
 use super::snapshot::{
     Action, AlarmLevel, EstimatorView, EventLevel, EventLine, LinkState, Phase, Snapshot,
 };
+use super::truth::{TruthEnd, TruthWatch};
 
 /// Control loop period, s.
 pub const CONTROL_PERIOD_S: f64 = 0.01;
@@ -52,6 +55,9 @@ const TAKEOFF_SETTLE_S: f64 = 1.0;
 const LANDED_Z_M: f64 = 0.06;
 /// … or this long after the ramp ended, s.
 const LAND_TIMEOUT_S: f64 = 2.0;
+/// Emergency-stop watchdog ping period, in control ticks (250 ms: four pings per the
+/// firmware's 1000 ms timeout, `supervisor.c`), when `flight.emergency_stop_watchdog` is on.
+const WATCHDOG_PING_EVERY: u64 = 25;
 /// A drone this far outside the arena lands (geofence failsafe), m.
 const GEOFENCE_SLACK_M: f64 = 0.3;
 
@@ -67,6 +73,8 @@ pub struct MissionOptions {
     pub record_dir: PathBuf,
     /// What the recording says the run was (`fly`, `headless`, `ladder`).
     pub run_kind: String,
+    /// A fault to inject (test-only, [`super::inject`]); `None` in every real flight.
+    pub inject: Option<InjectedFault>,
 }
 
 impl MissionOptions {
@@ -79,6 +87,7 @@ impl MissionOptions {
             record: profile.record.enabled,
             record_dir: profile.record.dir.clone(),
             run_kind: "fly".into(),
+            inject: None,
         }
     }
 }
@@ -94,12 +103,19 @@ pub struct MissionReport {
     pub delta_m: f64,
     pub planner_calls: u64,
     pub deadline_misses: u64,
+    /// Planner results that came back over `mpc.time_budget_ms` (flown as the fallback).
+    pub over_budget: u64,
     pub planner_p50_ms: f64,
     pub planner_p99_ms: f64,
     /// Every drone that took off is down with motors off (or was stopped).
     pub all_down: bool,
     /// The simulator's drones (for truth checks in tests).
     pub sim: SimFleet,
+    /// Why the flight was ended early (a signal, a panic, the recorder or the planner
+    /// failing); `None` when it ended as planned.
+    pub fatal: Option<String>,
+    /// The virtual drones' true end states (empty without `sim://` drones).
+    pub truth: Vec<TruthEnd>,
 }
 
 /// The channels the mission talks through.
@@ -108,6 +124,8 @@ pub struct MissionIo {
     pub snapshots: watch::Sender<Snapshot>,
     /// Receives the virtual drones once they are booted (tests watch their true states).
     pub fleet: Option<tokio::sync::oneshot::Sender<SimFleet>>,
+    /// The process's exit events (signals, panics), polled every tick; `None` in tests.
+    pub exits: Option<Arc<ExitWatch>>,
 }
 
 pub(super) struct Mission {
@@ -140,6 +158,14 @@ pub(super) struct Mission {
     pub last_iterations: usize,
     pub last_residuals: (Option<f64>, Option<f64>),
     pub ever_airborne: Vec<bool>,
+    /// Why the flight is ending early (first fatal fault or exit event).
+    pub fatal: Option<String>,
+    pub inject: Option<InjectedFault>,
+    /// STOP ALL senders still running (awaited, bounded, before the links are dropped).
+    pub stop_tasks: Vec<tokio::task::JoinHandle<()>>,
+    /// Run time of the first take-off, s.
+    pub first_takeoff_s: Option<f64>,
+    pub truth: TruthWatch,
 }
 
 /// Run a mission to its end: connect every drone, then follow the actions until a quit has
@@ -201,6 +227,13 @@ pub async fn run(
             y_m: a.y_m,
         });
     }
+    let truth = TruthWatch::new(
+        sim.clone(),
+        profile.drones.iter().filter_map(|d| match &d.uri {
+            crate::profile::LinkUri::Sim { name } => Some(name.clone()),
+            _ => None,
+        }),
+    );
     let model = PlanModel::crazyflie(&profile.vehicle, &profile.firmware, mpc.period_s)
         .map_err(|e| e.to_string());
     let mut m = Mission {
@@ -245,6 +278,11 @@ pub async fn run(
         last_plan_ms: 0.0,
         last_iterations: 0,
         last_residuals: (None, None),
+        fatal: None,
+        stop_tasks: Vec::new(),
+        inject: opts.inject,
+        first_takeoff_s: None,
+        truth,
     };
     if let Err(e) = model {
         m.event(
@@ -303,12 +341,30 @@ pub async fn run(
                 }
             }
         }
+        if let Some(x) = &io.exits
+            && let Some(req) = x.poll()
+        {
+            match req {
+                ExitRequest::LandAndEnd { reason } => m.end_early(reason, now_s),
+                ExitRequest::StopAll { reason } => {
+                    m.event(
+                        EventLevel::Error,
+                        EventKind::Failsafe,
+                        None,
+                        format!("{reason} again while landing: stopping every drone"),
+                    );
+                    m.stop_all().await;
+                }
+            }
+        }
+        m.check_faults(now_s);
         m.update_phase(now_s);
         if k.is_multiple_of(planner_every) {
             m.planner_tick(now_s);
         }
         m.control_tick(now_s, k.is_multiple_of(setpoint_every))
             .await;
+        m.truth_tick();
         if k.is_multiple_of(VIEW_EVERY) {
             m.separation_tick(now_s);
             let snap = m.snapshot(now_s);
@@ -319,6 +375,9 @@ pub async fn run(
         }
         if k.is_multiple_of(100) {
             m.link_tick(now_s);
+        }
+        if m.profile.flight.emergency_stop_watchdog && k.is_multiple_of(WATCHDOG_PING_EVERY) {
+            m.ping_watchdogs().await;
         }
         m.update_guard();
         k += 1;
@@ -588,6 +647,7 @@ impl Mission {
             from_z_m: p[2].max(0.0),
         };
         self.ever_airborne[i] = true;
+        self.first_takeoff_s.get_or_insert(now_s);
         self.log_target(i, "takeoff");
     }
 
@@ -724,6 +784,9 @@ impl Mission {
     }
 
     fn take_off(&mut self, now_s: f64) {
+        if self.quit {
+            return; // ending: nothing takes off any more
+        }
         if !matches!(self.phase, Phase::Ready | Phase::Landed) {
             let p = self.phase;
             self.event(
@@ -825,14 +888,17 @@ impl Mission {
     }
 
     async fn stop_all(&mut self) {
-        let mut n = 0;
+        // Every drone's stop goes out from its own task, repeated (see `estop`): nothing
+        // here waits for a link.
+        let links: Vec<SharedCf> = self
+            .slots
+            .iter()
+            .filter_map(|s| s.link.as_ref().map(|l| l.cf.clone()))
+            .collect();
+        let n = links.len();
+        self.stop_tasks
+            .extend(super::estop::stop_every_drone(links));
         for slot in &mut self.slots {
-            if let Some(link) = &slot.link {
-                let cf = link.cf.clone();
-                let _ = cf.supervisor.send_emergency_stop().await;
-                let _ = cf.commander.setpoint_stop().await;
-                n += 1;
-            }
             if slot.flight != DroneFlight::Idle {
                 slot.flight = DroneFlight::Stopped;
             }
@@ -846,7 +912,8 @@ impl Mission {
             EventKind::Failsafe,
             None,
             format!(
-                "STOP ALL: emergency stop sent to {n} drone(s); they are locked until rebooted"
+                "STOP ALL: emergency stop sent to {n} drone(s) ({} times each); they are locked until rebooted",
+                super::estop::STOP_REPEATS
             ),
         );
     }
@@ -1153,6 +1220,9 @@ impl Mission {
                 None,
                 format!("planner: {e}"),
             );
+        }
+        if result.planner_died {
+            self.end_early("the planner thread panicked".into(), now_s);
         }
     }
 
@@ -1474,6 +1544,81 @@ impl Mission {
         }
     }
 
+    /// End the flight early for `reason` (an exit event or a fatal fault): land every
+    /// airborne drone, then end; the report names the reason and counts as failed.
+    pub(super) fn end_early(&mut self, reason: String, now_s: f64) {
+        if self.fatal.is_some() {
+            return;
+        }
+        let airborne = self.slots.iter().filter(|s| s.flight.airborne()).count();
+        self.event(
+            EventLevel::Error,
+            EventKind::Failsafe,
+            None,
+            format!("{reason}: landing {airborne} drone(s) and ending the flight"),
+        );
+        self.fatal = Some(reason);
+        self.quit = true;
+        self.land_all(now_s);
+    }
+
+    /// Injected faults (tests) and the recorder's health: a failed recorder ends the flight.
+    fn check_faults(&mut self, now_s: f64) {
+        if let (Some(f), Some(t0)) = (self.inject, self.first_takeoff_s)
+            && now_s - t0 >= f.after_takeoff_s
+        {
+            self.inject = None;
+            match f.kind {
+                FaultKind::PlannerPanic => {
+                    self.event(
+                        EventLevel::Warning,
+                        EventKind::Info,
+                        None,
+                        "injected fault: the planner's next solve panics",
+                    );
+                    self.planner.inject_panic();
+                }
+                FaultKind::RecorderError => {
+                    self.event(
+                        EventLevel::Warning,
+                        EventKind::Info,
+                        None,
+                        "injected fault: the recorder fails",
+                    );
+                    if let Some(r) = self.logbook.recorder() {
+                        r.inject_failure();
+                    }
+                }
+            }
+        }
+        if self.fatal.is_none() && self.logbook.recorder().is_some_and(|r| r.failed()) {
+            self.end_early(
+                "the recorder failed (the flight is no longer recorded)".into(),
+                now_s,
+            );
+        }
+    }
+
+    /// Ping every connected drone's emergency-stop watchdog (the first ping arms it).
+    async fn ping_watchdogs(&mut self) {
+        for s in &self.slots {
+            if let Some(l) = &s.link {
+                let _ = l.cf.supervisor.send_emergency_stop_watchdog().await;
+            }
+        }
+    }
+
+    /// The virtual drones' true states into `/<drone>/truth`.
+    fn truth_tick(&mut self) {
+        if self.truth.is_empty() {
+            return;
+        }
+        let t = self.t_ns();
+        for r in self.truth.sample(t) {
+            self.logbook.log(t, r);
+        }
+    }
+
     fn update_guard(&self) {
         self.guard.update(self.slots.iter().map(|s| {
             (
@@ -1492,6 +1637,19 @@ impl Mission {
             {
                 control::send_stop(&cf).await;
             }
+        }
+        // STOP ALL senders finish their rounds (under 0.1 s) before the links go.
+        for t in std::mem::take(&mut self.stop_tasks) {
+            let _ = tokio::time::timeout(Duration::from_secs(1), t).await;
+        }
+        // Let the last stops take effect, so the log ends on the drones' final true state
+        // (at most 0.5 s; a drone that fell from a STOP ALL comes to rest on the floor).
+        for _ in 0..50 {
+            self.truth_tick();
+            if self.truth.all_down() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
         }
         let failed: Vec<(String, String)> = self
             .slots
@@ -1514,7 +1672,19 @@ impl Mission {
             )
         });
         let (p50, p99) = self.planner.percentiles();
-        self.event(EventLevel::Info, EventKind::Info, None, "mission ended");
+        let truth = self.truth.ends();
+        match &self.fatal {
+            Some(r) => {
+                let r = r.clone();
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Error,
+                    None,
+                    format!("mission ended early: {r}"),
+                )
+            }
+            None => self.event(EventLevel::Info, EventKind::Info, None, "mission ended"),
+        }
         self.guard.clear();
         // Dropping the links stops their telemetry tasks and disconnects.
         for s in &mut self.slots {
@@ -1529,10 +1699,13 @@ impl Mission {
             delta_m: self.profile.flight.safety_radius_m,
             planner_calls: self.planner.calls,
             deadline_misses: self.planner.deadline_misses,
+            over_budget: self.planner.over_budget,
             planner_p50_ms: p50,
             planner_p99_ms: p99,
             all_down,
             sim: self.sim,
+            fatal: self.fatal,
+            truth,
         }
     }
 }

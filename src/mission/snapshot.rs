@@ -159,6 +159,8 @@ pub struct PlannerView {
     pub dual_residual: Option<f64>,
     pub calls: u64,
     pub deadline_misses: u64,
+    /// Results over the time budget (flown as the fallback).
+    pub over_budget: u64,
     pub period_ms: f64,
 }
 

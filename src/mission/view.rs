@@ -84,6 +84,7 @@ impl Mission {
                 dual_residual: self.last_residuals.1,
                 calls: self.planner.calls,
                 deadline_misses: self.planner.deadline_misses,
+                over_budget: self.planner.over_budget,
                 period_ms: self.planner.period_s() * 1e3,
             },
             separations: self.separation.view().clone(),

@@ -12,6 +12,8 @@ struct Slot<Req, Out> {
     result: Option<(u64, Out)>,
     busy: bool,
     shutdown: bool,
+    /// The thread has ended (a job panicked, or shutdown): nobody will answer.
+    dead: bool,
 }
 
 struct Shared<Req, Out> {
@@ -35,6 +37,7 @@ impl<Req: Send + 'static, Out: Send + 'static> Worker<Req, Out> {
                 result: None,
                 busy: false,
                 shutdown: false,
+                dead: false,
             }),
             wake: Condvar::new(),
         });
@@ -42,6 +45,16 @@ impl<Req: Send + 'static, Out: Send + 'static> Worker<Req, Out> {
         let thread = std::thread::Builder::new()
             .name(name.to_string())
             .spawn(move || {
+                // Marks the slot dead when the thread ends, also while a panic unwinds, so
+                // a waiter is woken at once instead of waiting out its timeout.
+                struct Obituary<Req, Out>(Arc<Shared<Req, Out>>);
+                impl<Req, Out> Drop for Obituary<Req, Out> {
+                    fn drop(&mut self) {
+                        lock(&self.0.slot).dead = true;
+                        self.0.wake.notify_all();
+                    }
+                }
+                let _obituary = Obituary(worker_shared.clone());
                 loop {
                     let (id, req) = {
                         let mut slot = lock(&worker_shared.slot);
@@ -104,7 +117,7 @@ impl<Req: Send + 'static, Out: Send + 'static> Worker<Req, Out> {
                 }
             }
             let now = std::time::Instant::now();
-            if now >= deadline || (!slot.busy && slot.request.is_none()) {
+            if now >= deadline || slot.dead || (!slot.busy && slot.request.is_none()) {
                 return None;
             }
             slot = self
@@ -124,7 +137,7 @@ impl<Req: Send + 'static, Out: Send + 'static> Worker<Req, Out> {
 
     /// False if the thread could not be started or has died (a job panicked).
     pub fn is_alive(&self) -> bool {
-        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+        self.thread.as_ref().is_some_and(|t| !t.is_finished()) && !lock(&self.shared.slot).dead
     }
 }
 

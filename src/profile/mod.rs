@@ -149,6 +149,12 @@ pub struct FlightConfig {
     pub setpoint_rate_hz: f64,
     /// A drone has reached its target when within this distance, m.
     pub reach_tolerance_m: f64,
+    /// Arm each drone's emergency-stop watchdog once connected and ping it every 250 ms:
+    /// if the console dies (or its link does), the firmware cuts the motors 1 s after the
+    /// last ping and locks (a drop from flight height). Off by default; for labs that want
+    /// motors off rather than the firmware's level-out. Firmware `supervisor.c`
+    /// (`supervisorRequestEmergencyStopWatchdog`, 1000 ms); cannot be disarmed until reboot.
+    pub emergency_stop_watchdog: bool,
 }
 
 impl Default for FlightConfig {
@@ -165,6 +171,7 @@ impl Default for FlightConfig {
             telemetry_period_ms: 10,
             setpoint_rate_hz: 20.0,
             reach_tolerance_m: 0.05,
+            emergency_stop_watchdog: false,
         }
     }
 }

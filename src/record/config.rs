@@ -117,6 +117,8 @@ pub enum RecordError {
         topic: String,
         reason: String,
     },
+    #[error("recording {path}: injected write failure (a test of the recorder-error exit path)")]
+    Injected { path: PathBuf },
     #[error("recording {path}: the writer thread panicked; the file may lack its summary")]
     WriterPanicked { path: PathBuf },
     #[error("cannot write CSV {path}: {source}")]

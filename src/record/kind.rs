@@ -1,7 +1,8 @@
 //! Record kinds: each fixes a topic pattern, an MCAP schema name and a JSON Schema; and the
 //! event categories written on `/events`.
 //!
-//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan}`; fleet-wide
+//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth}`
+//! (`truth`: a virtual drone's true state, from the simulator, never from a real drone); fleet-wide
 //! `/planner`, `/separation`, `/scene`, `/tf`, `/events`, `/ladder`. Schemas are generated
 //! from the serde types in [`super::types`] and [`super::foxglove`] (self-contained, titled
 //! with the schema name), so a message can never disagree with its schema.
@@ -12,7 +13,7 @@ use schemars::generate::{Contract, SchemaSettings};
 use super::foxglove::{FrameTransforms, Log, PosesInFrame, SceneUpdate, WellKnown};
 use super::types::{
     ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, PlannerCall, Separation,
-    Setpoint, Target,
+    Setpoint, Target, TruthSample,
 };
 
 /// The kind of a record: fixes its topic pattern and schema.
@@ -31,12 +32,14 @@ pub enum Kind {
     Tf,
     Events,
     Ladder,
+    /// A virtual drone's true state (simulator only).
+    Truth,
     Other,
 }
 
 impl Kind {
     /// Every kind with a schema of its own (all but `Other`).
-    pub const TYPED: [Kind; 13] = [
+    pub const TYPED: [Kind; 14] = [
         Kind::State,
         Kind::Setpoint,
         Kind::Target,
@@ -50,9 +53,10 @@ impl Kind {
         Kind::Tf,
         Kind::Events,
         Kind::Ladder,
+        Kind::Truth,
     ];
 
-    /// Index into per-kind counters (0..14).
+    /// Index into per-kind counters (0..15).
     pub fn index(self) -> usize {
         self as usize
     }
@@ -67,6 +71,7 @@ impl Kind {
             Kind::Status => "status",
             Kind::Console => "console",
             Kind::Plan => "plan",
+            Kind::Truth => "truth",
             _ => return None,
         })
     }
@@ -100,6 +105,7 @@ impl Kind {
             Kind::Tf => FrameTransforms::SCHEMA_NAME,
             Kind::Events => Log::SCHEMA_NAME,
             Kind::Ladder => "cfswarm.LadderSample",
+            Kind::Truth => "cfswarm.TruthState",
             Kind::Other => "",
         }
     }
@@ -120,6 +126,7 @@ impl Kind {
             Kind::Tf => schema_of::<FrameTransforms>(self),
             Kind::Events => schema_of::<Log>(self),
             Kind::Ladder => schema_of::<LadderSample>(self),
+            Kind::Truth => schema_of::<TruthSample>(self),
             Kind::Other => Vec::new(),
         }
     }

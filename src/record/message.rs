@@ -10,7 +10,7 @@ use super::foxglove::{FrameTransforms, Log, LogLevel, PosesInFrame, SceneUpdate,
 pub use super::kind::{EventKind, Kind};
 use super::types::{
     ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, PlannerCall, Separation,
-    Setpoint, Target,
+    Setpoint, Target, TruthSample,
 };
 use crate::time::Nanos;
 
@@ -74,6 +74,11 @@ pub enum Record {
     Tf(FrameTransforms),
     Event(Log),
     Ladder(LadderSample),
+    /// `/<drone>/truth`: a virtual drone's true state.
+    Truth {
+        drone: String,
+        msg: TruthSample,
+    },
     /// A message this version does not know how to type (foreign topic, or a payload that
     /// did not decode); kept as JSON so nothing read is thrown away.
     Other {
@@ -122,6 +127,7 @@ impl Record {
             Record::Tf(_) => Kind::Tf,
             Record::Event(_) => Kind::Events,
             Record::Ladder(_) => Kind::Ladder,
+            Record::Truth { .. } => Kind::Truth,
             Record::Other { .. } => Kind::Other,
         }
     }
@@ -135,7 +141,8 @@ impl Record {
             | Record::Link { drone, .. }
             | Record::Status { drone, .. }
             | Record::Console { drone, .. }
-            | Record::Plan { drone, .. } => Some(drone),
+            | Record::Plan { drone, .. }
+            | Record::Truth { drone, .. } => Some(drone),
             _ => None,
         }
     }
@@ -177,6 +184,7 @@ impl Record {
             Record::Tf(m) => serde_json::to_vec(m),
             Record::Event(m) => serde_json::to_vec(m),
             Record::Ladder(m) => serde_json::to_vec(m),
+            Record::Truth { msg, .. } => serde_json::to_vec(msg),
             Record::Other { json, .. } => serde_json::to_vec(json),
         }
     }
@@ -200,6 +208,7 @@ impl Record {
             Record::Tf(m) => v(m),
             Record::Event(m) => v(m),
             Record::Ladder(m) => v(m),
+            Record::Truth { msg, .. } => v(msg),
             Record::Other { json, .. } => json.clone(),
         }
     }
@@ -261,6 +270,10 @@ impl Record {
             Kind::Tf => Record::Tf(de(data)?),
             Kind::Events => Record::Event(de(data)?),
             Kind::Ladder => Record::Ladder(de(data)?),
+            Kind::Truth => Record::Truth {
+                drone: d(),
+                msg: de(data)?,
+            },
             Kind::Other => unreachable!("handled above"),
         })
     }

@@ -40,6 +40,9 @@ struct SepAcc {
     alarms: u64,
 }
 
+/// The `/planner` status of a result over its time budget (`PlanStatus::TimeBudgetExceeded`).
+const OVER_BUDGET_STATUS: &str = "time_budget_exceeded";
+
 #[derive(Clone, Debug, Default)]
 struct PlannerAcc {
     solve_ms: Vec<f64>,
@@ -168,7 +171,7 @@ impl FlightStats {
                 }
             }
             Record::Ladder(l) => self.ladder.extend(l.step.clone()),
-            Record::Scene(_) | Record::Tf(_) | Record::Other { .. } => {}
+            Record::Scene(_) | Record::Tf(_) | Record::Truth { .. } | Record::Other { .. } => {}
         }
     }
 
@@ -197,6 +200,7 @@ impl FlightStats {
             total_p99_ms: percentile(&p.total_ms, 0.99).unwrap_or(0.0),
             total_max_ms: percentile(&p.total_ms, 1.0).unwrap_or(0.0),
             deadline_misses: p.misses,
+            over_budget: p.status.get(OVER_BUDGET_STATUS).copied().unwrap_or(0),
             iterations_mean: p.iterations as f64 / calls as f64,
             status_counts: p.status.clone(),
         });

@@ -96,6 +96,10 @@ pub struct PlannerSummary {
     pub total_p99_ms: f64,
     pub total_max_ms: f64,
     pub deadline_misses: u64,
+    /// Results that came back over the time budget (status `time_budget_exceeded`): flown
+    /// as the fallback, counted next to the misses.
+    #[serde(default)]
+    pub over_budget: u64,
     pub iterations_mean: f64,
     pub status_counts: BTreeMap<String, u64>,
 }
@@ -239,13 +243,14 @@ impl fmt::Display for FlightSummary {
                     .collect();
                 writeln!(
                     f,
-                    "Planner: {} calls, solve p50 {:.2} ms p99 {:.2} ms max {:.2} ms; total p99 {:.2} ms; deadline misses {}; {}",
+                    "Planner: {} calls, solve p50 {:.2} ms p99 {:.2} ms max {:.2} ms; total p99 {:.2} ms; deadline misses {}; over budget {}; {}",
                     p.calls,
                     p.solve_p50_ms,
                     p.solve_p99_ms,
                     p.solve_max_ms,
                     p.total_p99_ms,
                     p.deadline_misses,
+                    p.over_budget,
                     status.join(", ")
                 )?;
             }

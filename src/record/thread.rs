@@ -36,11 +36,13 @@ pub(super) fn parse_drop_total(text: &str) -> Option<u64> {
 
 pub(super) enum Cmd {
     Msg(Stamped),
+    /// Fail as on a write error (test-only fault injection).
+    InjectFailure,
     Finish,
 }
 
 pub(super) struct Shared {
-    pub(super) dropped: [AtomicU64; 14],
+    pub(super) dropped: [AtomicU64; 15],
     pub(super) failed: AtomicBool,
 }
 
@@ -143,6 +145,10 @@ impl WriterState {
             let wait = flush_every.saturating_sub(last_flush.elapsed());
             match rx.recv_timeout(wait) {
                 Ok(Cmd::Msg(m)) => self.write(&m),
+                Ok(Cmd::InjectFailure) => {
+                    let path = self.path.clone();
+                    self.fail(RecordError::Injected { path });
+                }
                 Ok(Cmd::Finish) | Err(RecvTimeoutError::Disconnected) => break,
                 Err(RecvTimeoutError::Timeout) => {}
             }

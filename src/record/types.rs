@@ -32,6 +32,24 @@ pub struct DroneState {
     pub yaw_rad: f64,
 }
 
+/// `/<drone>/truth`: a virtual drone's true state, sampled from the simulator by the mission
+/// (never from a real drone). What the flight really did, next to what the console believed
+/// (`/state`): the safety tests read the final state and the touchdown speed from it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TruthSample {
+    pub timestamp: Time,
+    /// World position, m.
+    pub position_m: Vector3,
+    /// World velocity, m/s.
+    pub velocity_mps: Vector3,
+    /// Resting on the floor.
+    pub on_ground: bool,
+    /// True if every motor command is zero.
+    pub motors_off: bool,
+    /// The firmware supervisor's state (`Locked`, `Flying`, …).
+    pub supervisor_state: String,
+}
+
 /// `/<drone>/setpoint`: what was sent to the drone this tick.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Setpoint {

@@ -180,6 +180,17 @@ impl Recorder {
         self.sink.dropped()
     }
 
+    /// True once the writer has hit an error; later records are dropped.
+    pub fn failed(&self) -> bool {
+        self.sink.failed()
+    }
+
+    /// Make the writer fail as on a write error (test-only fault injection,
+    /// `CFSWARM_INJECT_FAULT=recorder-error@…`). Blocks until the command is queued.
+    pub fn inject_failure(&self) {
+        let _ = self.sink.tx.send(Cmd::InjectFailure);
+    }
+
     /// Write everything queued, then the summary, index and footer; wait for the writer.
     pub fn finish(mut self) -> Result<RecordingReport, RecordError> {
         self.finish_inner()

@@ -73,10 +73,12 @@ fn timing_line(p: &PlannerView) -> Line<'static> {
 }
 
 fn counts_line(p: &PlannerView) -> Line<'static> {
-    let misses = if p.deadline_misses > 0 {
-        Style::new().fg(theme::WARN).add_modifier(Modifier::BOLD)
-    } else {
-        Style::new()
+    let warn = |n: u64| {
+        if n > 0 {
+            Style::new().fg(theme::WARN).add_modifier(Modifier::BOLD)
+        } else {
+            Style::new()
+        }
     };
     Line::from(vec![
         Span::styled("iter ", theme::dim()),
@@ -84,7 +86,9 @@ fn counts_line(p: &PlannerView) -> Line<'static> {
         Span::styled(" calls ", theme::dim()),
         Span::raw(format::count(p.calls)),
         Span::styled(" late ", theme::dim()),
-        Span::styled(format::count(p.deadline_misses), misses),
+        Span::styled(format::count(p.deadline_misses), warn(p.deadline_misses)),
+        Span::styled(" over ", theme::dim()),
+        Span::styled(format::count(p.over_budget), warn(p.over_budget)),
     ])
 }
 

@@ -126,3 +126,27 @@ fn fly_sampled(
         (outcome, truth)
     })
 }
+
+/// The figures every flight test checks: the console's *estimated* minimum separation kept
+/// Δ (when two or more drones flew), and no planner result came back late or over its time
+/// budget (in virtual time the solve's compute is charged to the clock, so these are the
+/// delays a real-time flight would have seen).
+pub fn assert_flight_figures(report: &cfswarm::mission::runner::MissionReport) {
+    let delta = report.delta_m;
+    if let Some((t, a, b, d)) = &report.min_separation {
+        assert!(
+            *d >= delta,
+            "estimated separation {d:.3} m ({a}–{b} at {t:.1} s) below Δ = {delta:.3} m"
+        );
+    }
+    assert_eq!(
+        report.deadline_misses, 0,
+        "planner deadline misses ({} calls)",
+        report.planner_calls
+    );
+    assert_eq!(
+        report.over_budget, 0,
+        "planner results over the time budget ({} calls, p99 {:.1} ms)",
+        report.planner_calls, report.planner_p99_ms
+    );
+}

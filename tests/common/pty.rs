@@ -13,8 +13,10 @@ use portable_pty::{CommandBuilder, PtySize, native_pty_system};
 pub struct Pty {
     pub parser: vt100::Parser,
     output: mpsc::Receiver<Vec<u8>>,
-    writer: Box<dyn Write + Send>,
-    _master: Box<dyn portable_pty::MasterPty + Send>,
+    writer: Option<Box<dyn Write + Send>>,
+    master: Option<Box<dyn portable_pty::MasterPty + Send>>,
+    /// Tells the reader thread to drop its copy of the master after its next read.
+    hang_up: std::sync::Arc<std::sync::atomic::AtomicBool>,
     pub child: Box<dyn portable_pty::Child + Send + Sync>,
 }
 
@@ -43,10 +45,15 @@ impl Pty {
         let mut reader = pair.master.try_clone_reader().expect("reader");
         let writer = pair.master.take_writer().expect("writer");
         let (tx, output) = mpsc::channel();
+        let hang_up = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop = hang_up.clone();
         std::thread::spawn(move || {
             let mut buf = [0u8; 8192];
             while let Ok(n) = reader.read(&mut buf) {
-                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                if n == 0
+                    || stop.load(std::sync::atomic::Ordering::SeqCst)
+                    || tx.send(buf[..n].to_vec()).is_err()
+                {
                     break;
                 }
             }
@@ -58,8 +65,9 @@ impl Pty {
                 0,
             ),
             output,
-            writer,
-            _master: pair.master,
+            writer: Some(writer),
+            master: Some(pair.master),
+            hang_up,
             child,
         }
     }
@@ -96,8 +104,19 @@ impl Pty {
     }
 
     pub fn press(&mut self, bytes: &[u8]) {
-        self.writer.write_all(bytes).expect("key");
-        self.writer.flush().expect("flush");
+        let w = self.writer.as_mut().expect("the terminal is open");
+        w.write_all(bytes).expect("key");
+        w.flush().expect("flush");
+    }
+
+    /// Close the terminal, as a killed terminal window does: every copy of the pty master is
+    /// closed (the reader thread's after the child's next output), so the kernel hangs up
+    /// the child's session (SIGHUP) and its terminal reads and writes fail.
+    pub fn hang_up(&mut self) {
+        self.hang_up
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        self.writer = None;
+        self.master = None;
     }
 
     /// Wait for the child to exit; its success.

@@ -269,3 +269,125 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 pub fn repo_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
+
+/// A running child whose output is read line by line as it comes (for tests that act on
+/// what it prints: send it a signal once it says something). Killed when dropped.
+pub struct Running {
+    child: KillOnDrop,
+    t0: Instant,
+    lines: mpsc::Receiver<(bool, String)>,
+    /// Every line so far: (from stderr?, text).
+    pub seen: Vec<(bool, String)>,
+}
+
+impl Running {
+    /// Spawn `cmd` with piped stdout and stderr.
+    pub fn spawn(cmd: &mut Command) -> Self {
+        let mut child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot spawn {cmd:?}: {e}"));
+        let (tx, lines) = mpsc::channel();
+        let pump = |pipe: Box<dyn Read + Send>, is_err: bool, tx: mpsc::Sender<(bool, String)>| {
+            std::thread::spawn(move || {
+                for line in BufReader::new(pipe).lines() {
+                    let Ok(line) = line else { break };
+                    if tx.send((is_err, line)).is_err() {
+                        break;
+                    }
+                }
+            });
+        };
+        if let Some(out) = child.stdout.take() {
+            pump(Box::new(out), false, tx.clone());
+        }
+        if let Some(err) = child.stderr.take() {
+            pump(Box::new(err), true, tx);
+        }
+        Self {
+            child: KillOnDrop(child),
+            t0: Instant::now(),
+            lines,
+            seen: Vec::new(),
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.0.id()
+    }
+
+    /// Seconds since spawn.
+    pub fn elapsed_s(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+
+    /// Wait up to `limit` for a line containing `text` (either stream); panics with the
+    /// output so far if none came.
+    pub fn wait_line(&mut self, text: &str, limit: Duration) {
+        let deadline = Instant::now() + limit;
+        loop {
+            if self.seen.iter().any(|(_, l)| l.contains(text)) {
+                return;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self
+                .lines
+                .recv_timeout(left.min(Duration::from_millis(100)))
+            {
+                Ok(l) => self.seen.push(l),
+                Err(_) if Instant::now() >= deadline => {
+                    panic!("{text:?} never printed; output:\n{}", self.output())
+                }
+                Err(_) => {}
+            }
+        }
+    }
+
+    /// Send `kill -SIG` (e.g. `TERM`, `HUP`, `INT`).
+    pub fn signal(&self, sig: &str) {
+        let ok = Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(self.pid().to_string())
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "kill -{sig} {}", self.pid());
+    }
+
+    /// Wait up to `limit` for the exit (killed at the limit: `None`), collecting the rest of
+    /// the output.
+    pub fn wait(&mut self, limit: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + limit;
+        let status = loop {
+            match self.child.0.try_wait() {
+                Ok(Some(st)) => break Some(st),
+                Ok(None) if Instant::now() > deadline => {
+                    let _ = self.child.0.kill();
+                    let _ = self.child.0.wait();
+                    break None;
+                }
+                Ok(None) => {
+                    while let Ok(l) = self.lines.try_recv() {
+                        self.seen.push(l);
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Err(e) => panic!("waiting for the child: {e}"),
+            }
+        };
+        // The pipes close with the process: drain what is left.
+        while let Ok(l) = self.lines.recv_timeout(Duration::from_millis(500)) {
+            self.seen.push(l);
+        }
+        status
+    }
+
+    /// Everything printed so far, stderr lines marked `E|`.
+    pub fn output(&self) -> String {
+        self.seen
+            .iter()
+            .map(|(e, l)| format!("{}{l}\n", if *e { "E| " } else { "" }))
+            .collect()
+    }
+}

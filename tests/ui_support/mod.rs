@@ -128,6 +128,7 @@ pub fn sample() -> Snapshot {
             dual_residual: None,
             calls: 1234,
             deadline_misses: 0,
+            over_budget: 0,
             period_ms: 100.0,
         },
         separations: seps,

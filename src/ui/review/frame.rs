@@ -259,6 +259,7 @@ impl LogIndex {
             dual_residual: p.admm_dual_residual.last().copied(),
             calls: pos as u64 + 1,
             deadline_misses: self.planner_misses.get(pos).copied().unwrap_or(0),
+            over_budget: self.planner_over_budget.get(pos).copied().unwrap_or(0),
             period_ms,
         }
     }

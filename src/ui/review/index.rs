@@ -62,6 +62,8 @@ pub struct LogIndex {
     pub planner: Series,
     /// Per call: deadline misses and finite solve times up to and including it.
     pub planner_misses: Vec<u64>,
+    /// Per call: results over the time budget up to and including it.
+    pub planner_over_budget: Vec<u64>,
     pub planner_finite: Vec<u32>,
     /// p50 / p99 of the first k finite solve times, at position k − 1.
     pub solve_p50_ms: Vec<f64>,
@@ -143,6 +145,7 @@ impl LogIndex {
             alarm_onsets_ns: Vec::new(),
             planner: Series::default(),
             planner_misses: Vec::new(),
+            planner_over_budget: Vec::new(),
             planner_finite: Vec::new(),
             solve_p50_ms: Vec::new(),
             solve_p99_ms: Vec::new(),
@@ -158,6 +161,7 @@ impl LogIndex {
         let mut first_target_z: Option<f64> = None;
         let mut lowest = f64::NAN;
         let mut misses = 0u64;
+        let mut over_budget = 0u64;
         let mut finite_solves = Vec::new();
         let mut last_level = AlarmLevel::Clear;
         let drone_of = |name: &str| names.iter().position(|n| n == name);
@@ -210,11 +214,13 @@ impl LogIndex {
                 }
                 Record::Planner(p) => {
                     misses += u64::from(p.deadline_missed);
+                    over_budget += u64::from(p.status == "time_budget_exceeded");
                     if p.solve_ms.is_finite() {
                         finite_solves.push(p.solve_ms);
                     }
                     ix.planner.push(t, k);
                     ix.planner_misses.push(misses);
+                    ix.planner_over_budget.push(over_budget);
                     ix.planner_finite.push(finite_solves.len() as u32);
                 }
                 Record::Event(l) => {
