@@ -51,8 +51,11 @@ const SCENE_EVERY: u64 = 10;
 const EVENTS_KEPT: usize = 300;
 /// After the take-off ramp, settle this long before counting as flying, s.
 const TAKEOFF_SETTLE_S: f64 = 1.0;
-/// Landing ends (motors off) below this height, m …
-const LANDED_Z_M: f64 = 0.06;
+/// Landing ends (motors off) below this estimated height, m, when the estimated vertical
+/// speed is below `LANDED_VZ_MPS` (at rest on the floor: cutting the motors higher drops the
+/// drone — from 6 cm it lands at about 1 m/s) …
+const LANDED_Z_M: f64 = 0.03;
+const LANDED_VZ_MPS: f64 = 0.1;
 /// … or this long after the ramp ended, s.
 const LAND_TIMEOUT_S: f64 = 2.0;
 /// Emergency-stop watchdog ping period, in control ticks (250 ms: four pings per the
@@ -1264,7 +1267,9 @@ impl Mission {
                     let dur = flight.land_s * (from_z_m / flight.height_m).clamp(0.3, 2.0);
                     let f = ((now_s - t0_s) / dur).clamp(0.0, 1.0);
                     let z = from_z_m * (1.0 - f);
-                    let low = self.slots[i].position().is_some_and(|p| p[2] < LANDED_Z_M);
+                    let low = self.slots[i].state.is_some_and(|s| {
+                        s.position_m[2] < LANDED_Z_M && s.velocity_mps[2].abs() < LANDED_VZ_MPS
+                    });
                     (z, f >= 1.0 && (low || now_s - t0_s >= dur + LAND_TIMEOUT_S))
                 }
                 _ => (flight.height_m, false),
