@@ -69,12 +69,34 @@ pub enum Command {
     /// timings and the minimum pairwise separation (when, which pair). Scenarios:
     /// `profiles/scenario-*.toml`.
     Plan(PlanArgs),
+    /// The fault soak: randomised missions (3–6 drones, crossing paths) flown headless through
+    /// a lossy link, one per seed; exits non-zero if any run fails.
+    ///
+    /// Default: `sim://` drones on one virtual radio losing 20 % of the radio attempts each
+    /// way, with 30 ms latency and 10 ms jitter, on simulated time. `--udp`: drones served
+    /// over UDP on this machine losing 5 % of the datagrams each way, in real time. Every run
+    /// must connect every drone, reach every target, land, keep the estimated separation ≥ Δ
+    /// and the true separation ≥ 0.95 Δ.
+    Soak(SoakArgs),
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
         #[arg(required = true)]
         profiles: Vec<PathBuf>,
     },
+}
+
+#[derive(Debug, Args)]
+pub struct SoakArgs {
+    /// How many seeds (runs).
+    #[arg(long, default_value_t = 50)]
+    pub seeds: u64,
+    /// The first seed.
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
+    /// Fly over UDP with datagram loss instead of the virtual radio.
+    #[arg(long)]
+    pub udp: bool,
 }
 
 /// Which profile a command uses.
@@ -239,6 +261,7 @@ pub fn main() -> ExitCode {
 fn run(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Check { profiles } => Ok(check(&profiles)),
+        Command::Soak(a) => soak(&a),
         Command::Model {
             profile,
             period_s,
@@ -506,20 +529,58 @@ fn out(text: &str) {
     let _ = writeln!(stdout, "{text}").and_then(|_| stdout.flush());
 }
 
+fn soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
+    use crate::mission::soak::{self, SoakLink, SoakSummary};
+    let link = if a.udp { SoakLink::Udp } else { SoakLink::Sim };
+    let faults = if a.udp {
+        "UDP, 5 % datagram loss each way"
+    } else {
+        "virtual radio, 20 % loss each way, 30 ms latency + 10 ms jitter"
+    };
+    out(&format!("fault soak: {} seeds from {}, {faults}", a.seeds, a.first_seed));
+    let mut runs = Vec::new();
+    for seed in a.first_seed..a.first_seed + a.seeds {
+        let r = soak::run_seed(seed, link)?;
+        out(&r.line());
+        runs.push(r);
+    }
+    let summary = SoakSummary::of(&runs);
+    out(&summary.text());
+    Ok(if summary.passed == summary.runs {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
 fn check(paths: &[PathBuf]) -> ExitCode {
     let mut ok = true;
     for path in paths {
         match profile::load_file(path) {
-            Ok(p) => println!(
-                "{}: ok — profile `{}`, {} drone{}, {} formation{}, mode {}",
-                path.display(),
-                p.name,
-                p.drones.len(),
-                if p.drones.len() == 1 { "" } else { "s" },
-                p.formations.len(),
-                if p.formations.len() == 1 { "" } else { "s" },
-                p.mode
-            ),
+            Ok(p) => {
+                println!(
+                    "{}: ok — profile `{}`, {} drone{}, {} formation{}, mode {}",
+                    path.display(),
+                    p.name,
+                    p.drones.len(),
+                    if p.drones.len() == 1 { "" } else { "s" },
+                    p.formations.len(),
+                    if p.formations.len() == 1 { "" } else { "s" },
+                    p.mode
+                );
+                let mut fitted = p.clone();
+                let fit = crate::link::budget::fit(&mut fitted);
+                for (fits, line) in fit.lines() {
+                    let tag = if fits { "radio" } else { "radio WARNING" };
+                    println!("  {tag}: {line}");
+                }
+                if fit.flown_period_ms != fit.asked_period_ms {
+                    println!(
+                        "  the console will fly telemetry at {} ms instead of {} ms",
+                        fit.flown_period_ms, fit.asked_period_ms
+                    );
+                }
+            }
             Err(e) => {
                 eprintln!("{e}");
                 ok = false;

@@ -4,23 +4,29 @@
 //!   ([`udp`]); [`server`] serves virtual Crazyflies that way (`cfswarm sim`);
 //! - `radio://…`, `usb://…` — real hardware through crazyflie-link's `LinkContext`.
 //!
-//! Every link is wrapped in an [`observe::ObservedConnection`] (packet counters, connect
-//! progress, close reason). `crazyflie_lib` waits forever for a missing reply at connect, so
-//! [`connect`] bounds it with a timeout and fails fast when the link itself ends.
+//! Every link is wrapped in a [`retry::RetryConnection`] (lost requests are sent again, so a
+//! lost reply costs time, not the connect) and an [`observe::ObservedConnection`] (packet
+//! counters, connect progress, close reason, radio statistics). `crazyflie_lib` waits forever
+//! for a missing reply at connect, so [`connect`] bounds it with a timeout and fails fast
+//! when the link itself ends. TOCs are cached on disk ([`toc_cache`]) by their CRC.
 
+pub mod budget;
 pub mod observe;
+pub mod retry;
 pub mod server;
 pub mod sim;
+pub mod toc_cache;
 pub mod udp;
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use crazyflie_lib::crazyflie_link::{Connection, LinkContext};
-use crazyflie_lib::{Crazyflie, NoTocCache};
+use crazyflie_lib::Crazyflie;
 
 use crate::profile::LinkUri;
 pub use observe::{ConnectStage, LinkCounters, LinkProbe, ObservedConnection};
+pub use toc_cache::DiskTocCache;
 
 /// Why a link could not be brought up.
 #[derive(Debug, thiserror::Error)]
@@ -42,21 +48,43 @@ pub enum LinkError {
 /// Opens in-process virtual Crazyflies by name (`sim://NAME`), provided by the mission.
 pub type SimOpener = Arc<dyn Fn(&str) -> Result<Connection, String> + Send + Sync>;
 
-/// What opening links needs: the Crazyradio context (created on first use: it scans USB)
-/// and the opener for virtual Crazyflies.
-#[derive(Default, Clone)]
+/// What opening links needs: the Crazyradio context (created on first use: it scans USB),
+/// the opener for virtual Crazyflies and the TOC cache.
+#[derive(Clone)]
 pub struct LinkEnv {
     radio: Arc<std::sync::OnceLock<LinkContext>>,
     sim: Option<SimOpener>,
+    toc_cache: DiskTocCache,
+}
+
+impl Default for LinkEnv {
+    /// No virtual Crazyflies; the user's TOC cache ([`DiskTocCache::from_env`]).
+    fn default() -> Self {
+        Self {
+            radio: Default::default(),
+            sim: None,
+            toc_cache: DiskTocCache::from_env(),
+        }
+    }
 }
 
 impl LinkEnv {
     /// An environment that can open `sim://` links with `opener`.
     pub fn with_sim(opener: SimOpener) -> Self {
         Self {
-            radio: Default::default(),
             sim: Some(opener),
+            ..Self::default()
         }
+    }
+
+    /// The same environment with TOCs cached in `cache` instead.
+    pub fn with_toc_cache(mut self, cache: DiskTocCache) -> Self {
+        self.toc_cache = cache;
+        self
+    }
+
+    pub fn toc_cache(&self) -> &DiskTocCache {
+        &self.toc_cache
     }
 
     fn radio(&self) -> &LinkContext {
@@ -72,7 +100,7 @@ pub async fn open(uri: &LinkUri, env: &LinkEnv) -> Result<(Connection, LinkProbe
         reason,
     };
     let raw = match uri {
-        LinkUri::Sim { name } => {
+        LinkUri::Sim { name, .. } => {
             let opener = env.sim.as_ref().ok_or_else(|| {
                 open_err("virtual Crazyflies are not available in this command".into())
             })?;
@@ -90,7 +118,8 @@ pub async fn open(uri: &LinkUri, env: &LinkEnv) -> Result<(Connection, LinkProbe
             ))
         })?,
     };
-    let (observed, probe) = ObservedConnection::new(raw);
+    let retrying = retry::RetryConnection::new(raw);
+    let (observed, probe) = ObservedConnection::new(Connection::new(Box::new(retrying)));
     Ok((Connection::new(Box::new(observed)), probe))
 }
 
@@ -103,7 +132,7 @@ pub async fn connect(
     timeout: Duration,
 ) -> Result<(Crazyflie, LinkProbe), LinkError> {
     let (conn, probe) = open(uri, env).await?;
-    let cf = connect_link(uri, conn, &probe, timeout).await?;
+    let cf = connect_link(uri, conn, &probe, timeout, env.toc_cache()).await?;
     Ok((cf, probe))
 }
 
@@ -114,9 +143,10 @@ pub async fn connect_link(
     conn: Connection,
     probe: &LinkProbe,
     timeout: Duration,
+    toc_cache: &DiskTocCache,
 ) -> Result<Crazyflie, LinkError> {
     let text = uri.to_string();
-    let connecting = Crazyflie::connect_from_link(conn, NoTocCache);
+    let connecting = Crazyflie::connect_from_link(conn, toc_cache.clone());
     let result = tokio::select! {
         r = tokio::time::timeout(timeout, connecting) => r,
         reason = probe.wait_closed() => {

@@ -2,16 +2,22 @@
 //! in each direction (for the console's packets/s), reports connect progress by watching the
 //! replies `crazyflie_lib::Crazyflie::connect_from_link` waits for (protocol version, log TOC,
 //! param TOC, memory), and turns the end of the link into a reason the console can show.
-//! It never changes, delays or drops a packet.
+//! It never changes, delays or drops a packet. It also keeps the link's radio statistics
+//! (`ConnectionTrait::link_statistics`: crazyflie-link's ack ratio, rates and retries, or the
+//! virtual radio's) fresh in the probe, read at most every [`STATS_REFRESH`].
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use async_trait::async_trait;
 use crazyflie_lib::crazyflie_link::{
     self, Connection, ConnectionStatus, ConnectionTrait, Packet, RadioLinkStatistics,
 };
 use tokio::sync::watch;
+
+/// How often the probe's radio statistics are refreshed.
+pub const STATS_REFRESH: Duration = Duration::from_millis(250);
 
 /// How far a connection has got, as seen on the wire.
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
@@ -81,6 +87,8 @@ pub struct ObservedConnection {
     counters: Arc<LinkCounters>,
     stage: watch::Sender<ConnectStage>,
     closed: watch::Sender<Option<String>>,
+    radio: Arc<Mutex<Option<RadioLinkStatistics>>>,
+    radio_read_at: Mutex<Option<tokio::time::Instant>>,
 }
 
 /// What the console keeps of an observed link.
@@ -90,9 +98,16 @@ pub struct LinkProbe {
     pub stage: watch::Receiver<ConnectStage>,
     /// `Some(reason)` once the link has ended (a receive failed).
     pub closed: watch::Receiver<Option<String>>,
+    /// The link's latest radio statistics (`None` on links without a radio, e.g. UDP).
+    pub radio: Arc<Mutex<Option<RadioLinkStatistics>>>,
 }
 
 impl LinkProbe {
+    /// The latest radio statistics of the link, if it has a radio.
+    pub fn radio_stats(&self) -> Option<RadioLinkStatistics> {
+        self.radio.lock().ok()?.clone()
+    }
+
     /// Resolves with the reason once the link has ended.
     pub async fn wait_closed(&self) -> String {
         let mut rx = self.closed.clone();
@@ -113,17 +128,21 @@ impl ObservedConnection {
         let counters = Arc::new(LinkCounters::default());
         let (stage, stage_rx) = watch::channel(ConnectStage::LinkOpen);
         let (closed, closed_rx) = watch::channel(None);
+        let radio = Arc::new(Mutex::new(None));
         (
             Self {
                 inner,
                 counters: counters.clone(),
                 stage,
                 closed,
+                radio: radio.clone(),
+                radio_read_at: Mutex::new(None),
             },
             LinkProbe {
                 counters,
                 stage: stage_rx,
                 closed: closed_rx,
+                radio,
             },
         )
     }
@@ -216,6 +235,22 @@ impl ConnectionTrait for ObservedConnection {
         self.inner.send_packet(packet).await
     }
     async fn recv_packet(&self) -> crazyflie_link::error::Result<Packet> {
+        // Before the receive, so that a cancelled call never loses a packet.
+        let due = {
+            let now = tokio::time::Instant::now();
+            let mut at = self.radio_read_at.lock().unwrap_or_else(|e| e.into_inner());
+            let due = at.is_none_or(|t| now.duration_since(t) >= STATS_REFRESH);
+            if due {
+                *at = Some(now);
+            }
+            due
+        };
+        if due {
+            let stats = self.inner.link_statistics().await;
+            if let Ok(mut r) = self.radio.lock() {
+                *r = stats;
+            }
+        }
         let p = match self.inner.recv_packet().await {
             Ok(p) => p,
             Err(e) => {

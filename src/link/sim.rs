@@ -7,6 +7,10 @@
 //! `Disconnected("Connection timeout")`, `recv_packet` fails and the Crazyflie disconnects.
 //! `recv_packet` is cancel-safe (crazyflie-lib wraps it in a 200 ms timeout). Uses
 //! `tokio::time` only, so it works on tokio's paused clock.
+//!
+//! A drone on a virtual radio (`crate::sim::radio`) reports its link statistics as
+//! crazyflie-link's radio connection does (`link_statistics`: ack ratio, data rates, radio
+//! send rate, mean retries over one-second windows), from the radio model's counters.
 
 use std::time::Duration;
 
@@ -19,7 +23,7 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
 use crate::config::ConfigProblem;
-use crate::sim::{VirtualHandle, VirtualParams, spawn};
+use crate::sim::{VirtualHandle, VirtualParams, VirtualRadio, spawn_on_radio};
 
 /// No radio acknowledgement for this long and the link is considered lost (crazyflie-link's
 /// radio default).
@@ -60,7 +64,18 @@ pub struct SimConnection {
     status_tx: watch::Sender<ConnectionStatus>,
     status_rx: watch::Receiver<ConnectionStatus>,
     watchdog: JoinHandle<()>,
+    stats: std::sync::Mutex<StatsWindow>,
 }
+
+/// crazyflie-link's statistics window: counters at its start and the last snapshot.
+struct StatsWindow {
+    start: tokio::time::Instant,
+    at_start: crate::sim::RadioCounters,
+    snapshot: Option<RadioLinkStatistics>,
+}
+
+/// crazyflie-link updates its statistics snapshot once per second.
+const STATS_WINDOW: Duration = Duration::from_secs(1);
 
 impl SimConnection {
     /// Connect to the virtual Crazyflie behind `handle` (must be called on a tokio runtime).
@@ -68,13 +83,57 @@ impl SimConnection {
         let (status_tx, status_rx) = watch::channel(ConnectionStatus::Connected);
         let watchdog = tokio::spawn(watch_acks(handle.clone(), status_tx.clone()));
         let ticket = handle.attach();
+        let at_start = handle.link_stats().radio.unwrap_or_default();
         Self {
             handle,
             ticket,
             status_tx,
             status_rx,
             watchdog,
+            stats: std::sync::Mutex::new(StatsWindow {
+                start: tokio::time::Instant::now(),
+                at_start,
+                snapshot: None,
+            }),
         }
+    }
+
+    /// The radio statistics of the last full window (`None` off a virtual radio).
+    fn radio_statistics(&self) -> Option<RadioLinkStatistics> {
+        let now_c = self.handle.link_stats().radio?;
+        let mut w = self.stats.lock().unwrap_or_else(|e| e.into_inner());
+        let elapsed = w.start.elapsed();
+        if elapsed >= STATS_WINDOW {
+            let secs = elapsed.as_secs_f32();
+            let d = |a: u64, b: u64| a.saturating_sub(b) as f32;
+            let c0 = w.at_start;
+            let sent = d(now_c.sent, c0.sent);
+            let acked = d(now_c.acked, c0.acked);
+            w.snapshot = Some(RadioLinkStatistics {
+                link_quality: if sent > 0.0 { acked / sent } else { 1.0 },
+                uplink_rate: d(now_c.data_up, c0.data_up) / secs,
+                downlink_rate: d(now_c.data_down, c0.data_down) / secs,
+                radio_send_rate: sent / secs,
+                avg_retries: if acked > 0.0 {
+                    d(now_c.retries, c0.retries) / acked
+                } else {
+                    0.0
+                },
+                power_detector_rate: 0.0,
+                rssi: None,
+            });
+            w.start = tokio::time::Instant::now();
+            w.at_start = now_c;
+        }
+        Some(w.snapshot.clone().unwrap_or(RadioLinkStatistics {
+            link_quality: 1.0,
+            uplink_rate: 0.0,
+            downlink_rate: 0.0,
+            radio_send_rate: 0.0,
+            avg_retries: 0.0,
+            power_detector_rate: 0.0,
+            rssi: None,
+        }))
     }
 
     /// The virtual Crazyflie this connection talks to.
@@ -137,6 +196,7 @@ async fn watch_acks(handle: VirtualHandle, status: watch::Sender<ConnectionStatu
 impl Drop for SimConnection {
     fn drop(&mut self) {
         self.watchdog.abort();
+        self.handle.detach(self.ticket);
     }
 }
 
@@ -149,6 +209,7 @@ impl ConnectionTrait for SimConnection {
     async fn close(&self) {
         self.set_disconnected("Connection closed");
         self.watchdog.abort();
+        self.handle.detach(self.ticket);
     }
 
     async fn status(&self) -> ConnectionStatus {
@@ -187,11 +248,12 @@ impl ConnectionTrait for SimConnection {
     }
 
     async fn link_statistics(&self) -> Option<RadioLinkStatistics> {
-        None
+        self.radio_statistics()
     }
 }
 
-/// Boot a virtual Crazyflie and connect crazyflie-lib to it. The handle stays usable for
+/// Boot a virtual Crazyflie on a radio of its own and connect crazyflie-lib to it. The
+/// handle stays usable for
 /// faults, truth and shutdown; the drone lives while either the handle or the connection
 /// does.
 pub async fn connect(params: VirtualParams) -> Result<(Crazyflie, VirtualHandle), SimLinkError> {
@@ -200,7 +262,7 @@ pub async fn connect(params: VirtualParams) -> Result<(Crazyflie, VirtualHandle)
     if !problems.is_empty() {
         return Err(SimLinkError::InvalidParams(problems));
     }
-    let handle = spawn(params);
+    let handle = spawn_on_radio(params, &VirtualRadio::new());
     let cf = connect_handle(&handle).await?;
     Ok((cf, handle))
 }

@@ -119,7 +119,8 @@ async fn bring_up_inner(
             let _ = progress_events.send(DroneEvent::Stage(index, s));
         }
     });
-    let connected = link::connect_link(&drone.uri, conn, &probe, connect_timeout).await;
+    let connected =
+        link::connect_link(&drone.uri, conn, &probe, connect_timeout, env.toc_cache()).await;
     progress.abort();
     let cf = Arc::new(connected.map_err(|e| e.to_string())?);
 

@@ -82,6 +82,8 @@ pub struct DroneSlot {
     /// Packet counters at the last rate computation, and the rates, packets/s.
     pub counters_at: (f64, u64, u64),
     pub pps: (f64, f64),
+    /// The link's latest radio statistics (`None` off a radio).
+    pub radio: Option<crazyflie_lib::crazyflie_link::RadioLinkStatistics>,
     pub flight: DroneFlight,
     /// Where the drone holds when no plan drives it, m.
     pub hold_m: [f64; 2],
@@ -123,6 +125,7 @@ impl DroneSlot {
             pings: VecDeque::new(),
             counters_at: (0.0, 0, 0),
             pps: (0.0, 0.0),
+            radio: None,
             flight: DroneFlight::Idle,
             hold_m: start,
             target_m: start,
@@ -156,8 +159,14 @@ impl DroneSlot {
         self.state.map(|s| s.position_m)
     }
 
-    /// Fraction of the recent echoes that came back.
+    /// Fraction of the radio's transactions acknowledged (on a radio link), else of the
+    /// recent echoes that came back.
     pub fn ack_rate(&self) -> Option<f64> {
+        if let Some(r) = &self.radio
+            && r.radio_send_rate > 0.0
+        {
+            return Some(r.link_quality as f64);
+        }
         (!self.pings.is_empty()).then(|| {
             self.pings.iter().filter(|p| p.is_some()).count() as f64 / self.pings.len() as f64
         })

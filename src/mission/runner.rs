@@ -145,11 +145,13 @@ pub(super) struct Mission {
 /// Run a mission to its end: connect every drone, then follow the actions until a quit has
 /// landed everyone. `guard` receives the fleet so that a panic elsewhere can still land it.
 pub async fn run(
-    profile: Profile,
+    mut profile: Profile,
     opts: MissionOptions,
     mut io: MissionIo,
     guard: FleetGuard,
 ) -> MissionReport {
+    // The radio budget: telemetry slowed to what the radios carry, said before take-off.
+    let radio_fit = crate::link::budget::fit(&mut profile);
     let clock = RunClock::start_now();
     let sim = SimFleet::boot(&profile);
     if let Some(tx) = io.fleet.take() {
@@ -271,6 +273,7 @@ pub async fn run(
             format!("recording to {p}"),
         );
     }
+    m.radio_budget_events(&radio_fit);
     for i in 0..m.slots.len() {
         m.start_bring_up(i);
     }
@@ -1446,6 +1449,30 @@ impl Mission {
         self.logbook.log(t, Record::Tf(tf));
     }
 
+    fn radio_budget_events(&mut self, fit: &crate::link::budget::FitReport) {
+        for (fits, line) in fit.lines() {
+            let level = if fits {
+                EventLevel::Info
+            } else {
+                EventLevel::Warning
+            };
+            self.event(level, EventKind::Info, None, line);
+        }
+        if fit.flown_period_ms != fit.asked_period_ms {
+            self.event(
+                EventLevel::Warning,
+                EventKind::Info,
+                None,
+                format!(
+                    "radio budget: telemetry flies at {} ms ({:.0} Hz) instead of the profile's {} ms",
+                    fit.flown_period_ms,
+                    1000.0 / fit.flown_period_ms as f64,
+                    fit.asked_period_ms
+                ),
+            );
+        }
+    }
+
     fn link_tick(&mut self, now_s: f64) {
         let t = self.t_ns();
         for i in 0..self.slots.len() {
@@ -1453,6 +1480,7 @@ impl Mission {
                 continue;
             };
             let (up, down) = link.probe.counters.packets();
+            let radio = link.probe.radio_stats();
             let (t0, up0, down0) = self.slots[i].counters_at;
             let dt = (now_s - t0).max(1e-3);
             let pps = ((up - up0) as f64 / dt, (down - down0) as f64 / dt);
@@ -1460,6 +1488,8 @@ impl Mission {
             slot.pps = pps;
             slot.counters_at = (now_s, up, down);
             let lost = slot.pings.iter().filter(|p| p.is_none()).count() as u64;
+            slot.radio = radio;
+            let r = slot.radio.as_ref();
             let msg = LinkStats {
                 timestamp: Time::from_ns(t),
                 ack_rate: slot.ack_rate().unwrap_or(f64::NAN),
@@ -1467,10 +1497,17 @@ impl Mission {
                 up_pps: pps.0,
                 down_pps: pps.1,
                 lost_total: lost,
-                ..Default::default()
+                radio_ack_rate: r.map(|r| r.link_quality as f64),
+                radio_retries: r.map(|r| r.avg_retries as f64),
+                radio_tx_per_s: r.map(|r| r.radio_send_rate as f64),
+                radio: crate::link::budget::RadioKey::of(&slot.cfg.uri).map(|k| k.tag()),
+                rssi_dbm: r.and_then(|r| r.rssi).map(|v| v as f64),
             };
             let drone = slot.cfg.name.clone();
             self.logbook.log(t, Record::Link { drone, msg });
+        }
+        for (radio, msg) in super::radios::records(&self.slots, t) {
+            self.logbook.log(t, Record::Link { drone: radio, msg });
         }
     }
 

@@ -3,7 +3,9 @@
 //! profile's `[vehicle]`, `[firmware]`, `[sim]` settings and the drone's own faults. Provides
 //! the [`crate::link::SimOpener`] that connects `sim://NAME` to them, and the true states
 //! (for tests and the console's truth check). Like a real drone, a virtual one outlives its
-//! links: a retry reconnects to the same, still running, drone.
+//! links: a retry reconnects to the same, still running, drone. Drones whose URIs name the
+//! same radio (`sim://NAME?radio=N`, default 0) share one virtual Crazyradio
+//! ([`crate::sim::VirtualRadio`]): its transactions, its airtime.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -11,12 +13,13 @@ use std::sync::Arc;
 use crate::link::SimOpener;
 use crate::link::sim::open_connection;
 use crate::profile::{LinkUri, Profile};
-use crate::sim::{TruthState, VirtualHandle, VirtualParams, spawn};
+use crate::sim::{TruthState, VirtualHandle, VirtualParams, VirtualRadio, spawn_on_radio};
 
 /// Running virtual Crazyflies, by name.
 #[derive(Clone, Default)]
 pub struct SimFleet {
     drones: Arc<BTreeMap<String, VirtualHandle>>,
+    radios: Arc<BTreeMap<u8, VirtualRadio>>,
 }
 
 impl SimFleet {
@@ -24,8 +27,9 @@ impl SimFleet {
     /// tokio runtime.
     pub fn boot(profile: &Profile) -> Self {
         let mut drones = BTreeMap::new();
+        let mut radios: BTreeMap<u8, VirtualRadio> = BTreeMap::new();
         for d in &profile.drones {
-            if let LinkUri::Sim { name } = &d.uri {
+            if let LinkUri::Sim { name, radio } = &d.uri {
                 let params = VirtualParams {
                     name: name.clone(),
                     vehicle: profile.vehicle.clone(),
@@ -38,11 +42,13 @@ impl SimFleet {
                     start_position_m: d.start_m,
                     start_yaw_rad: d.start_yaw_rad,
                 };
-                drones.insert(name.clone(), spawn(params));
+                let radio = radios.entry(*radio).or_default();
+                drones.insert(name.clone(), spawn_on_radio(params, radio));
             }
         }
         Self {
             drones: Arc::new(drones),
+            radios: Arc::new(radios),
         }
     }
 
@@ -66,6 +72,11 @@ impl SimFleet {
             }
             Ok(open_connection(handle))
         })
+    }
+
+    /// The virtual radios, by number.
+    pub fn radios(&self) -> &BTreeMap<u8, VirtualRadio> {
+        &self.radios
     }
 
     /// The handle of virtual drone `name`.

@@ -27,6 +27,8 @@ pub struct Snapshot {
     pub flight_height_m: f64,
     pub arena: Option<Arena>,
     pub drones: Vec<DroneView>,
+    /// One line per shared radio (`radio0 998 tx/s ack 97% retr 0.12 4.1ms`).
+    pub radios: Vec<String>,
     pub formation: Option<FormationView>,
     pub planner: PlannerView,
     pub separations: SeparationView,

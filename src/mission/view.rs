@@ -64,6 +64,10 @@ impl Mission {
             flight_height_m: self.profile.flight.height_m,
             arena: self.profile.arena.clone(),
             drones,
+            radios: super::radios::views(&self.slots)
+                .iter()
+                .map(|v| v.line())
+                .collect(),
             formation: self.formation.map(|i| FormationView {
                 index: i,
                 count: self.profile.formations.len(),

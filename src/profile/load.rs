@@ -262,7 +262,11 @@ fn validate(
     }
     for i in 0..drones.len() {
         for j in 0..i {
-            if drones[i].uri == drones[j].uri {
+            let same_sim = matches!(
+                (&drones[i].uri, &drones[j].uri),
+                (LinkUri::Sim { name: a, .. }, LinkUri::Sim { name: b, .. }) if a == b
+            );
+            if drones[i].uri == drones[j].uri || same_sim {
                 problems.push(ConfigProblem::new(
                     format!("drone[{}].uri", raw_index(&raw, &drones[i].name)),
                     format!(

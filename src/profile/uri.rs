@@ -9,8 +9,9 @@ use std::fmt;
 /// A parsed link URI.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum LinkUri {
-    /// In-process virtual Crazyflie.
-    Sim { name: String },
+    /// In-process virtual Crazyflie, reached through virtual Crazyradio `radio`
+    /// (`sim://NAME?radio=N`, default 0: drones with the same `radio` share one).
+    Sim { name: String, radio: u8 },
     /// CRTP over UDP, one packet per datagram.
     Udp { host: String, port: u16 },
     /// Crazyradio (`radio://0/80/2M/E7E7E7E7E7`), passed to crazyflie-link.
@@ -30,6 +31,20 @@ impl LinkUri {
         };
         match scheme {
             "sim" => {
+                let (rest, radio) = match rest.split_once('?') {
+                    None => (rest, 0),
+                    Some((name, query)) => {
+                        let radio = query
+                            .strip_prefix("radio=")
+                            .and_then(|n| n.parse::<u8>().ok())
+                            .ok_or_else(|| {
+                                format!(
+                                    "`{text}`: the only sim URI option is radio=N (0–255), e.g. sim://cf1?radio=1"
+                                )
+                            })?;
+                        (name, radio)
+                    }
+                };
                 if rest.is_empty()
                     || !rest
                         .chars()
@@ -41,6 +56,7 @@ impl LinkUri {
                 }
                 Ok(Self::Sim {
                     name: rest.to_string(),
+                    radio,
                 })
             }
             "udp" => {
@@ -111,7 +127,8 @@ impl LinkUri {
 impl fmt::Display for LinkUri {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Sim { name } => write!(f, "sim://{name}"),
+            Self::Sim { name, radio: 0 } => write!(f, "sim://{name}"),
+            Self::Sim { name, radio } => write!(f, "sim://{name}?radio={radio}"),
             Self::Udp { host, port } => write!(f, "udp://{host}:{port}"),
             Self::Radio(s) | Self::Usb(s) => f.write_str(s),
         }
@@ -126,8 +143,22 @@ mod tests {
     fn parses_each_scheme() {
         assert_eq!(
             LinkUri::parse("sim://cf1").unwrap(),
-            LinkUri::Sim { name: "cf1".into() }
+            LinkUri::Sim {
+                name: "cf1".into(),
+                radio: 0
+            }
         );
+        let on_1 = LinkUri::parse("sim://cf4?radio=1").unwrap();
+        assert_eq!(
+            on_1,
+            LinkUri::Sim {
+                name: "cf4".into(),
+                radio: 1
+            }
+        );
+        assert_eq!(on_1.to_string(), "sim://cf4?radio=1");
+        assert!(LinkUri::parse("sim://cf4?radio=x").is_err());
+        assert!(LinkUri::parse("sim://cf4?channel=3").is_err());
         assert_eq!(
             LinkUri::parse("udp://127.0.0.1:19850").unwrap(),
             LinkUri::Udp {

@@ -259,6 +259,7 @@ impl SyntheticFlight {
                                 down_pps: 120.0,
                                 lost_total: tick / 50,
                                 rssi_dbm: None,
+                                ..Default::default()
                             },
                         },
                     ));

@@ -203,6 +203,19 @@ pub struct LinkStats {
     pub lost_total: u64,
     /// Received signal strength, dBm (Crazyradio only).
     pub rssi_dbm: Option<f64>,
+    /// Radio transactions acknowledged over all sent (data, null and resends), 0–1, from the
+    /// radio link (crazyflie-link's `link_quality`, or the virtual radio's); `None` off a radio.
+    #[serde(default)]
+    pub radio_ack_rate: Option<f64>,
+    /// Mean hardware retransmits per acknowledged transaction.
+    #[serde(default)]
+    pub radio_retries: Option<f64>,
+    /// Radio transactions per second (data + null polls + resends).
+    #[serde(default)]
+    pub radio_tx_per_s: Option<f64>,
+    /// Which radio the link uses (`radio0`, `dongle0`), for per-radio records the radio itself.
+    #[serde(default)]
+    pub radio: Option<String>,
 }
 
 /// `/<drone>/status`: slow-changing health of one drone.

@@ -29,6 +29,8 @@ pub struct SimConfig {
     pub battery: BatteryConfig,
     /// Faults for drones whose `[[drone]]` entry has no `faults` table of its own.
     pub default_faults: FaultConfig,
+    /// The virtual Crazyradios of `sim://` links (`[sim.radio]`).
+    pub radio: RadioConfig,
 }
 
 impl Default for SimConfig {
@@ -40,6 +42,7 @@ impl Default for SimConfig {
             noise: NoiseConfig::default(),
             battery: BatteryConfig::default(),
             default_faults: FaultConfig::default(),
+            radio: RadioConfig::default(),
         }
     }
 }
@@ -67,6 +70,7 @@ impl SimConfig {
             .validate(&format!("{prefix}.battery"), problems);
         self.default_faults
             .validate(&format!("{prefix}.default_faults"), problems);
+        self.radio.validate(&format!("{prefix}.radio"), problems);
     }
 }
 
@@ -247,15 +251,82 @@ impl BatteryConfig {
     }
 }
 
+/// Profile section `[sim.radio]`: the virtual Crazyradio every `sim://` drone is reached
+/// through (see `sim::radio` for the model and the sources of these figures). Drones share
+/// a radio by their URI: `sim://cf1` is on radio 0, `sim://cf4?radio=1` on radio 1.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RadioConfig {
+    /// Airtime of one transaction (uplink packet + ack, one USB round trip) at 2 Mbit/s, µs.
+    /// 1000 µs = 1000 transactions/s per radio, between the legacy USB protocol's 400–500
+    /// packets/s and Crazyradio 2.0 inline mode's ~1300.
+    pub transaction_us: u32,
+    /// Extra airtime per hardware retransmit (ARD for a 32-byte ack payload), µs.
+    pub retry_us: u32,
+    /// Hardware retransmits per transaction (ARC; the `crazyradio` crate sets 3).
+    pub hardware_retries: u8,
+}
+
+impl Default for RadioConfig {
+    fn default() -> Self {
+        Self {
+            transaction_us: 1000,
+            retry_us: 250,
+            hardware_retries: 3,
+        }
+    }
+}
+
+impl RadioConfig {
+    /// Range checks, reported under `prefix` (e.g. `sim.radio`).
+    pub fn validate(&self, prefix: &str, problems: &mut Vec<ConfigProblem>) {
+        let p = |k: &str| format!("{prefix}.{k}");
+        check_range(
+            problems,
+            &p("transaction_us"),
+            self.transaction_us as f64,
+            100.0,
+            100_000.0,
+            "µs",
+        );
+        check_range(
+            problems,
+            &p("retry_us"),
+            self.retry_us as f64,
+            0.0,
+            100_000.0,
+            "µs",
+        );
+        check_range(
+            problems,
+            &p("hardware_retries"),
+            self.hardware_retries as f64,
+            0.0,
+            15.0,
+            "",
+        );
+    }
+
+    /// Transactions per second one radio can make when no attempt fails.
+    pub fn transactions_per_s(&self) -> f64 {
+        1e6 / self.transaction_us as f64
+    }
+}
+
 /// Per-drone faults (`[[drone]] faults = {...}`; `[sim.default_faults]` for the rest). The
-/// transport faults act at the link boundary of the virtual radio, the battery sag in the
-/// battery model. All default to "no fault".
+/// transport faults act where the link is: on a `sim://` drone the losses lose radio
+/// transactions' attempts (uplink or ack), which the ARQ resends (`sim::radio`); on a drone
+/// served over UDP (`cfswarm sim`) they lose datagrams outright. Latency and jitter are
+/// host-side delays per direction. The battery sag acts in the battery model. All default
+/// to "no fault".
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultConfig {
-    /// Probability that a host → Crazyflie packet is lost, 0 ..= 1.
+    /// Probability that a host → Crazyflie packet (UDP) or radio attempt (`sim://`) is
+    /// lost, 0 ..= 1.
     pub uplink_loss: f64,
-    /// Probability that a Crazyflie → host packet is lost, 0 ..= 1.
+    /// Probability that a Crazyflie → host packet (UDP) or radio ack (`sim://`) is lost,
+    /// 0 ..= 1.
     pub downlink_loss: f64,
     /// Latency added to every packet, each direction, ms.
     pub latency_ms: f64,

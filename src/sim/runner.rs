@@ -1,7 +1,9 @@
 //! The async shell around a [`VirtualCrazyflie`]: [`spawn`] starts a tokio task that wakes
 //! every 1 ms of tokio time (and at once when a host packet arrives), runs the firmware up to
 //! the current time in fixed 1 ms ticks (catching up if woken late), and moves packets
-//! through the faulty virtual radio ([`Transport`]). The [`VirtualHandle`] is the host's side:
+//! through its link: a [`Transport`] that loses datagrams outright (a drone served over UDP by
+//! `cfswarm sim`), or a [`RadioLink`] on a shared [`VirtualRadio`] (transactions, acks,
+//! polling, ARQ: a `sim://` drone, [`spawn_on_radio`]). The [`VirtualHandle`] is the host's side:
 //! send host → Crazyflie packets, receive Crazyflie → host packets, control faults, watch
 //! the true state. Clone it freely; the task ends when every clone is dropped or on
 //! [`VirtualHandle::shutdown`].
@@ -18,6 +20,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 
 use super::config::FaultConfig;
 use super::firmware::VirtualCrazyflie;
+use super::radio::{RadioCounters, RadioLink, RadioPeer, VirtualRadio};
 use super::transport::{Transport, TransportStats};
 use super::{TruthState, VirtualParams};
 
@@ -32,6 +35,8 @@ pub enum SimControl {
     SetFaults(FaultConfig),
     /// Cut the link now: nothing passes either way afterwards.
     CutLink,
+    /// A host link was opened (`true`) or closed: the radio polls only open links.
+    LinkOpen(bool),
     /// End the task.
     Shutdown,
 }
@@ -47,6 +52,8 @@ pub struct LinkStats {
     pub link_cut: bool,
     /// Last time the radio acknowledged (link alive), ns since boot.
     pub last_ack_ns: u64,
+    /// The radio's counters (`sim://` links on a [`VirtualRadio`]; `None` over UDP).
+    pub radio: Option<RadioCounters>,
 }
 
 struct Inner {
@@ -75,12 +82,24 @@ impl std::fmt::Debug for VirtualHandle {
     }
 }
 
-/// Boot a virtual Crazyflie on the current tokio runtime.
+/// Boot a virtual Crazyflie on the current tokio runtime, its link losing datagrams outright
+/// under faults (as a UDP link does: `cfswarm sim`).
 pub fn spawn(params: VirtualParams) -> VirtualHandle {
+    spawn_link(params, None)
+}
+
+/// Boot a virtual Crazyflie reached through `radio` (a `sim://` link; see `sim::radio`).
+pub fn spawn_on_radio(params: VirtualParams, radio: &VirtualRadio) -> VirtualHandle {
+    spawn_link(params, Some(radio.clone()))
+}
+
+fn spawn_link(params: VirtualParams, radio: Option<VirtualRadio>) -> VirtualHandle {
     let (up_tx, up_rx) = mpsc::unbounded_channel();
     let (down_tx, down_rx) = mpsc::channel(DOWNLINK_BUFFER);
     let (ctl_tx, ctl_rx) = mpsc::unbounded_channel();
     let transport = Transport::new(params.faults.clone(), params.sim.seed, &params.name);
+    let radio =
+        radio.map(|r| RadioLink::new(r, params.sim.radio.clone(), params.sim.seed, &params.name));
     let name = params.name.clone();
     let cf = VirtualCrazyflie::new(params);
     let (truth_tx, truth_rx) = watch::channel(cf.truth());
@@ -89,6 +108,7 @@ pub fn spawn(params: VirtualParams) -> VirtualHandle {
     let task = Task {
         cf,
         transport,
+        radio,
         start,
         up_rx,
         down_tx,
@@ -144,7 +164,16 @@ impl VirtualHandle {
             *t += 1;
             ticket = *t;
         });
+        let _ = self.inner.control.send(SimControl::LinkOpen(true));
         ticket
+    }
+
+    /// The connection holding `ticket` has closed: if it is still the latest, the drone's
+    /// radio link closes (it is no longer polled).
+    pub fn detach(&self, ticket: u64) {
+        if *self.inner.attached.borrow() == ticket {
+            let _ = self.inner.control.send(SimControl::LinkOpen(false));
+        }
     }
 
     /// Receive the next Crazyflie → host packet for the connection holding `ticket`;
@@ -217,6 +246,8 @@ impl VirtualHandle {
 struct Task {
     cf: VirtualCrazyflie,
     transport: Transport,
+    /// `Some` for a `sim://` drone: the radio model replaces the datagram transport.
+    radio: Option<RadioLink>,
     start: Instant,
     up_rx: mpsc::UnboundedReceiver<Packet>,
     down_tx: mpsc::Sender<Packet>,
@@ -246,12 +277,18 @@ impl Task {
                         self.transport.set_faults(f);
                     }
                     Some(SimControl::CutLink) => self.transport.cut(),
+                    Some(SimControl::LinkOpen(open)) => {
+                        let now = self.now_ns();
+                        if let Some(r) = &mut self.radio {
+                            r.set_open(now, open);
+                        }
+                    }
                 },
                 pk = self.up_rx.recv() => match pk {
                     None => break,
                     Some(pk) => {
                         let now = self.now_ns();
-                        self.transport.push_uplink(now, pk);
+                        self.host_packet(now, pk);
                     }
                 },
                 _ = interval.tick() => {}
@@ -260,8 +297,21 @@ impl Task {
         }
     }
 
+    fn host_packet(&mut self, now: u64, pk: Packet) {
+        match &mut self.radio {
+            Some(r) => {
+                let faults = self.transport.faults().clone();
+                r.host_send(now, pk, &faults);
+            }
+            None => self.transport.push_uplink(now, pk),
+        }
+    }
+
     /// Move everything due: uplink into the firmware, firmware time to now, downlink out.
     fn step(&mut self) {
+        if self.radio.is_some() {
+            return self.step_radio();
+        }
         let now = self.now_ns();
         while let Ok(pk) = self.up_rx.try_recv() {
             self.transport.push_uplink(now, pk);
@@ -293,9 +343,53 @@ impl Task {
         self.truth_tx.send_replace(truth);
     }
 
+    /// [`Self::step`] of a `sim://` drone: the radio's transactions due by now, in order.
+    fn step_radio(&mut self) {
+        let now = self.now_ns();
+        while let Ok(pk) = self.up_rx.try_recv() {
+            self.host_packet(now, pk);
+        }
+        let faults = self.transport.faults().clone();
+        let Some(radio) = self.radio.as_mut() else {
+            return;
+        };
+        let transport = &mut self.transport;
+        let mut peer = Peer(&mut self.cf);
+        radio.run_until(now, &faults, &mut peer, |t| transport.is_cut(t));
+        self.cf.advance_to(now);
+        while let Some(pk) = radio.host_recv(now) {
+            if self.down_tx.try_send(pk).is_err() {
+                self.overflow += 1;
+            }
+        }
+        let cut = self.transport.is_cut(now);
+        if let Ok(mut s) = self.stats.lock() {
+            s.downlink_overflow = self.overflow;
+            s.firmware_tx_dropped = self.cf.dropped_downlink();
+            s.link_cut = cut;
+            s.last_ack_ns = radio.last_ack_ns;
+            s.radio = Some(radio.counters);
+        }
+        let mut truth = self.cf.truth();
+        truth.link_up = !cut;
+        self.truth_tx.send_replace(truth);
+    }
+
     fn forward_downlink(&mut self, at_ns: u64) {
         while let Some(pk) = self.cf.pop_downlink() {
             self.transport.push_downlink(at_ns, pk);
         }
+    }
+}
+
+/// The firmware as the radio sees it.
+struct Peer<'a>(&'a mut VirtualCrazyflie);
+
+impl RadioPeer for Peer<'_> {
+    fn deliver(&mut self, t_ns: u64, pk: &Packet) {
+        self.0.handle_uplink(t_ns, pk);
+    }
+    fn next_downlink(&mut self) -> Option<Packet> {
+        self.0.pop_downlink()
     }
 }

@@ -121,6 +121,9 @@ pub fn render(area: Rect, buf: &mut Buffer, s: &Snapshot, ui: &UiState) {
             Style::new().fg(theme::BAD).add_modifier(Modifier::BOLD),
         ));
     }
+    for r in &s.radios {
+        title.push(Span::styled(format!("· {r} "), theme::dim()));
+    }
     let block = Block::bordered()
         .title(Line::from(title))
         .border_style(theme::dim());

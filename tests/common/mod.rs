@@ -85,7 +85,7 @@ fn fly_sampled(
             .drones
             .iter()
             .filter_map(|d| match &d.uri {
-                profile::LinkUri::Sim { name } => Some(name.clone()),
+                profile::LinkUri::Sim { name, .. } => Some(name.clone()),
                 _ => None,
             })
             .collect();

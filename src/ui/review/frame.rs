@@ -96,6 +96,7 @@ impl LogIndex {
             separations: self.separations(&self.drones, sep, t_ns),
             planner: self.planner_view(call, t_ns),
             drones,
+            radios: Vec::new(),
             formation: None,
             events,
             recording: None,

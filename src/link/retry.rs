@@ -1,0 +1,315 @@
+//! A `ConnectionTrait` wrapper that resends lost requests: crazyflie-lib sends each request of
+//! its connect sequence once (protocol version, log reset, TOC info and items, memory info,
+//! parameter reads) and waits for the reply forever, so over a link that loses packets
+//! (UDP: a lost datagram is lost) one lost reply would hang the drone. Here every idempotent
+//! request is remembered until a reply with its prefix comes back (`wait_packet`'s match:
+//! port, channel, leading bytes) and sent again after [`RESEND_AFTER`]; the extra replies a
+//! resend can cause are dropped, so the lib sees one reply per request (its TOC fetch takes
+//! *any* item reply as the one it asked for). A lost reply costs time, not the drone.
+//!
+//! Which requests (CRTP ports and channels as in the firmware's `crtp.h`, crazyflie-lib's
+//! subsystems): platform version queries (13/1); parameter TOC (2/0), read (2/1) and write
+//! (2/2: writing a value twice leaves it written); log TOC (5/0) and the log control commands
+//! reset, start, stop, create and delete (5/1). A create or delete that was resent can find
+//! its first copy done: the firmware then answers `EEXIST` (17) / `ENOENT` (2) (`log.c`), which
+//! is the success the lost first reply carried, and is passed on as success. Setpoints,
+//! console and log data are streams and pass untouched; so does everything on a link that
+//! loses nothing (the radio's own ARQ already hides its losses: a resend there only happens
+//! when a reply is later than [`RESEND_AFTER`], and its duplicate is dropped).
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use async_trait::async_trait;
+use crazyflie_lib::crazyflie_link::{
+    self, Connection, ConnectionStatus, ConnectionTrait, Packet, RadioLinkStatistics,
+};
+use tokio::time::Instant;
+
+/// A request without a reply for this long is sent again.
+pub const RESEND_AFTER: Duration = Duration::from_millis(200);
+/// A request is given up after this many resends (the connect timeout usually ends it first).
+const MAX_RESENDS: u32 = 50;
+/// Extra replies still expected after a resend are forgotten after this long.
+const EXTRA_TTL: Duration = Duration::from_secs(5);
+
+const LOG_CONTROL_DELETE: u8 = 2;
+const LOG_CONTROL_CREATE_V2: u8 = 6;
+const LOG_CONTROL_CREATE: u8 = 0;
+const ERRNO_ENOENT: u8 = 2;
+const ERRNO_EEXIST: u8 = 17;
+
+/// How much of a request's data its reply starts with, if the request may be resent.
+fn reply_prefix(pk: &Packet) -> Option<usize> {
+    let data = pk.get_data();
+    let n = data.len();
+    match (pk.get_port(), pk.get_channel()) {
+        // Platform: version / info queries on channel 1 echo the command byte.
+        (13, 1) if n >= 1 => Some(1),
+        // Parameters: TOC commands echo [cmd, index…]; reads and writes echo the id.
+        (2, 0) if n >= 1 => Some(n.min(3)),
+        (2, 1) | (2, 2) if n >= 2 => Some(2),
+        // Log: TOC as parameters; control commands echo [cmd, block id] (reset: [cmd]).
+        (5, 0) if n >= 1 => Some(n.min(3)),
+        (5, 1) if n >= 1 => match data[0] {
+            5 => Some(1),
+            LOG_CONTROL_CREATE | LOG_CONTROL_CREATE_V2 | LOG_CONTROL_DELETE | 3 | 4 if n >= 2 => {
+                Some(2)
+            }
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+#[derive(Debug)]
+struct Pending {
+    packet: Packet,
+    prefix: usize,
+    sent_at: Instant,
+    resends: u32,
+}
+
+impl Pending {
+    fn answered_by(&self, pk: &Packet) -> bool {
+        self.packet.get_port() == pk.get_port()
+            && self.packet.get_channel() == pk.get_channel()
+            && pk
+                .get_data()
+                .starts_with(&self.packet.get_data()[..self.prefix])
+    }
+}
+
+#[derive(Debug, Default)]
+struct State {
+    pending: VecDeque<Pending>,
+    /// Replies a resend may still cause: (request, how many, forget after).
+    extra: Vec<(Pending, u32, Instant)>,
+    resent_total: u64,
+    duplicates_dropped: u64,
+}
+
+/// Counters of the wrapper (monotonic), for tests and the console.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RetryCounters {
+    pub resent: u64,
+    pub duplicates_dropped: u64,
+}
+
+/// The wrapper. [`RetryConnection::new`] starts its resend timer on the current runtime.
+pub struct RetryConnection {
+    inner: Arc<Connection>,
+    state: Arc<Mutex<State>>,
+    timer: tokio::task::JoinHandle<()>,
+}
+
+impl RetryConnection {
+    pub fn new(inner: Connection) -> Self {
+        let inner = Arc::new(inner);
+        let state = Arc::new(Mutex::new(State::default()));
+        let timer = tokio::spawn(resend_loop(Arc::downgrade(&inner), state.clone()));
+        Self {
+            inner,
+            state,
+            timer,
+        }
+    }
+
+    /// A handle on the counters that outlives the boxed connection.
+    pub fn counters_handle(&self) -> RetryProbe {
+        RetryProbe(self.state.clone())
+    }
+}
+
+/// Reads a [`RetryConnection`]'s counters.
+#[derive(Clone)]
+pub struct RetryProbe(Arc<Mutex<State>>);
+
+impl RetryProbe {
+    pub fn counters(&self) -> RetryCounters {
+        let s = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        RetryCounters {
+            resent: s.resent_total,
+            duplicates_dropped: s.duplicates_dropped,
+        }
+    }
+}
+
+impl Drop for RetryConnection {
+    fn drop(&mut self) {
+        self.timer.abort();
+    }
+}
+
+async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>>) {
+    loop {
+        tokio::time::sleep(RESEND_AFTER / 4).await;
+        let Some(conn) = inner.upgrade() else {
+            return;
+        };
+        let now = Instant::now();
+        let due: Vec<Packet> = {
+            let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
+            s.pending.retain(|p| p.resends < MAX_RESENDS);
+            s.extra.retain(|(_, n, until)| *n > 0 && *until > now);
+            let mut due = Vec::new();
+            for p in s.pending.iter_mut() {
+                if now.duration_since(p.sent_at) >= RESEND_AFTER {
+                    p.sent_at = now;
+                    p.resends += 1;
+                    due.push(p.packet.clone());
+                }
+            }
+            s.resent_total += due.len() as u64;
+            due
+        };
+        for pk in due {
+            if conn.send_packet(pk).await.is_err() {
+                return;
+            }
+        }
+    }
+}
+
+/// What to do with a packet from the drone.
+fn on_downlink(s: &mut State, mut pk: Packet, now: Instant) -> Option<Packet> {
+    if let Some(i) = s.pending.iter().position(|p| p.answered_by(&pk)) {
+        let p = s.pending.remove(i).expect("index from position");
+        if p.resends > 0 {
+            pk = as_first_reply(&p, pk);
+            let n = p.resends;
+            s.extra.push((p, n, now + EXTRA_TTL));
+        }
+        return Some(pk);
+    }
+    if let Some(e) = s
+        .extra
+        .iter_mut()
+        .find(|(p, n, _)| *n > 0 && p.answered_by(&pk))
+    {
+        e.1 -= 1;
+        s.duplicates_dropped += 1;
+        return None;
+    }
+    Some(pk)
+}
+
+/// A resent log create/delete whose first copy was done answers EEXIST/ENOENT: that is the
+/// success the lost first reply carried.
+fn as_first_reply(req: &Pending, pk: Packet) -> Packet {
+    let (rq, data) = (req.packet.get_data(), pk.get_data());
+    if req.packet.get_port() != 5 || req.packet.get_channel() != 1 || data.len() < 3 {
+        return pk;
+    }
+    let done_already = matches!(
+        (rq[0], data[2]),
+        (LOG_CONTROL_CREATE | LOG_CONTROL_CREATE_V2, ERRNO_EEXIST) | (LOG_CONTROL_DELETE, ERRNO_ENOENT)
+    );
+    if !done_already {
+        return pk;
+    }
+    let mut d = data.to_vec();
+    d[2] = 0;
+    Packet::new(pk.get_port(), pk.get_channel(), d)
+}
+
+#[async_trait]
+impl ConnectionTrait for RetryConnection {
+    async fn wait_close(&self) -> String {
+        self.inner.wait_close().await
+    }
+    async fn close(&self) {
+        self.timer.abort();
+        self.inner.close().await
+    }
+    async fn status(&self) -> ConnectionStatus {
+        self.inner.status().await
+    }
+    async fn wait_disconnect(&self) {
+        self.inner.wait_disconnect().await
+    }
+    async fn send_packet(&self, packet: Packet) -> crazyflie_link::error::Result<()> {
+        if let Some(prefix) = reply_prefix(&packet) {
+            let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+            // A request the lib repeats itself replaces the one already waiting.
+            let req = Pending {
+                packet: packet.clone(),
+                prefix,
+                sent_at: Instant::now(),
+                resends: 0,
+            };
+            s.pending.retain(|p| {
+                !(p.packet.get_port() == req.packet.get_port()
+                    && p.packet.get_channel() == req.packet.get_channel()
+                    && p.packet.get_data()[..p.prefix] == req.packet.get_data()[..req.prefix])
+            });
+            s.pending.push_back(req);
+        }
+        self.inner.send_packet(packet).await
+    }
+    async fn recv_packet(&self) -> crazyflie_link::error::Result<Packet> {
+        loop {
+            let pk = self.inner.recv_packet().await?;
+            let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(pk) = on_downlink(&mut s, pk, Instant::now()) {
+                return Ok(pk);
+            }
+        }
+    }
+    async fn link_statistics(&self) -> Option<RadioLinkStatistics> {
+        self.inner.link_statistics().await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(port: u8, ch: u8, d: &[u8]) -> Pending {
+        let packet = Packet::new(port, ch, d.to_vec());
+        Pending {
+            prefix: reply_prefix(&packet).expect("retryable"),
+            packet,
+            sent_at: Instant::now(),
+            resends: 0,
+        }
+    }
+
+    #[test]
+    fn streams_are_not_retried_and_requests_are() {
+        assert!(reply_prefix(&Packet::new(7, 0, vec![0; 14])).is_none(), "setpoint");
+        assert!(reply_prefix(&Packet::new(5, 2, vec![0; 10])).is_none(), "log data");
+        assert!(reply_prefix(&Packet::new(5, 1, vec![7, 1, 2, 3])).is_none(), "append");
+        assert_eq!(reply_prefix(&Packet::new(2, 0, vec![2, 5, 0])), Some(3));
+        assert_eq!(reply_prefix(&Packet::new(13, 1, vec![0])), Some(1));
+        assert_eq!(reply_prefix(&Packet::new(2, 2, vec![4, 0, 9, 9])), Some(2));
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_resent_request_yields_one_reply_and_lost_firsts_read_as_success() {
+        let now = Instant::now();
+        let mut s = State::default();
+        let mut item = req(2, 0, &[2, 5, 0]);
+        item.resends = 1;
+        s.pending.push_back(item);
+        let reply = Packet::new(2, 0, vec![2, 5, 0, 8, b'a', 0, b'b', 0]);
+        assert!(on_downlink(&mut s, reply.clone(), now).is_some());
+        // The duplicate of the resend is dropped; another item's reply is not.
+        assert!(on_downlink(&mut s, reply, now).is_none());
+        let other = Packet::new(2, 0, vec![2, 6, 0, 8, b'a', 0, b'c', 0]);
+        assert!(on_downlink(&mut s, other, now).is_some());
+        assert_eq!(s.duplicates_dropped, 1);
+
+        let mut create = req(5, 1, &[6, 3, 1, 2]);
+        create.resends = 1;
+        s.pending.push_back(create);
+        let eexist = Packet::new(5, 1, vec![6, 3, 17]);
+        let got = on_downlink(&mut s, eexist, now).expect("passed on");
+        assert_eq!(got.get_data(), &[6, 3, 0]);
+        // A create that was never resent keeps its error.
+        s.pending.push_back(req(5, 1, &[6, 4, 1, 2]));
+        let got = on_downlink(&mut s, Packet::new(5, 1, vec![6, 4, 17]), now).unwrap();
+        assert_eq!(got.get_data(), &[6, 4, 17]);
+    }
+}
