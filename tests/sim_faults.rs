@@ -261,6 +261,10 @@ async fn mean_vbat(cf: &Crazyflie, hover_z: f32, secs: u64) -> (f64, f64) {
             state = d.data["pm.state"].to_f64_lossy();
         }
     }
+    // Stop before dropping: crazyflie-lib's log dispatcher ends (every stream with it) when
+    // data of a dropped, still running block arrives — on the virtual radio, as on a real
+    // one, a sample can be in flight then.
+    let _ = stream.stop().await;
     (sum / n.max(1) as f64, state)
 }
 
