@@ -236,6 +236,7 @@ impl FlightLog {
         let mut names = self.run.drones.clone();
         for m in &self.messages {
             if let Some(d) = m.record.drone()
+                && !m.record.is_radio_link()
                 && !names.iter().any(|n| n == d)
             {
                 names.push(d.to_string());

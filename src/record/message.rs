@@ -126,6 +126,12 @@ impl Record {
         }
     }
 
+    /// A radio's own link record (`/radio0/link`: the drones sharing a radio summed; its
+    /// `radio` field names itself): not a drone's.
+    pub fn is_radio_link(&self) -> bool {
+        matches!(self, Record::Link { drone, msg } if msg.radio.as_deref() == Some(drone.as_str()))
+    }
+
     /// The drone a per-drone record belongs to.
     pub fn drone(&self) -> Option<&str> {
         match self {

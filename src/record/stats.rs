@@ -118,6 +118,7 @@ impl FlightStats {
                     .on_target(t_ns, msg.position_m, &msg.source)
             }
             Record::Status { drone, msg } => self.drone(drone).on_battery(msg.battery_v),
+            r @ Record::Link { .. } if r.is_radio_link() => {}
             Record::Link { drone, msg } => self.drone(drone).on_link(msg),
             Record::Setpoint { drone, .. }
             | Record::Console { drone, .. }
