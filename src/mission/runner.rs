@@ -235,7 +235,7 @@ pub async fn run(
     let truth = TruthWatch::new(
         sim.clone(),
         profile.drones.iter().filter_map(|d| match &d.uri {
-            crate::profile::LinkUri::Sim { name } => Some(name.clone()),
+            crate::profile::LinkUri::Sim { name, .. } => Some(name.clone()),
             _ => None,
         }),
     );
