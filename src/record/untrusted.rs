@@ -220,6 +220,12 @@ mod tests {
         let mut body = vec![0u8; 16 + 4 + 4 + 8];
         assert!(attachment_short(&body).unwrap().contains("before its CRC"));
         assert!(parse_record(op::ATTACHMENT, &body).is_err());
+        // What the check prevents: the crate itself (0.26) panics on this body.
+        let crate_alone = crate::contain::guarded(|| mcap::parse_record(op::ATTACHMENT, &body));
+        assert!(
+            crate_alone.is_err(),
+            "mcap::parse_record no longer panics here"
+        );
         body.extend_from_slice(&[0; 4]);
         assert_eq!(attachment_short(&body), None);
         assert!(parse_record(op::ATTACHMENT, &body).is_ok());
