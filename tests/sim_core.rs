@@ -129,7 +129,11 @@ fn toc_info_is_the_same_for_every_drone_and_answers_like_the_firmware() {
     };
     assert_eq!(ask(13, 1, &[0]), [vec![0, 12, 0, 0, 0]]);
     assert_eq!(ask(5, 1, &[5]), [vec![5, 0, 0]]);
-    assert_eq!(ask(4, 0, &[1]), [vec![1, 1]], "one memory: the trajectory memory");
+    assert_eq!(
+        ask(4, 0, &[1]),
+        [vec![1, 1]],
+        "one memory: the trajectory memory"
+    );
     assert_eq!(
         ask(2, 1, &[0xFF, 0xFF]),
         [vec![0xFF, 0xFF, 2]],
@@ -142,4 +146,72 @@ fn toc_info_is_the_same_for_every_drone_and_answers_like_the_firmware() {
     assert!(ask(15, 2, &[9; 30]).is_empty(), "sink");
     assert_eq!(ask(9, 0, &[0x0C])[0][0], 0x8C);
     assert_eq!(ask(9, 1, &[0x02]), [vec![0x82, 1, 1]], "nothing to recover");
+}
+
+#[test]
+fn an_uploaded_trajectory_flies_from_where_the_drone_is() {
+    // cflib's upload: Poly4D pieces (33 f32: x, y, z, yaw coefficients, duration) written
+    // 24 bytes at a time to memory 0, then DEFINE_TRAJECTORY and START_TRAJECTORY_2.
+    let mut cf = VirtualCrazyflie::new(quiet("traj"));
+    while cf.pop_downlink().is_some() {}
+    let (d, dx) = (2.0f32, 0.6f32);
+    let mut piece = [0f32; 33];
+    piece[2] = 3.0 * dx / (d * d);
+    piece[3] = -2.0 * dx / (d * d * d);
+    piece[32] = d;
+    let bytes: Vec<u8> = piece.iter().flat_map(|f| f.to_le_bytes()).collect();
+    let mut t = 0;
+    for (i, chunk) in bytes.chunks(24).enumerate() {
+        let mut w = vec![0u8];
+        w.extend(((i * 24) as u32).to_le_bytes());
+        w.extend_from_slice(chunk);
+        cf.handle_uplink(t, &Packet::new(4, 2, w));
+        let reply = cf.pop_downlink().expect("write reply");
+        assert_eq!(reply.get_data()[5], 0, "write accepted");
+    }
+    let mut define = vec![6u8, 1, 1, 0];
+    define.extend(0u32.to_le_bytes());
+    define.push(1);
+    let ask_hl = |cf: &mut VirtualCrazyflie, t: u64, data: Vec<u8>| {
+        cf.handle_uplink(t, &Packet::new(8, 0, data));
+        let r = std::iter::from_fn(|| cf.pop_downlink())
+            .find(|p| p.get_port() == 8)
+            .expect("HL reply");
+        assert_eq!(r.get_data()[3], 0, "HL command accepted");
+    };
+    ask_hl(&mut cf, t, define);
+    let mut takeoff = vec![7u8, 0];
+    takeoff.extend(0.5f32.to_le_bytes());
+    takeoff.extend(0.0f32.to_le_bytes());
+    takeoff.push(1);
+    takeoff.extend(1.5f32.to_le_bytes());
+    ask_hl(&mut cf, t, takeoff);
+    t += 3000 * MS;
+    cf.advance_to(t);
+    // In the estimator's frame (origin and heading at boot), where the trajectory lives.
+    let before = cf.truth().estimate_position_m;
+    assert!((before[2] - 0.5).abs() < 0.05, "took off: {before:?}");
+    let mut start = vec![13u8, 0, 1, 0, 0, 1];
+    start.extend(1.0f32.to_le_bytes());
+    ask_hl(&mut cf, t, start);
+    t += 1000 * MS;
+    cf.advance_to(t);
+    let mid = cf.truth().estimate_position_m;
+    t += 2500 * MS;
+    cf.advance_to(t);
+    let end = cf.truth().estimate_position_m;
+    println!("before {before:?}, mid {mid:?}, end {end:?}");
+    // Relative: 0.6 m along +x from where it hovered, at the same height.
+    // Smoothstep: the setpoint is halfway at 1 s; the position PID (no feed-forward by
+    // default) trails it by a few tenths of a second.
+    assert!(
+        mid[0] - before[0] > 0.05 && mid[0] - before[0] < 0.35,
+        "moving at 1 s: {mid:?}"
+    );
+    assert!(
+        (mid[1] - before[1]).abs() < 0.05,
+        "straight along x: {mid:?}"
+    );
+    assert!((end[0] - before[0] - 0.6).abs() < 0.05, "arrived: {end:?}");
+    assert!((end[2] - 0.5).abs() < 0.05);
 }

@@ -103,7 +103,11 @@ fn fuzz_packet(r: &mut Rng, param_count: u16, log_count: u16) -> Vec<u8> {
         }
         // High-level commander and memory: random commands with random payloads.
         5 => {
-            wire[0] = if r.below(2) == 0 { 0x80 } else { 0x40 | r.below(3) as u8 };
+            wire[0] = if r.below(2) == 0 {
+                0x80
+            } else {
+                0x40 | r.below(3) as u8
+            };
             wire.push(r.below(14) as u8);
             let n = r.below(29) as usize;
             wire.extend(r.bytes(n));
@@ -126,10 +130,7 @@ async fn toc_sizes(cf: &Crazyflie) -> (u16, u16) {
 async fn still_answers(cf: &Crazyflie) {
     let kp: f32 = cf.param.get("pid_rate.roll_kp").await.expect("param read");
     assert!(kp.is_finite() || kp.is_nan());
-    cf.param
-        .set("ring.effect", 3u8)
-        .await
-        .expect("param write");
+    cf.param.set("ring.effect", 3u8).await.expect("param write");
     let effect: u8 = cf.param.get("ring.effect").await.expect("read back");
     assert_eq!(effect, 3);
     let mut block = cf.log.create_block().await.expect("block");
@@ -170,7 +171,9 @@ async fn a_hundred_thousand_random_packets_leave_the_drone_answering() {
     let truth = handle.truth_now();
     assert!(truth.position_m.iter().all(|v| v.is_finite()), "{truth:?}");
     // A new client connects from scratch (TOCs, log reset, memories) and is served.
-    let cf = connect_handle(&handle).await.expect("connect after the fuzz");
+    let cf = connect_handle(&handle)
+        .await
+        .expect("connect after the fuzz");
     still_answers(&cf).await;
     println!(
         "{sent} packets; drone at {:?}, supervisor {:?}",
@@ -183,7 +186,9 @@ async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
     let server = SimProcess::start(1, None, TEST_PORTS);
     let port = server.port(0);
     let uri = LinkUri::parse(&server.uri(0)).expect("uri");
-    let socket = tokio::net::UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+    let socket = tokio::net::UdpSocket::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
     socket.connect(("127.0.0.1", port)).await.expect("connect");
     let mut r = Rng(0xD47A_6A3);
     // Sizes of the served TOCs (from a first connect) aim the param/log shapes.
@@ -212,13 +217,18 @@ async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
             tokio::time::sleep(Duration::from_millis(1)).await;
             while let Ok(Ok(_)) =
                 tokio::time::timeout(Duration::from_micros(100), socket.recv(&mut buf)).await
-            {}
+            {
+            }
         }
     }
     drop(socket);
     tokio::time::sleep(Duration::from_millis(200)).await;
     let mut server = server;
-    assert!(server.is_running(), "cfswarm sim died:\n{}", server.stderr_after_exit());
+    assert!(
+        server.is_running(),
+        "cfswarm sim died:\n{}",
+        server.stderr_after_exit()
+    );
     let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), Duration::from_secs(20))
         .await
         .expect("connect after the fuzz");

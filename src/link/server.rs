@@ -28,6 +28,12 @@
 //! - lone `0xF3`/`0xF4` (CrazySim's hello/bye), empty and oversized (> 31 bytes, not CRTP)
 //!   datagrams are ignored and do not change the reply route.
 //!
+//! Replies leave at most [`DOWNLINK_MAX_PPS`] packets/s (bursts of [`DOWNLINK_BURST`]): a
+//! real link never delivers faster (a Crazyradio 2.0 carries about 1300 packets/s to one
+//! Crazyflie, crazyradio2-firmware issue #23; USB a little more), and a client's default
+//! socket buffer (about 200 small datagrams on Linux) overflows when 1000 echoes arrive at
+//! once — measured: cflib's link bandwidth test lost echoes that way.
+//!
 //! A drone whose link is cut (`SimControl::CutLink`, fault `cut_at_s`) closes its socket:
 //! the client's next datagram draws an ICMP "port unreachable", so cflib reports the link
 //! lost instead of waiting forever. Socket buffers are enlarged (1 MiB asked; the kernel
@@ -51,6 +57,9 @@ use crate::sim::{ROUTE_MARKER_TAG, VirtualHandle, VirtualParams, spawn};
 pub const MARKER_TIMEOUT: Duration = Duration::from_millis(200);
 /// Socket buffer size asked for, each direction.
 pub const SOCKET_BUFFER_BYTES: usize = 1 << 20;
+/// Downlink pacing: sustained packets/s and burst, per drone.
+pub const DOWNLINK_MAX_PPS: f64 = 2000.0;
+pub const DOWNLINK_BURST: f64 = 32.0;
 /// How often a drone's socket task checks whether its link has been cut.
 const CUT_POLL: Duration = Duration::from_millis(20);
 /// Payload prefix of route markers (link echo, port 15 channel 0; the virtual firmware
@@ -180,6 +189,34 @@ impl ReplyRoute {
     }
 }
 
+/// A token bucket: how long to wait before sending the next packet.
+#[derive(Debug)]
+pub struct Pacer {
+    tokens: f64,
+    last: Instant,
+}
+
+impl Pacer {
+    pub fn new(now: Instant) -> Self {
+        Self {
+            tokens: DOWNLINK_BURST,
+            last: now,
+        }
+    }
+
+    /// Take one token at `now`; the wait until it is available (zero if at once).
+    pub fn take(&mut self, now: Instant) -> Duration {
+        let dt = now.saturating_duration_since(self.last).as_secs_f64();
+        self.last = now;
+        self.tokens = (self.tokens + dt * DOWNLINK_MAX_PPS).min(DOWNLINK_BURST) - 1.0;
+        if self.tokens >= 0.0 {
+            Duration::ZERO
+        } else {
+            Duration::from_secs_f64(-self.tokens / DOWNLINK_MAX_PPS)
+        }
+    }
+}
+
 fn marker_id(p: &Packet) -> Option<u32> {
     if p.get_port() != 15 || p.get_channel() != 0 {
         return None;
@@ -203,6 +240,7 @@ async fn serve_one(socket: UdpSocket, drone: VirtualHandle) {
     let mut route = ReplyRoute::default();
     let mut powered = true;
     let mut cut_check = tokio::time::interval(CUT_POLL);
+    let mut pacer = Pacer::new(Instant::now());
     loop {
         tokio::select! {
             r = socket.recv_from(&mut buf) => {
@@ -243,6 +281,11 @@ async fn serve_one(socket: UdpSocket, drone: VirtualHandle) {
                 if let Some(to) = route.on_downlink(&p, Instant::now())
                     && powered
                 {
+                    let wait = pacer.take(Instant::now());
+                    if !wait.is_zero() {
+                        // Uplink datagrams wait in the (enlarged) socket buffer meanwhile.
+                        tokio::time::sleep(wait).await;
+                    }
                     let _ = socket.send_to(&packet_to_wire(&p), to).await;
                 }
             }
@@ -296,11 +339,39 @@ mod tests {
         r.on_uplink(addr(1), t0);
         let _lost = r.on_uplink(addr(2), t0).expect("marker");
         let reply = Packet::new(2, 1, vec![0, 0, 0]);
-        assert_eq!(r.on_downlink(&reply, t0 + MARKER_TIMEOUT / 2), Some(addr(1)));
+        assert_eq!(
+            r.on_downlink(&reply, t0 + MARKER_TIMEOUT / 2),
+            Some(addr(1))
+        );
         assert_eq!(r.on_downlink(&reply, t0 + MARKER_TIMEOUT), Some(addr(2)));
         // A client echo that merely looks similar is not a marker.
         let echo = Packet::new(15, 0, b"cfswarm".to_vec());
         assert_eq!(r.on_downlink(&echo, t0 + MARKER_TIMEOUT), Some(addr(2)));
+    }
+
+    #[test]
+    fn the_downlink_is_paced_after_a_burst() {
+        let t0 = Instant::now();
+        let mut p = Pacer::new(t0);
+        for _ in 0..DOWNLINK_BURST as usize {
+            assert!(p.take(t0).is_zero());
+        }
+        let wait = p.take(t0);
+        assert!(
+            (wait.as_secs_f64() - 1.0 / DOWNLINK_MAX_PPS).abs() < 1e-9,
+            "{wait:?}"
+        );
+        // 1000 packets sent as soon as allowed take (1000 − burst) / rate.
+        let mut q = Pacer::new(t0);
+        let mut now = t0;
+        for _ in 0..1000 {
+            now += q.take(now);
+        }
+        let span = now.duration_since(t0).as_secs_f64();
+        assert!(
+            (span - (1000.0 - DOWNLINK_BURST) / DOWNLINK_MAX_PPS).abs() < 1e-3,
+            "{span}"
+        );
     }
 
     #[test]

@@ -251,7 +251,11 @@ mod tests {
 
     fn el(var: L) -> [u8; 3] {
         let id = var.id().to_le_bytes();
-        [logvars::table().types[var.id() as usize] as u8, id[0], id[1]]
+        [
+            logvars::table().types[var.id() as usize] as u8,
+            id[0],
+            id[1],
+        ]
     }
 
     fn run(s: &mut LogServer, data: &[u8], now_ms: u64) -> Vec<(u8, Vec<u8>)> {

@@ -213,7 +213,11 @@ pub fn table() -> &'static LogTable {
             t.var_at.push(None);
         }
         for (i, &(group, name, ty)) in L_NAMES.iter().enumerate() {
-            let id = match t.toc.iter().position(|it| it.group == group && it.name == name) {
+            let id = match t
+                .toc
+                .iter()
+                .position(|it| it.group == group && it.name == name)
+            {
                 Some(id) => id,
                 None => {
                     t.toc.push(TocItem {

@@ -225,7 +225,11 @@ fn table() -> &'static Table {
             t.p_at.push(None);
         }
         for (i, &(group, name, ty, ro)) in P_NAMES.iter().enumerate() {
-            let id = match t.toc.iter().position(|it| it.group == group && it.name == name) {
+            let id = match t
+                .toc
+                .iter()
+                .position(|it| it.group == group && it.name == name)
+            {
                 Some(id) => id,
                 None => {
                     t.toc.push(TocItem {
@@ -501,7 +505,11 @@ mod tests {
             assert_eq!(t.p_at[p.id() as usize], Some(p));
         }
         toc::names_within_limit(&t.toc).expect("names fit");
-        let mut names: Vec<String> = t.toc.iter().map(|i| format!("{}.{}", i.group, i.name)).collect();
+        let mut names: Vec<String> = t
+            .toc
+            .iter()
+            .map(|i| format!("{}.{}", i.group, i.name))
+            .collect();
         names.sort();
         names.dedup();
         assert_eq!(names.len(), t.toc.len(), "duplicate names");
@@ -592,11 +600,17 @@ mod tests {
         s.handle(3, &[7, kp[0], kp[1]], &mut out);
         assert_eq!(out.pop(), Some((3, vec![7, kp[0], kp[1], 0, 1])));
         s.handle(3, &[7, not_persistent[0], not_persistent[1]], &mut out);
-        assert_eq!(out.pop(), Some((3, vec![7, not_persistent[0], not_persistent[1], ENOENT])));
+        assert_eq!(
+            out.pop(),
+            Some((3, vec![7, not_persistent[0], not_persistent[1], ENOENT]))
+        );
         // Not stored yet: [4, id, 0, default].
         let default = 250.0f32.to_le_bytes();
         s.handle(3, &[4, kp[0], kp[1]], &mut out);
-        assert_eq!(out.pop(), Some((3, [&[4, kp[0], kp[1], 0][..], &default].concat())));
+        assert_eq!(
+            out.pop(),
+            Some((3, [&[4, kp[0], kp[1], 0][..], &default].concat()))
+        );
         // Write, store, then state carries default and stored value.
         s.handle(2, &[&kp[..], &300.0f32.to_le_bytes()].concat(), &mut out);
         s.handle(3, &[3, kp[0], kp[1]], &mut out);
@@ -609,7 +623,10 @@ mod tests {
         );
         // Storing a non-persistent parameter fails; clearing removes the stored value.
         s.handle(3, &[3, not_persistent[0], not_persistent[1]], &mut out);
-        assert_eq!(out.pop(), Some((3, vec![3, not_persistent[0], not_persistent[1], ENOENT])));
+        assert_eq!(
+            out.pop(),
+            Some((3, vec![3, not_persistent[0], not_persistent[1], ENOENT]))
+        );
         s.handle(3, &[5, kp[0], kp[1]], &mut out);
         assert_eq!(out.pop(), Some((3, vec![5, kp[0], kp[1], 0])));
         s.handle(3, &[4, kp[0], kp[1]], &mut out);

@@ -12,8 +12,8 @@
 use std::f64::consts::PI;
 
 use super::codec::{HlCommand, HlTiming};
-use super::trajectory::RunningTrajectory;
 use super::setpoint::{Mode, Setpoint};
+use super::trajectory::RunningTrajectory;
 
 const ENOEXEC: u8 = 8;
 
@@ -283,7 +283,11 @@ impl Planner {
     /// pose (`state_pos_m`, `state_yaw_rad`) so that the next take-off starts from it, and
     /// asks for the motors to be off.
     pub fn setpoint(&mut self, now_s: f64, state_pos_m: [f64; 3], state_yaw_rad: f64) -> Setpoint {
-        if let Some(u) = self.uploaded.as_ref().filter(|_| self.state != PlanState::Idle) {
+        if let Some(u) = self
+            .uploaded
+            .as_ref()
+            .filter(|_| self.state != PlanState::Idle)
+        {
             let q = u.eval(now_s);
             self.pos_m = q.position_m;
             self.yaw_rad = q.yaw_rad;

@@ -8,12 +8,12 @@
 use crazyflie_lib::crazyflie_link::Packet;
 
 use super::codec::{self, HlCommand, Uplink};
-use super::memory;
-use super::trajectory::StartRequest;
 use super::firmware::VirtualCrazyflie;
+use super::memory;
 use super::params::P;
 use super::planner::HlParams;
 use super::setpoint::{PRIORITY_CRTP, StabModes, Submitted, from_generic};
+use super::trajectory::StartRequest;
 
 /// Platform protocol version served (`CRTP_PROTOCOL_VERSION`).
 pub const PROTOCOL_VERSION: u8 = 12;

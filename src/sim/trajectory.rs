@@ -7,8 +7,9 @@
 //! `planner.c`; cflib `mem/trajectory_memory.py`): `TRAJECTORY_MEMORY_SIZE` 4096,
 //! `NUM_TRAJECTORY_DEFINITIONS` 31; a poly4d piece is 33 little-endian f32: 8 polynomial
 //! coefficients (c0 + c1 t + … + c7 t⁷, t in s from the piece start) for x, y, z (m) and yaw
-//! (rad), then its duration (s) — 132 bytes. A started trajectory runs at `timescale`
-//! (evaluation time = elapsed × timescale), optionally reversed, and with relative position
+//! (rad), then its duration (s) — 132 bytes. A started trajectory is stretched by
+//! `timescale` (each piece lasts duration × timescale: > 1 is slower, `pptraj.c`
+//! piecewise_eval), optionally reversed, and with relative position
 //! (shifted so it starts at the current position) and relative yaw (rotated about z so it
 //! starts at the current yaw). Compressed trajectories (type 1) are not flown (ENOEXEC).
 //!
@@ -97,7 +98,7 @@ impl RunningTrajectory {
 
     /// Duration in firmware time, s.
     pub fn duration_s(&self) -> f64 {
-        self.length_s() / self.timescale
+        self.length_s() * self.timescale
     }
 
     pub fn finished(&self, now_s: f64) -> bool {
@@ -133,7 +134,8 @@ impl RunningTrajectory {
 
     /// The setpoint at firmware time `now_s`.
     pub fn eval(&self, now_s: f64) -> TrajPoint {
-        let ts = self.timescale;
+        // Trajectory time runs 1/timescale as fast as firmware time.
+        let ts = 1.0 / self.timescale;
         let elapsed = ((now_s - self.t0_s) * ts).max(0.0);
         let (t, sign) = if self.reversed {
             (self.length_s() - elapsed, -1.0)
@@ -255,11 +257,7 @@ impl Trajectories {
         let mut pieces = Vec::with_capacity(def.n_pieces as usize);
         for i in 0..def.n_pieces as usize {
             let at = def.offset as usize + i * PIECE_BYTES;
-            match self
-                .memory
-                .get(at..at + PIECE_BYTES)
-                .and_then(Piece::parse)
-            {
+            match self.memory.get(at..at + PIECE_BYTES).and_then(Piece::parse) {
                 Some(p) if p.coef.iter().flatten().all(|c| c.is_finite()) => pieces.push(p),
                 _ => return Err(ENOEXEC),
             }
@@ -339,16 +337,32 @@ mod tests {
         assert!((p.position_m[0] - 2.5).abs() < 1e-6 && (p.velocity_mps[0] - 0.5).abs() < 1e-6);
         assert!((run.eval(20.0).position_m[0] - 3.0).abs() < 1e-6);
         assert!(run.finished(14.0) && !run.finished(13.9));
-        // Half speed: twice as long, half the velocity.
+        // Timescale 2: twice as long, half the velocity.
         let slow = t
-            .start(&StartRequest { timescale: 0.5, ..req }, 0.0, [0.0; 3], 0.0)
+            .start(
+                &StartRequest {
+                    timescale: 2.0,
+                    ..req
+                },
+                0.0,
+                [0.0; 3],
+                0.0,
+            )
             .unwrap()
             .unwrap();
         assert_eq!(slow.duration_s(), 8.0);
         assert!((slow.eval(2.0).velocity_mps[0] - 0.5).abs() < 1e-6);
         // Reversed: starts at the end, moving backwards.
         let back = t
-            .start(&StartRequest { reversed: true, ..req }, 0.0, [0.0; 3], 0.0)
+            .start(
+                &StartRequest {
+                    reversed: true,
+                    ..req
+                },
+                0.0,
+                [0.0; 3],
+                0.0,
+            )
             .unwrap()
             .unwrap();
         assert!((back.eval(0.0).position_m[0] - 3.0).abs() < 1e-6);

@@ -202,6 +202,9 @@ def scenario_names(uris):
         check(not missing_p, f"parameters missing: {missing_p}")
         check(not missing_l, f"log variables missing: {missing_l}")
         # cfclient reads these as param.values[group][name] after all_updated: no KeyError.
+        t0 = time.monotonic()
+        scf.wait_for_params()
+        figures["all_params_s"] = round(time.monotonic() - t0, 3)
         for n in PARAMS:
             g, s = n.split(".")
             int(float(cf.param.values[g][s]))
