@@ -2,8 +2,9 @@
 //! (only its peer's datagrams, 1–31 bytes; empty and oversized ones are skipped), how it
 //! reports a peer with nothing listening on either side of the socket, and what
 //! `SimServer` (the engine of `cfswarm sim`) does with probes, CrazySim's hello/bye and
-//! garbage: replies from the drone's own port, to the client that spoke last, and a
-//! Crazyflie on the same port keeps working.
+//! garbage: replies from the drone's own port, each to the client whose request caused it
+//! (unsolicited ones to the client that spoke last), a Crazyflie on the same port keeps
+//! working, and a cut drone closes its socket so its client notices.
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -202,4 +203,92 @@ async fn the_server_answers_probes_ignores_garbage_and_keeps_its_client() {
         .expect("param");
     assert_eq!(kp, 250.0);
     assert!(server.drones[0].0.is_running());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replies_go_to_the_client_whose_request_caused_them() {
+    let server = SimServer::start(
+        "127.0.0.1",
+        0,
+        vec![VirtualParams::new("route", [0.0; 3], 0.0)],
+    )
+    .await
+    .expect("serve");
+    let addr = server.drones[0].1;
+    let (a, _) = local_socket().await;
+    let (b, _) = local_socket().await;
+    // A bursts 300 numbered echo requests; B asks once right after, before A's echoes are
+    // all back (the server paces its replies).
+    for i in 0u32..300 {
+        let mut d = vec![0xFC];
+        d.extend(i.to_le_bytes());
+        a.send_to(&d, addr).await.expect("a");
+    }
+    b.send_to(&[0xFC, b'B', b'B', b'B', b'B'], addr)
+        .await
+        .expect("b");
+    let mut buf = [0u8; 64];
+    let mut got_a = Vec::new();
+    // (The boot console text also arrives, at whoever spoke first: skip it.)
+    while let Ok(Ok((n, _))) = timeout(Duration::from_millis(500), a.recv_from(&mut buf)).await {
+        if buf[0] & 0xF3 == 0xF0 {
+            assert_eq!(n, 5, "{:?}", &buf[..n]);
+            got_a.push(u32::from_le_bytes([buf[1], buf[2], buf[3], buf[4]]));
+        }
+    }
+    let mut got_b = Vec::new();
+    while let Ok(Ok((n, _))) = timeout(Duration::from_millis(100), b.recv_from(&mut buf)).await {
+        if buf[0] & 0xF3 == 0xF0 {
+            got_b.push(buf[..n].to_vec());
+        }
+    }
+    assert_eq!(
+        got_a,
+        (0..300).collect::<Vec<_>>(),
+        "A gets all its echoes, in order"
+    );
+    assert_eq!(
+        got_b,
+        [vec![0xF0, b'B', b'B', b'B', b'B']],
+        "B gets only its own"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cut_drone_closes_its_socket_so_the_client_notices() {
+    let server = SimServer::start(
+        "127.0.0.1",
+        0,
+        vec![VirtualParams::new("cut", [0.0; 3], 0.0)],
+    )
+    .await
+    .expect("serve");
+    let (handle, addr) = server.drones[0].clone();
+    let conn = UdpConnection::open("127.0.0.1", addr.port())
+        .await
+        .expect("open");
+    conn.send_packet(Packet::from(vec![0xF0, 1]))
+        .await
+        .expect("echo");
+    timeout(Duration::from_secs(1), conn.recv_packet())
+        .await
+        .expect("answered before the cut")
+        .expect("link up");
+    handle.cut_link();
+    sleep(Duration::from_millis(200)).await;
+    // The next datagram draws "port unreachable": the link reports itself lost.
+    let _ = conn.send_packet(Packet::from(vec![0xF0, 2])).await;
+    let r = timeout(Duration::from_secs(2), async {
+        loop {
+            if conn.recv_packet().await.is_err() {
+                break;
+            }
+        }
+    })
+    .await;
+    assert!(r.is_ok(), "the client noticed the cut within 2 s");
+    match conn.status().await {
+        ConnectionStatus::Disconnected(reason) => println!("after the cut: `{reason}`"),
+        other => panic!("still {other:?}"),
+    }
 }
