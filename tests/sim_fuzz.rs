@@ -190,7 +190,7 @@ async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
         .await
         .expect("bind");
     socket.connect(("127.0.0.1", port)).await.expect("connect");
-    let mut r = Rng(0xD47A_6A3);
+    let mut r = Rng(0x0D47_A6A3);
     // Sizes of the served TOCs (from a first connect) aim the param/log shapes.
     let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), Duration::from_secs(20))
         .await
