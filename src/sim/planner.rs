@@ -479,8 +479,9 @@ impl Planner {
     }
 
     /// The setpoint for this 100 Hz step (`crtpCommanderHighLevelGetSetpoint`); an uploaded
-    /// trajectory, while one runs, comes first. While idle the planner follows the estimated state (`state_*`) so that the next plan starts
-    /// from it, and asks for the motors to be off.
+    /// trajectory, while one runs, comes first. While idle the planner follows the estimated
+    /// state (`state_*`) so that the next plan starts from it, and asks for the motors to be
+    /// off.
     pub fn setpoint(
         &mut self,
         now_s: f64,
