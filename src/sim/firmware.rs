@@ -498,7 +498,8 @@ mod tests {
     fn facing_minus_x_hovers_without_yaw_spikes_or_saturation() {
         // A drone facing −x has its yaw estimate crossing ±180° all the time. The yaw D term
         // must see the wrapped step (`pid.c`), not 360° in 2 ms (≈ 63 000 °/s × kd).
-        for start_yaw in [3.14, PI, -PI, FRAC_PI_2] {
+        // `start_yaw_rad = 3.14` as a profile may write it, exactly ±π, and π/2.
+        for start_yaw in [PI - 1.6e-3, PI, -PI, FRAC_PI_2] {
             let cfg = VirtualParams::new("yaw", [0.0; 3], start_yaw);
             let mut cf = VirtualCrazyflie::new(cfg);
             set_origin(&mut cf, start_yaw);

@@ -46,10 +46,11 @@ fn solve4(mut m: [[f64; 4]; 4], mut r: [f64; 4]) -> [f64; 4] {
             .unwrap_or(col);
         m.swap(col, pivot);
         r.swap(col, pivot);
+        let pivot_row = m[col];
         for row in col + 1..4 {
-            let f = m[row][col] / m[col][col];
-            for k in col..4 {
-                m[row][k] -= f * m[col][k];
+            let f = m[row][col] / pivot_row[col];
+            for (a, b) in m[row].iter_mut().zip(pivot_row).skip(col) {
+                *a -= f * b;
             }
             r[row] -= f * r[col];
         }

@@ -154,7 +154,6 @@ pub struct Supervisor {
     latest_landing_ms: Option<u64>,
     emergency_stop_requested: bool,
     watchdog_last_ping_ms: Option<u64>,
-    conditions: Conditions,
 }
 
 impl Default for Supervisor {
@@ -171,7 +170,6 @@ impl Default for Supervisor {
             latest_landing_ms: None,
             emergency_stop_requested: false,
             watchdog_last_ping_ms: None,
-            conditions: Conditions::default(),
         }
     }
 }
@@ -179,12 +177,6 @@ impl Default for Supervisor {
 impl Supervisor {
     pub fn state(&self) -> SupervisorState {
         self.state
-    }
-
-    /// The conditions seen at the last step.
-    #[cfg(test)]
-    pub fn conditions(&self) -> Conditions {
-        self.conditions
     }
 
     /// `supervisorCanFly`: setpoints are executed and the HL commander runs.
@@ -329,7 +321,6 @@ impl Supervisor {
         if self.state != before {
             self.on_enter(i.now_ms);
         }
-        self.conditions = c;
         self.tumbled = c.is_tumbled;
         (self.state != before).then_some(self.state)
     }
