@@ -285,3 +285,26 @@ fn a_recorder_error_lands_every_drone_and_still_finishes_the_file() {
         assert!(top > 0.3, "{d} was flying before the recorder failed");
     }
 }
+
+/// `cfswarm ladder` flies too: SIGTERM mid-ladder lands the drone, finishes the file and
+/// fails the run naming the signal.
+#[test]
+fn sigterm_lands_the_ladder_drone() {
+    let dir = common::temp_dir("exit-ladder");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_cfswarm"));
+    cmd.args(["ladder", "--headless", "--log-dir"])
+        .arg(&dir)
+        .env_remove("CFSWARM_INJECT_FAULT");
+    let mut run = Running::spawn(&mut cmd);
+    run.wait_line("step 1:", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(500));
+    run.signal("TERM");
+    let status = run.wait(Duration::from_secs(30));
+    let out = run.output();
+    eprintln!("{out}");
+    assert!(!status.expect("exits").success(), "non-zero exit");
+    assert!(out.contains("ended early: SIGTERM"), "{out}");
+    let log = assert_finished(&the_recording(&dir));
+    assert_landed_softly(&log);
+    let _ = std::fs::remove_dir_all(dir);
+}

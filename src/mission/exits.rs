@@ -98,7 +98,7 @@ impl ExitWatch {
     pub fn poll(&self) -> Option<ExitRequest> {
         let e = self.events.lock().unwrap_or_else(|p| p.into_inner());
         let taken = self.taken.load(Ordering::Relaxed) as usize;
-        let (k, (signal, text)) = e.seen.iter().enumerate().skip(taken).next()?;
+        let (k, (signal, text)) = e.seen.iter().enumerate().nth(taken)?;
         self.taken.store(k as u32 + 1, Ordering::Relaxed);
         Some(if k == 0 {
             ExitRequest::LandAndEnd {

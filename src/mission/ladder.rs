@@ -418,7 +418,9 @@ async fn run_one(
         };
         if landing
             && (t >= land_t0 + land_dur + 2.0
-                || (t >= land_t0 + land_dur && state.position_m[2] < 0.06))
+                || (t >= land_t0 + land_dur
+                    && state.position_m[2] < 0.03
+                    && state.velocity_mps[2].abs() < 0.1))
         {
             break;
         }

@@ -10,11 +10,15 @@
 //! on its own (`over_budget`), next to the missed deadlines.
 //!
 //! Virtual time (`--fast`, tests): the mission waits for the result (the machine's speed must
-//! not decide the flight), then charges the solve's measured wall time to the virtual clock:
+//! not decide the flight), then charges the solve's measured compute to the virtual clock:
 //! a solve starts when the request is made or when the previous solve ended, whichever is
 //! later, and its plan is usable only if it ended by the tick that collects it — otherwise it
 //! is a missed deadline, as it would be in real time. So `--fast` sees the delays a real-time
-//! flight would (on this machine).
+//! flight would on this machine unloaded. The compute charged is CPU time (thread CPU clock:
+//! the centralised solve's, or the distributed front end's plus its slowest agent's, agents
+//! running in parallel), so other load on the machine does not change a `--fast` flight; where
+//! no CPU clock exists, the wall time. (The planner's own time-budget check stays on the wall
+//! clock.)
 //!
 //! Units: m, m/s, ms for timings; world frame.
 
@@ -29,6 +33,19 @@ use crate::plan::{
 use super::worker::Worker;
 
 type Job = Result<PlanOutcome, PlanError>;
+
+/// The compute a solve used, ms (module docs): CPU time, agents in parallel; wall time where
+/// there is no CPU clock.
+fn compute_ms(o: &PlanOutcome) -> f64 {
+    let agents = o
+        .timings
+        .per_agent
+        .iter()
+        .map(|a| a.compute_ms)
+        .fold(0.0, f64::max);
+    let cpu = o.timings.cpu_ms + agents;
+    if cpu > 0.0 { cpu } else { o.timings.total_ms }
+}
 
 /// One agent's input to a planning call.
 #[derive(Clone, Debug)]
@@ -191,7 +208,7 @@ impl PlannerLink {
                 // Charge the solve's wall time to the virtual clock (module docs).
                 if let Some(Ok(o)) = &got {
                     let start = self.busy_until.map_or(asked, |b| b.max(asked));
-                    let compute = Duration::from_secs_f64(o.timings.total_ms.max(0.0) * 1e-3);
+                    let compute = Duration::from_secs_f64(compute_ms(o).max(0.0) * 1e-3);
                     let ready = start + compute;
                     self.busy_until = Some(ready);
                     if ready > now {

@@ -1605,7 +1605,7 @@ impl Mission {
     }
 
     /// Ping every connected drone's emergency-stop watchdog (the first ping arms it).
-    async fn ping_watchdogs(&mut self) {
+    async fn ping_watchdogs(&self) {
         for s in &self.slots {
             if let Some(l) = &s.link {
                 let _ = l.cf.supervisor.send_emergency_stop_watchdog().await;
