@@ -104,7 +104,7 @@ pub struct FlyArgs {
     #[arg(long, value_parser = ["onboard", "offboard"])]
     pub mode: Option<String>,
     /// Override the profile's planner.
-    #[arg(long, value_parser = ["centralised", "distributed"])]
+    #[arg(long, value_parser = ["centralised", "distributed", "corridors"])]
     pub solver: Option<String>,
     /// Write the MCAP recording into this directory (default: the profile's [record] dir).
     #[arg(long)]
@@ -143,10 +143,18 @@ pub struct LadderArgs {
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
-    /// Scenario file (TOML): start and target per agent, Δ, `[mpc]` settings.
-    pub scenario: PathBuf,
+    /// Scenario file (TOML): start and target per agent (or `generate = "…"`), Δ, `[mpc]`.
+    #[arg(required_unless_present = "generate", conflicts_with = "generate")]
+    pub scenario: Option<PathBuf>,
+    /// Generate the scenario instead: `ring:M`, `random:M[,seed=S]`, `grid:M` (keys: see
+    /// `generate` in the plan module docs), Δ = 0.33 m unless `--delta`.
+    #[arg(long, value_name = "SPEC")]
+    pub generate: Option<String>,
+    /// Δ of a generated scenario, m.
+    #[arg(long, requires = "generate")]
+    pub delta: Option<f64>,
     /// Override the scenario's planner.
-    #[arg(long, value_parser = ["centralised", "distributed"])]
+    #[arg(long, value_parser = ["centralised", "distributed", "corridors"])]
     pub solver: Option<String>,
     /// Horizon N, steps (default: 100 one shot, the scenario's `[mpc] horizon` with --mpc).
     #[arg(long)]
@@ -273,7 +281,11 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
 fn plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
     use crate::plan::{OfflineOptions, Scenario, run_offline};
 
-    let scenario = Scenario::load(&args.scenario)?;
+    let scenario = match (&args.scenario, &args.generate) {
+        (_, Some(spec)) => Scenario::generated(spec, args.delta)?,
+        (Some(path), None) => Scenario::load(path)?,
+        (None, None) => anyhow::bail!("give a scenario file or --generate SPEC"),
+    };
     if args.horizon == Some(0) {
         anyhow::bail!("--horizon 0: expected at least one step");
     }

@@ -44,7 +44,11 @@ fn request(m: &PlanModel, starts: &[[f64; 2]], targets: &[[f64; 2]], delta_m: f6
 #[test]
 fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
     let m = model();
-    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+    for solver in [
+        SolverKind::Centralised,
+        SolverKind::Distributed,
+        SolverKind::Corridors,
+    ] {
         let mut planner = Planner::new(&config(solver), m.clone(), 3).expect("planner");
         // Agents 0 and 1 start 0.1 m apart (Δ = 0.35 m) and agent 2 on top of agent 1.
         let req = request(
@@ -61,10 +65,13 @@ fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
         assert_eq!(out.fallback.commands, vec![[0.0; 2]; 3]);
         assert_eq!(out.commands().len(), 3);
         match solver {
-            // The centralised planner flies a recovery plan: every short pair opens.
-            SolverKind::Centralised => {
+            // The centralised planner and the corridors fly a recovery plan: every short
+            // pair opens, and the outcome says by how much the rows ask less than Δ.
+            SolverKind::Centralised | SolverKind::Corridors => {
                 assert_eq!(out.status, PlanStatus::Recovering, "{:?}", out.reason);
                 assert!(out.is_usable());
+                let relaxed = out.relaxation_m.expect("relaxation stated");
+                assert!(relaxed > 0.01 && relaxed <= 0.35, "{relaxed}");
                 let gap = |k: usize, a: usize, b: usize| {
                     let (p, q) = (out.agents[a].positions_m[k], out.agents[b].positions_m[k]);
                     (p[0] - q[0]).hypot(p[1] - q[1])

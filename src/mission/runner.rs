@@ -658,10 +658,7 @@ impl Mission {
                 }
             }
             Action::ToggleSolver => {
-                let s = match self.planner.solver() {
-                    SolverKind::Centralised => SolverKind::Distributed,
-                    SolverKind::Distributed => SolverKind::Centralised,
-                };
+                let s = self.planner.solver().next();
                 self.planner.set_solver(s);
                 self.event(
                     EventLevel::Info,

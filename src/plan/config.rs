@@ -17,6 +17,20 @@ pub enum SolverKind {
     Centralised,
     /// Fully decentralised ADMM (Algorithm 1): one thread per agent, messages only.
     Distributed,
+    /// Decentralised separating-plane corridors: one QP per agent per period against its
+    /// neighbours' broadcast intents, no iterations (`plan::corridor`).
+    Corridors,
+}
+
+impl SolverKind {
+    /// The next one in the console's solver toggle.
+    pub fn next(self) -> Self {
+        match self {
+            SolverKind::Centralised => SolverKind::Distributed,
+            SolverKind::Distributed => SolverKind::Corridors,
+            SolverKind::Corridors => SolverKind::Centralised,
+        }
+    }
 }
 
 impl std::fmt::Display for SolverKind {
@@ -24,6 +38,7 @@ impl std::fmt::Display for SolverKind {
         f.write_str(match self {
             SolverKind::Centralised => "centralised",
             SolverKind::Distributed => "distributed",
+            SolverKind::Corridors => "corridors",
         })
     }
 }
@@ -34,8 +49,9 @@ impl std::str::FromStr for SolverKind {
         match s {
             "centralised" | "centralized" => Ok(Self::Centralised),
             "distributed" => Ok(Self::Distributed),
+            "corridors" => Ok(Self::Corridors),
             other => Err(format!(
-                "unknown solver `{other}`; expected `centralised` or `distributed`"
+                "unknown solver `{other}`; expected `centralised`, `distributed` or `corridors`"
             )),
         }
     }
@@ -76,7 +92,7 @@ impl ArenaBounds {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct MpcConfig {
-    /// `centralised` (default) or `distributed`.
+    /// `centralised` (default), `distributed` (ADMM) or `corridors`.
     pub solver: SolverKind,
     /// `sparse` (default, faster — see the planner benchmarks) or `condensed`.
     pub formulation: Formulation,

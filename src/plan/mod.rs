@@ -23,17 +23,22 @@
 //!   separation rows generated lazily.
 //! - [`admm`]: agent threads running Algorithm 1 with (7.6)–(7.12), talking only through
 //!   channels (`mailbox`, `messages`).
+//! - [`corridor`]: the second decentralised planner, separating-plane corridors: one QP per
+//!   agent per period against its neighbours' broadcast intents ([`corridor::CorridorMessage`]).
 //! - [`outcome`]: statuses, timings, fallbacks — outcomes as data; `cputime` measures work.
 //! - [`planner`]: the receding-horizon [`Planner`] (shifted nominals, delay compensation).
-//! - [`scenario`], [`offline`]: scenario files and the `cfswarm plan` runs and reports.
+//! - [`scenario`], [`generate`], [`offline`]: scenario files, generated rings / random
+//!   crossings / grids, and the `cfswarm plan` runs and reports.
 
 pub mod admm;
 mod central;
 mod collision;
 mod condensed;
 pub mod config;
+pub mod corridor;
 mod cputime;
 mod csc;
+pub mod generate;
 mod horizon;
 pub mod model;
 pub mod offline;

@@ -23,6 +23,8 @@ use super::scenario::Scenario;
 pub const ONE_SHOT_HORIZON: usize = 100;
 /// An agent within this distance of its target has reached it, m.
 pub const REACHED_M: f64 = 0.05;
+/// A plan closer than Δ by more than this is short of Δ, m.
+pub const SHORT_M: f64 = 0.001;
 
 /// Command-line choices.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -92,6 +94,13 @@ pub struct OfflineReport {
     pub calls: usize,
     /// How many calls ended with each status.
     pub statuses: BTreeMap<String, usize>,
+    /// Calls whose plan may be flown.
+    pub usable_calls: usize,
+    /// Usable plans whose own predicted separation falls below Δ − [`SHORT_M`] (recovery
+    /// plans when Δ cannot be met, or a planner bug).
+    pub plans_short_of_delta: usize,
+    /// Recovery plans: the most a row asked less than Δ (corridors: Δ/2), m.
+    pub max_relaxation_m: Option<f64>,
     /// One-shot: the plan's objective Σ F_i. Receding horizon: the flown cost
     /// Σ_k Σ_i ‖s_i(k) − r_i‖²_Q + ‖u_i(k)‖²_R.
     pub objective: f64,
@@ -164,6 +173,9 @@ pub fn run_offline(
         delta_m: scenario.delta_m,
         calls: 0,
         statuses: BTreeMap::new(),
+        usable_calls: 0,
+        plans_short_of_delta: 0,
+        max_relaxation_m: None,
         objective: 0.0,
         iterations_total: 0,
         iterations_max: 0,
@@ -182,6 +194,18 @@ pub fn run_offline(
             .statuses
             .entry(out.status.name().to_string())
             .or_default() += 1;
+        if out.is_usable() {
+            report.usable_calls += 1;
+            if out
+                .min_separation
+                .is_some_and(|sep| sep.distance_m < scenario.delta_m - SHORT_M)
+            {
+                report.plans_short_of_delta += 1;
+            }
+        }
+        if let Some(r) = out.relaxation_m {
+            report.max_relaxation_m = Some(report.max_relaxation_m.map_or(r, |m: f64| m.max(r)));
+        }
         report.iterations_total += u64::from(out.iterations);
         report.iterations_max = report.iterations_max.max(out.iterations);
         call_ms.push(out.timings.total_ms);
@@ -288,7 +312,17 @@ impl fmt::Display for OfflineReport {
             .iter()
             .map(|(k, v)| format!("{k} ×{v}"))
             .collect();
-        writeln!(f, "  calls: {} ({})", self.calls, statuses.join(", "))?;
+        writeln!(
+            f,
+            "  calls: {} ({}); usable {}, plans short of Δ {}{}",
+            self.calls,
+            statuses.join(", "),
+            self.usable_calls,
+            self.plans_short_of_delta,
+            self.max_relaxation_m.map_or(String::new(), |r| format!(
+                ", recovery relaxed rows by up to {r:.3} m"
+            ))
+        )?;
         writeln!(f, "  objective: {:.4}", self.objective)?;
         writeln!(
             f,

@@ -21,9 +21,10 @@ pub enum PlanStatus {
     /// Stopped at the linearisation or ADMM iteration cap (or early, to stay within the time
     /// budget) with a plan that satisfies the last linearisation; usable.
     IterationCap,
-    /// Centralised only: Δ cannot be met from these states (agents already closer than Δ, or
-    /// closing too fast to stop outside it); the plan opens every short pair as fast as it
-    /// can while the other pairs keep Δ. Usable: it is the best command there is.
+    /// Δ cannot be met from these states (agents already closer than Δ, or closing too fast
+    /// to stop outside it); the plan opens every short pair as fast as it can while the other
+    /// pairs keep Δ, and `relaxation_m` says by how much it asks less. Usable: it is the best
+    /// command there is. Corridors: some agents relaxed their planes or follow their intents.
     Recovering,
     /// No plan satisfies the constraints (e.g. two agents start closer than Δ).
     Infeasible,
@@ -187,6 +188,9 @@ pub struct PlanOutcome {
     pub agents: Vec<AgentPlan>,
     /// Smallest pairwise distance over the plan (k = 1..N).
     pub min_separation: Option<Separation>,
+    /// Recovery plans (status `recovering`): the most a separation row asks less than Δ
+    /// (centralised; corridors: than Δ/2, an agent's half), m. None otherwise.
+    pub relaxation_m: Option<f64>,
     /// Whether the plan starts from the delay-compensated state (one period ahead).
     pub delay_compensated: bool,
     /// Always present; [`PlanOutcome::commands`] uses it when the plan is not usable.

@@ -19,6 +19,7 @@ use super::PlanError;
 use super::admm::AdmmNetwork;
 use super::central::CentralSolver;
 use super::config::{MpcConfig, SolverKind};
+use super::corridor::CorridorNetwork;
 use super::cputime::thread_cpu_s;
 use super::horizon::Trajectory;
 use super::horizon::positions;
@@ -82,6 +83,7 @@ struct Previous {
 enum Backend {
     Central(CentralSolver),
     Distributed(AdmmNetwork),
+    Corridors(CorridorNetwork),
 }
 
 /// The multi-agent MPC planner.
@@ -124,6 +126,9 @@ impl Planner {
             SolverKind::Distributed => {
                 Backend::Distributed(AdmmNetwork::new(&model, &cost, config, agents)?)
             }
+            SolverKind::Corridors => {
+                Backend::Corridors(CorridorNetwork::new(&model, &cost, config, agents))
+            }
         };
         Ok(Self {
             config: config.clone(),
@@ -158,8 +163,10 @@ impl Planner {
     /// Forgets the previous plan (a new mission, or agents moved by hand).
     pub fn reset(&mut self) {
         self.previous = None;
-        if let Backend::Distributed(net) = &mut self.backend {
-            net.reset();
+        match &mut self.backend {
+            Backend::Distributed(net) => net.reset(),
+            Backend::Corridors(net) => net.reset(),
+            Backend::Central(_) => {}
         }
     }
 
@@ -203,6 +210,7 @@ impl Planner {
             timings: Timings::default(),
             agents: Vec::new(),
             min_separation: None,
+            relaxation_m: None,
             delay_compensated: self.config.delay_compensation,
             fallback,
         };
@@ -223,6 +231,22 @@ impl Planner {
                 outcome.objective_history = run.history;
                 outcome.timings.assembly_ms = run.assembly_s * 1e3;
                 outcome.timings.solve_ms = run.solve_s * 1e3;
+                outcome.relaxation_m = run.relaxation_m;
+                run.trajectories
+            }
+            Backend::Corridors(net) => {
+                let run = net.solve(&s0, &refs, req.delta_m)?;
+                outcome.status = run.status;
+                outcome.reason = run.reason;
+                outcome.objective = run.objective;
+                outcome.iterations = 1;
+                outcome.relaxation_m = run.relaxation_m;
+                outcome.timings.per_agent = run.per_agent;
+                outcome.timings.solve_ms =
+                    max_over(&outcome.timings.per_agent, |t| t.prediction_ms);
+                outcome.timings.assembly_ms = max_over(&outcome.timings.per_agent, |t| {
+                    t.compute_ms - t.prediction_ms
+                });
                 run.trajectories
             }
             Backend::Distributed(net) => {
@@ -363,8 +387,10 @@ impl Planner {
         }
     }
 
-    /// The previous plan's positions shifted to start at the new s(0), extended at the end
-    /// by propagating its last state with zero input.
+    /// The previous plan's inputs, shifted, flown from the new s(0) (zero input once they
+    /// run out: braking): positions `[agent][k]`, k = 0..=N. Unlike the previous positions
+    /// themselves this nominal is a plan the agents can fly from where they are, so when it
+    /// keeps Δ the first linearisation around it is feasible.
     fn shifted_nominal(&self, s0: &[DVector<f64>]) -> Option<Vec<Vec<[f64; 2]>>> {
         let (prev, shift) = self.previous_shift()?;
         let n_h = self.config.horizon;
@@ -375,14 +401,11 @@ impl Planner {
                 .zip(s0)
                 .map(|(t, s)| {
                     let mut out = vec![self.model.position(s)];
-                    let mut last = t.states[n_h].clone();
-                    for k in 1..=n_h {
-                        if shift + k <= n_h {
-                            out.push(self.model.position(&t.states[shift + k]));
-                        } else {
-                            last = self.model.propagate(&last, &zero);
-                            out.push(self.model.position(&last));
-                        }
+                    let mut state = s.clone();
+                    for k in 0..n_h {
+                        let u = t.inputs.get(shift + k).unwrap_or(&zero);
+                        state = self.model.propagate(&state, u);
+                        out.push(self.model.position(&state));
                     }
                     out
                 })

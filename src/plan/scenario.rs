@@ -11,7 +11,9 @@
 //! start_m = [0.0, 0.0]
 //! target_m = [2.0, 1.6]
 //! ```
-//! Positions in metres, world frame; agents start at rest.
+//! Positions in metres, world frame; agents start at rest. Instead of `[[agent]]` entries a
+//! file may say `generate = "ring:25"` (see [`super::generate`]); `delta_m` then defaults to
+//! 0.33 m and `name` to the generated one.
 
 use serde::{Deserialize, Serialize};
 
@@ -46,12 +48,18 @@ pub struct ScenarioAgent {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    #[serde(default)]
     pub name: String,
     /// Where the scenario comes from, in words.
     #[serde(default)]
     pub description: String,
-    /// Minimum separation Δ, m.
+    /// Minimum separation Δ, m (0.33 m when the file generates its agents).
+    #[serde(default = "default_delta")]
     pub delta_m: f64,
+    /// A generator spec ([`super::generate`]) that makes the agents; then the file has no
+    /// `[[agent]]` entries.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generate: Option<String>,
     #[serde(default)]
     pub model: ScenarioModel,
     /// ADMM iterations for one-shot (N = 100) distributed runs (45, as the seed's 7.2); the
@@ -60,7 +68,7 @@ pub struct Scenario {
     pub one_shot_admm_iterations: u32,
     #[serde(default)]
     pub mpc: MpcConfig,
-    #[serde(rename = "agent")]
+    #[serde(rename = "agent", default)]
     pub agents: Vec<ScenarioAgent>,
 }
 
@@ -68,11 +76,38 @@ fn default_one_shot_iterations() -> u32 {
     45
 }
 
+/// NaN marks "not given": a file that neither generates nor sets Δ is an error.
+fn default_delta() -> f64 {
+    f64::NAN
+}
+
 impl Scenario {
     /// Parses and validates a scenario; `origin` names the file in messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, PlanError> {
-        let s: Scenario =
+        let mut s: Scenario =
             toml::from_str(text).map_err(|e| PlanError::Scenario(format!("{origin}: {e}")))?;
+        if let Some(spec) = s.generate.clone() {
+            if !s.agents.is_empty() {
+                return Err(PlanError::Scenario(format!(
+                    "{origin}: generate = \"{spec}\" and [[agent]] entries; give one or the other"
+                )));
+            }
+            if s.delta_m.is_nan() {
+                s.delta_m = super::generate::DEFAULT_DELTA_M;
+            }
+            let g = super::generate::generate(&spec, s.delta_m)
+                .map_err(|e| PlanError::Scenario(format!("{origin}: {e}")))?;
+            if s.name.is_empty() {
+                s.name = g.name;
+            }
+            if s.description.is_empty() {
+                s.description = g.description;
+            }
+            s.agents = g.agents;
+        }
+        if s.name.is_empty() {
+            s.name = origin.to_string();
+        }
         let mut problems = Vec::new();
         s.validate(&mut problems);
         if problems.is_empty() {
@@ -86,6 +121,14 @@ impl Scenario {
         }
     }
 
+    /// A generated scenario (`cfswarm plan --generate SPEC`): Δ = `delta_m` (default 0.33 m),
+    /// the `[mpc]` defaults.
+    pub fn generated(spec: &str, delta_m: Option<f64>) -> Result<Self, PlanError> {
+        let delta = delta_m.unwrap_or(super::generate::DEFAULT_DELTA_M);
+        let text = format!("generate = {spec:?}\ndelta_m = {delta:?}\n");
+        Self::from_toml_str(&text, "--generate")
+    }
+
     /// Reads and validates a scenario file.
     pub fn load(path: &std::path::Path) -> Result<Self, PlanError> {
         let text = std::fs::read_to_string(path)
@@ -95,7 +138,14 @@ impl Scenario {
 
     /// Checks Δ, the agent list and the `[mpc]` section.
     pub fn validate(&self, problems: &mut Vec<ConfigProblem>) {
-        check_range(problems, "delta_m", self.delta_m, 0.01, 10.0, "m");
+        if self.delta_m.is_nan() {
+            problems.push(ConfigProblem::new(
+                "delta_m",
+                "missing (required unless the file has `generate`)",
+            ));
+        } else {
+            check_range(problems, "delta_m", self.delta_m, 0.01, 10.0, "m");
+        }
         if self.agents.is_empty() || self.agents.len() > 200 {
             problems.push(ConfigProblem::new(
                 "agent",
@@ -138,6 +188,39 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_can_generate_its_agents() {
+        let s = Scenario::from_toml_str("generate = \"ring:10\"\n[mpc]\nhorizon = 12", "g.toml")
+            .expect("generates");
+        assert_eq!(
+            (s.name.as_str(), s.agents.len(), s.delta_m),
+            ("ring-10", 10, 0.33)
+        );
+        assert_eq!(s.mpc.horizon, 12);
+        let both = "generate = \"ring:3\"\n[[agent]]\nstart_m = [0.0, 0.0]\ntarget_m = [1.0, 0.0]";
+        let err = Scenario::from_toml_str(both, "g.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("g.toml") && err.contains("one or the other"),
+            "{err}"
+        );
+        let err = Scenario::from_toml_str("generate = \"ring:x\"", "g.toml").unwrap_err();
+        assert!(err.to_string().contains("ring:x"), "{err}");
+        let err = Scenario::from_toml_str(
+            "[[agent]]\nstart_m = [0.0, 0.0]\ntarget_m = [1.0, 0.0]",
+            "n.toml",
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("delta_m"), "{err}");
+        assert_eq!(
+            Scenario::generated("grid:4", Some(0.3))
+                .expect("grid")
+                .delta_m,
+            0.3
+        );
+    }
 
     #[test]
     fn unknown_keys_and_bad_values_are_reported_with_their_key() {

@@ -4,7 +4,12 @@
 //! one-shot N = 100 plans of the seed's configuration 1.
 //!
 //! `cargo bench --bench planner` prints criterion's estimates, then a table of median and p99
-//! per call over a fixed run of calls (criterion does not report percentiles).
+//! per call over a fixed run of calls (criterion does not report percentiles), then the
+//! scaling table: generated rings (every path through the centre) and seeded random crossings
+//! of M = 3, 10, 25, 50 flown to the end by each planner, with statuses, separation, final
+//! errors, per-call and per-agent times and the flown cost against the centralised one.
+//! `cargo bench --bench planner -- scale` runs only that table (`PLANNER_SCALE=ring:50` one
+//! case).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -322,9 +327,122 @@ fn conditioned() {
 
 criterion_group!(benches, mpc_calls, one_shot, formulations);
 
+/// Periods to fly a generated scenario to the end: the longest straight path at ~0.5 m/s,
+/// plus time to settle.
+fn steps_for(s: &Scenario) -> usize {
+    let longest = s
+        .agents
+        .iter()
+        .map(|a| (a.target_m[0] - a.start_m[0]).hypot(a.target_m[1] - a.start_m[1]))
+        .fold(0.0, f64::max);
+    60 + (longest / 0.05).ceil() as usize
+}
+
+/// The issue's scaling table.
+fn scale() {
+    let only = std::env::var("PLANNER_SCALE").ok();
+    let specs = [
+        "ring:3",
+        "ring:10",
+        "ring:25",
+        "ring:50",
+        "random:3",
+        "random:10",
+        "random:25",
+        "random:50",
+    ];
+    println!(
+        "\nscaling (receding horizon to the end, N = 10, T = 0.1 s, Δ = 0.33 m; times ms; \
+         residual = flown cost against the centralised one)"
+    );
+    println!(
+        "{:<10} {:<12} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>9}  statuses",
+        "case",
+        "solver",
+        "calls",
+        "usable%",
+        "min sep",
+        "final",
+        "call med",
+        "call p99",
+        "agt med",
+        "agt p99",
+        "resid%",
+        "over bdgt"
+    );
+    for spec in specs {
+        if only.as_deref().is_some_and(|o| o != spec) {
+            continue;
+        }
+        let scenario = Scenario::generated(spec, None).expect("generates");
+        let steps = steps_for(&scenario);
+        let m = scenario.agents.len();
+        let mut central_cost = None;
+        for solver in [
+            SolverKind::Centralised,
+            SolverKind::Corridors,
+            SolverKind::Distributed,
+        ] {
+            // Fifty ADMM agent threads on two cores take minutes per flight; the table
+            // states ADMM up to 25.
+            if solver == SolverKind::Distributed && m > 25 {
+                continue;
+            }
+            let options = OfflineOptions {
+                solver: Some(solver),
+                horizon: None,
+                mpc_steps: Some(steps),
+            };
+            let r = run_offline(&scenario, &options).expect("runs");
+            let mut closest = f64::INFINITY;
+            for (i, a) in r.agents.iter().enumerate() {
+                for b in &r.agents[i + 1..] {
+                    for (p, q) in a.positions_m.iter().zip(&b.positions_m) {
+                        closest = closest.min((p[0] - q[0]).hypot(p[1] - q[1]));
+                    }
+                }
+            }
+            let worst = r
+                .agents
+                .iter()
+                .map(|a| a.final_distance_m)
+                .fold(0.0, f64::max);
+            if solver == SolverKind::Centralised {
+                central_cost = Some(r.objective);
+            }
+            let resid = central_cost.map_or(f64::NAN, |c| 100.0 * (r.objective - c) / c);
+            let agent = r.agent_compute_ms.unwrap_or_default();
+            println!(
+                "{:<10} {:<12} {:>5} {:>8.1} {:>8.4} {:>8.3} {:>8.2} {:>8.2} {:>8.2} {:>7.2} {:>8.2} {:>9}  {:?}{}",
+                spec,
+                solver.to_string(),
+                r.calls,
+                100.0 * r.usable_calls as f64 / r.calls.max(1) as f64,
+                closest,
+                worst,
+                r.call_ms.median,
+                r.call_ms.p99,
+                agent.median,
+                agent.p99,
+                resid,
+                r.calls_over_budget,
+                r.statuses,
+                r.max_relaxation_m
+                    .map_or(String::new(), |x| format!(" relaxed ≤ {x:.3} m")),
+            );
+        }
+    }
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "scale") {
+        scale();
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     percentiles();
     conditioned();
+    scale();
 }

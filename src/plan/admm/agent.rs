@@ -128,6 +128,8 @@ impl Agent {
             trajectory: None,
             iterations: 0,
             stop: StopReason::Cap,
+            closest_m: f64::INFINITY,
+            closest_to: None,
             residuals: Vec::new(),
             prediction_s: 0.0,
             coordination_s: 0.0,
@@ -144,7 +146,19 @@ impl Agent {
             self.mail.send(j, report.iterations, PeerBody::Final);
         }
         if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
-            report.trajectory = Some(self.prediction.trajectory(0));
+            let traj = self.prediction.trajectory(0);
+            // The agent judges its own plan against what its neighbours sent last.
+            for (&j, peer) in &self.peers {
+                for (k, (s, q)) in traj.states[1..].iter().zip(&peer.p).enumerate() {
+                    let p = self.model.position(s);
+                    let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                    if d < report.closest_m {
+                        report.closest_m = d;
+                        report.closest_to = Some((j, k + 1));
+                    }
+                }
+            }
+            report.trajectory = Some(traj);
         } else {
             self.warm = false;
         }

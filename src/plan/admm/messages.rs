@@ -96,6 +96,11 @@ pub(crate) struct AgentReport {
     pub trajectory: Option<Trajectory>,
     pub iterations: u32,
     pub stop: StopReason,
+    /// The agent's own safety check: the closest its plan comes to any neighbour's last
+    /// predicted positions (what the neighbour sent), m; +∞ without neighbours.
+    pub closest_m: f64,
+    /// That neighbour and step (1-based).
+    pub closest_to: Option<(usize, usize)>,
     /// Per iteration, 1-based order.
     pub residuals: Vec<LocalResidual>,
     pub prediction_s: f64,

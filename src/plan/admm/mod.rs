@@ -4,12 +4,19 @@
 //!
 //! [`AdmmNetwork`] is the front-end the planner talks to. It plays the part of the radio
 //! medium and the operator: it tells each agent its start state and target, decides who can
-//! hear whom by range (neighbour sets (5.4), symmetric), starts the call, and collects each
-//! agent's plan, residuals and timings. It never takes part in the iterations.
+//! hear whom (neighbour sets (5.4), symmetric: within `neighbour_range_m`, and every pair
+//! whose free responses come within Δ + 2·u_max·L(k) at some step, so that the sets follow
+//! the speeds), starts the call, and collects each agent's plan, residuals and timings. It
+//! never takes part in the iterations.
+//!
+//! **What each agent knows**: its own state, target and settings. **What it sends, per
+//! iteration**: its prediction p_i (communication I) and, per neighbour, its proposal
+//! w_{i→j} with multiplier λ_{i→j} (communication II).
 //!
 //! The ADMM plan is each agent's last prediction p_i; the separation is enforced on the
-//! copies w, so p keeps it only up to the primal residual. A plan whose predicted separation
-//! falls short of Δ by more than [`SEPARATION_SLACK_M`] is reported as not usable.
+//! copies w, so p keeps it only up to the primal residual. Each agent checks its own plan
+//! against its neighbours' last predictions; a plan that comes closer than Δ by more than
+//! [`SEPARATION_SLACK_M`] to one is reported (status `separation_violated`, not usable).
 
 mod agent;
 mod coordination;
@@ -23,10 +30,11 @@ use std::time::Duration;
 use nalgebra::DVector;
 
 use super::PlanError;
+use super::collision::may_meet;
 use super::config::MpcConfig;
 use super::horizon::Trajectory;
 use super::model::{PlanCost, PlanModel};
-use super::outcome::{AgentTimings, PlanStatus, Residual, min_separation};
+use super::outcome::{AgentTimings, PlanStatus, Residual};
 use agent::Agent;
 use messages::{AgentReport, CallSetup, Envelope, StopReason};
 
@@ -54,6 +62,8 @@ pub struct AdmmNetwork {
     handles: Vec<JoinHandle<()>>,
     call: u64,
     cold_next: bool,
+    /// u_max·L(k), k = 0..=N.
+    reach_m: Vec<f64>,
 }
 
 impl AdmmNetwork {
@@ -85,6 +95,11 @@ impl AdmmNetwork {
             handles,
             call: 0,
             cold_next: true,
+            reach_m: model
+                .reach_per_unit_input(config.horizon)
+                .into_iter()
+                .map(|l| l * config.u_max_mps)
+                .collect(),
         })
     }
 
@@ -105,11 +120,33 @@ impl AdmmNetwork {
         let m = self.inboxes.len();
         let pos: Vec<[f64; 2]> = s0.iter().map(|s| self.model.position(s)).collect();
         let budget_s = self.config.time_budget_ms * 1e-3;
+        // Free responses (zero input) over the horizon: two agents can only meet at step k
+        // if these are within Δ + 2·u_max·L(k) (each can move u_max·L(k) off its own).
+        let n_h = self.config.horizon;
+        let free: Vec<Vec<[f64; 2]>> = s0
+            .iter()
+            .map(|s| {
+                let mut s = s.clone();
+                (0..=n_h)
+                    .map(|k| {
+                        if k > 0 {
+                            s = self.model.a_d() * &s;
+                        }
+                        self.model.position(&s)
+                    })
+                    .collect()
+            })
+            .collect();
         for i in 0..m {
-            // (5.4): N_i = { j : ‖p_j − p_i‖ < r }.
+            // (5.4): N_i = { j : ‖p_j − p_i‖ < r }, and every agent it can meet within the
+            // horizon at the speeds they fly (relative reach), whatever the range.
             let neighbours = (0..m)
                 .filter(|&j| {
-                    j != i && (pos[i][0] - pos[j][0]).hypot(pos[i][1] - pos[j][1]) < range_m
+                    j != i
+                        && ((pos[i][0] - pos[j][0]).hypot(pos[i][1] - pos[j][1]) < range_m
+                            || (1..=n_h).any(|k| {
+                                may_meet(free[i][k], free[j][k], self.reach_m[k], delta_m, 0.05)
+                            }))
                 })
                 .collect();
             let setup = CallSetup {
@@ -209,6 +246,10 @@ impl AdmmNetwork {
             return run;
         }
         let stops: Vec<StopReason> = reports.iter().map(|r| r.stop).collect();
+        let checks: Vec<(usize, f64, Option<(usize, usize)>)> = reports
+            .iter()
+            .map(|r| (r.agent, r.closest_m, r.closest_to))
+            .collect();
         let trajectories: Vec<Trajectory> =
             reports.into_iter().filter_map(|r| r.trajectory).collect();
         run.objective = Some(super::horizon::total_cost(&self.cost, &trajectories, refs));
@@ -225,15 +266,18 @@ impl AdmmNetwork {
                 self.config.admm_max_iterations
             ));
         }
-        let positions = super::horizon::positions(&self.model, &trajectories);
-        if let Some(sep) = min_separation(&positions)
-            && sep.distance_m < delta_m - SEPARATION_SLACK_M
+        // Each agent has judged its own plan against its neighbours' last messages; the
+        // front-end only collects the verdicts.
+        if let Some((agent, closest_m, (j, k))) = checks
+            .iter()
+            .filter(|c| c.1 < delta_m - SEPARATION_SLACK_M)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .and_then(|c| c.2.map(|to| (c.0, c.1, to)))
         {
             run.status = PlanStatus::SeparationViolated;
             run.reason = Some(format!(
-                "no collision-free consensus after {iterations} ADMM iterations: agents {} and {} \
-                 are predicted {:.3} m apart at step {} (Δ = {delta_m:.3} m)",
-                sep.agents.0, sep.agents.1, sep.distance_m, sep.step
+                "no collision-free consensus after {iterations} ADMM iterations: agent {agent}'s \
+                 plan comes {closest_m:.3} m from agent {j}'s at step {k} (Δ = {delta_m:.3} m)"
             ));
         }
         run.trajectories = trajectories;

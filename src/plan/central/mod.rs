@@ -64,6 +64,8 @@ pub(crate) struct CentralRun {
     pub linearisations: u32,
     pub assembly_s: f64,
     pub solve_s: f64,
+    /// Recovery: the most a row of the returned plan asks less than Δ, m.
+    pub relaxation_m: Option<f64>,
 }
 
 struct Built {
@@ -185,6 +187,7 @@ impl CentralSolver {
             linearisations: 0,
             assembly_s: 0.0,
             solve_s: 0.0,
+            relaxation_m: None,
         };
         let no_rows = BTreeSet::new();
         if self.built.is_none() {
@@ -216,6 +219,10 @@ impl CentralSolver {
             .collect();
 
         let mut previous_objective: Option<f64> = None;
+        let mut tried_free = false;
+        // How far the braking plan comes short of Δ, when it does, m.
+        let mut braking_short_m: Option<f64> = None;
+        let mut relaxation_m: f64 = 0.0;
         let mut last_iteration_s = 0.0;
         loop {
             if run.linearisations >= self.config.max_linearisations {
@@ -248,6 +255,21 @@ impl CentralSolver {
                 // Turned rows of several blocked pairs can exclude each other; try plain rows.
                 last_iteration_s = clock.now_s() - t_iter;
                 continue;
+            }
+            if res.status == QpStatus::Infeasible && !tried_free && !call.recover {
+                // Before concluding that Δ cannot be met: the free response (zero velocity
+                // references, the firmware's fastest stop) is a plan; if it keeps Δ for every
+                // reachable (pair, step), the rows linearised around it are met by it, so
+                // that QP is feasible.
+                tried_free = true;
+                if let Some(short) = self.short_of_delta(&call, &call.free) {
+                    braking_short_m = Some(short);
+                } else {
+                    nominal = call.free.clone();
+                    rows_on.extend(self.near_rows(&call, &nominal, near_m));
+                    last_iteration_s = clock.now_s() - t_iter;
+                    continue;
+                }
             }
             if res.status == QpStatus::Infeasible && from_previous {
                 // The shifted previous plan may linearise badly; start once more from the
@@ -312,6 +334,10 @@ impl CentralSolver {
             run.history.push(objective);
             run.objective = Some(objective);
             run.trajectories = trajs;
+            relaxation_m = rows_set
+                .iter()
+                .map(|(_, _, h)| delta_m - h.l)
+                .fold(0.0, f64::max);
             let moved = max_deviation(&nominal, &new_nominal);
             // No separation row binds: the solution is the optimum without them, and (rows
             // being conservative, the others checked above) it keeps the true separation, so
@@ -345,14 +371,38 @@ impl CentralSolver {
         }
         if call.recover && !run.trajectories.is_empty() {
             run.status = PlanStatus::Recovering;
+            run.relaxation_m = Some(relaxation_m);
+            let why = match braking_short_m {
+                Some(short) => {
+                    format!("no linearisation meets it and braking comes {short:.3} m short")
+                }
+                None => "a pair cannot get Δ apart even at full effort".to_string(),
+            };
             run.reason = Some(format!(
-                "Δ = {delta_m:.3} m cannot be met at once from these states; the plan opens the \
-                 short pairs as fast as it can"
+                "Δ = {delta_m:.3} m cannot be met at once from these states ({why}); the plan \
+                 opens the short pairs as fast as it can, its rows ask up to {relaxation_m:.3} m \
+                 less than Δ"
             ));
         }
         run.solve_s = call.solve_s;
         run.assembly_s = (clock.now_s() - t_start - call.solve_s).max(0.0);
         Ok(run)
+    }
+}
+
+impl CentralSolver {
+    /// How far positions `p[agent][k]` come short of Δ over the call's reachable
+    /// (pair, step)s, m; None if they keep it.
+    fn short_of_delta(&self, call: &Call, p: &[Vec<[f64; 2]>]) -> Option<f64> {
+        let closest = call
+            .reachable
+            .iter()
+            .map(|r| {
+                let (a, b) = (p[r.i][r.k], p[r.j][r.k]);
+                (a[0] - b[0]).hypot(a[1] - b[1])
+            })
+            .fold(f64::INFINITY, f64::min);
+        (closest < call.delta_m).then(|| call.delta_m - closest)
     }
 }
 

@@ -1,0 +1,436 @@
+//! One corridor agent: what it keeps (its own committed plan), what it sends (its intent,
+//! [`CorridorMessage`]) and the one QP it solves per period against its neighbours' intents.
+//! Positions in m, world frame; times in s.
+
+use nalgebra::DVector;
+
+use super::super::PlanError;
+use super::super::collision::pair_direction;
+use super::super::config::MpcConfig;
+use super::super::cputime::thread_cpu_s;
+use super::super::horizon::{HalfPlane, Trajectory};
+use super::super::model::{PlanCost, PlanModel};
+use super::super::qp::QpStatus;
+use super::messages::CorridorMessage;
+use super::qp::CorridorQp;
+
+/// The largest turn of a passing pair's plane, rad (30°).
+const TURN_MAX_RAD: f64 = std::f64::consts::FRAC_PI_6;
+/// In recovery, the share of the agent's reach u_max·L(k) a plane may ask for (as the
+/// centralised recovery: half of what it can surely move along any one direction).
+const RECOVERY_REACH_SHARE: f64 = 0.35;
+/// A plan whose plane rows are short by more than this fails the agent's own check, m.
+const CHECK_SLACK_M: f64 = 1e-4;
+/// A neighbour within Δ + this of an agent, on its way, blocks it, m.
+const BLOCK_RANGE_M: f64 = 0.4;
+/// … if it lies within this angle of the way to the target, rad (45°).
+const BLOCK_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_4;
+/// A blocked agent aims this far ahead, m …
+const DETOUR_M: f64 = 1.0;
+/// … with its way turned this much to the right, rad (60°).
+const DETOUR_RAD: f64 = std::f64::consts::FRAC_PI_3;
+/// Rebuild the QP when every step needs fewer than capacity / this plane rows.
+const SHRINK_FACTOR: usize = 4;
+
+/// How an agent's period ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum AgentStatus {
+    /// A plan inside the corridor (every plane met).
+    Solved,
+    /// No plan meets every plane from this state: planes were relaxed by up to this much, m.
+    Relaxed { by_m: f64 },
+    /// The solve failed; the agent follows its intent (its fallback) this period.
+    KeptIntent,
+    /// No intent to follow either (first period) and the solve failed.
+    Failed,
+}
+
+/// What one agent's period produced.
+pub(crate) struct AgentResult {
+    pub status: AgentStatus,
+    /// The plan the agent flies (its new plan or its intent); none if `Failed`.
+    pub trajectory: Option<Trajectory>,
+    pub qp_s: f64,
+    pub compute_s: f64,
+}
+
+/// One plane: its step and half-plane.
+#[derive(Clone, Copy)]
+struct Plane {
+    k: usize,
+    h: HalfPlane,
+}
+
+pub(crate) struct CorridorAgent {
+    id: usize,
+    model: PlanModel,
+    cost: PlanCost,
+    config: MpcConfig,
+    /// u_max·L(k), k = 0..=N.
+    reach_m: Vec<f64>,
+    qp: Option<CorridorQp>,
+    /// The plan the agent is flying (last period's plan or intent), from last period's start.
+    committed: Option<Trajectory>,
+    /// This period's intent (trajectory and positions), set by [`Self::intent`].
+    intent: Option<(Trajectory, Vec<[f64; 2]>)>,
+    s0: DVector<f64>,
+    reference: DVector<f64>,
+    /// The reference this period's QP tracks: the target, or a detour point.
+    aim: DVector<f64>,
+}
+
+impl CorridorAgent {
+    pub(crate) fn new(id: usize, model: &PlanModel, cost: &PlanCost, config: &MpcConfig) -> Self {
+        let reach_m = model
+            .reach_per_unit_input(config.horizon)
+            .into_iter()
+            .map(|l| l * config.u_max_mps)
+            .collect();
+        Self {
+            id,
+            model: model.clone(),
+            cost: cost.clone(),
+            config: config.clone(),
+            reach_m,
+            qp: None,
+            committed: None,
+            intent: None,
+            s0: DVector::zeros(model.nx()),
+            reference: DVector::zeros(model.nx()),
+            aim: DVector::zeros(model.nx()),
+        }
+    }
+
+    /// Forget the committed plan (a new mission).
+    pub(crate) fn reset(&mut self) {
+        self.committed = None;
+    }
+
+    /// Phase 1 of a period: take the start state and target, and return the intent to send.
+    pub(crate) fn intent(
+        &mut self,
+        period: u64,
+        s0: &DVector<f64>,
+        reference: &DVector<f64>,
+    ) -> CorridorMessage {
+        self.s0.copy_from(s0);
+        self.reference.copy_from(reference);
+        let n_h = self.config.horizon;
+        let traj = match &self.committed {
+            Some(t) => shift(&self.model, t),
+            None => {
+                let zero = DVector::zeros(self.model.nu());
+                let mut states = vec![s0.clone()];
+                for _ in 0..n_h {
+                    let next = self.model.propagate(&states[states.len() - 1], &zero);
+                    states.push(next);
+                }
+                Trajectory {
+                    states,
+                    inputs: vec![zero; n_h],
+                }
+            }
+        };
+        let positions: Vec<[f64; 2]> = traj.states.iter().map(|s| self.model.position(s)).collect();
+        self.intent = Some((traj, positions.clone()));
+        CorridorMessage {
+            from: self.id,
+            period,
+            intent_m: positions,
+            target_m: self.model.position(reference),
+        }
+    }
+
+    /// Phase 2: plan against the intents in `inbox` (messages of this period; the agent's
+    /// own and stale ones are ignored), Δ = `delta_m`.
+    pub(crate) fn plan(
+        &mut self,
+        period: u64,
+        inbox: &[CorridorMessage],
+        delta_m: f64,
+    ) -> Result<AgentResult, PlanError> {
+        let cpu0 = thread_cpu_s();
+        let n_h = self.config.horizon;
+        let (intent_traj, own) = self
+            .intent
+            .clone()
+            .ok_or_else(|| PlanError::Network(format!("agent {}: plan before intent", self.id)))?;
+        let target = self.model.position(&self.reference);
+        let mut free = vec![self.model.position(&self.s0)];
+        let mut s = self.s0.clone();
+        for _ in 0..n_h {
+            s = self.model.a_d() * &s;
+            free.push(self.model.position(&s));
+        }
+        let peers: Vec<&CorridorMessage> = inbox
+            .iter()
+            .filter(|m| m.from != self.id && m.period == period && m.intent_m.len() == n_h + 1)
+            .collect();
+        // Every plane against every peer (the check uses all of them); the QP gets only those
+        // that can bind: min over the reachable disc of ηᵀp − l < 0, i.e.
+        // ηᵀf(k) − reach(k) < l.
+        let mut all: Vec<Plane> = Vec::with_capacity(peers.len() * n_h);
+        let mut rows: Vec<Plane> = Vec::new();
+        for m in &peers {
+            let passing = must_pass(own[0], m.intent_m[0], target, m.target_m);
+            for k in 1..=n_h {
+                let h = plane(own[k], m.intent_m[k], delta_m, passing, self.id, m.from);
+                let p = Plane { k, h };
+                all.push(p);
+                let f = free[k];
+                if h.eta[0] * f[0] + h.eta[1] * f[1] - self.reach_m[k] < h.l + 1e-6 {
+                    rows.push(p);
+                }
+            }
+        }
+        // Right-hand rule: an agent whose way to its target is blocked by a neighbour aims
+        // to the right of it for this period (only the cost changes, never the planes).
+        self.aim = self.detour(own[0], target, &peers, delta_m);
+        let mut qp_s = 0.0;
+        let mut status = AgentStatus::Solved;
+        let mut trajectory = None;
+        let solved = self.solve(&rows, &mut qp_s)?;
+        if let Some(t) = solved {
+            trajectory = Some(t);
+        } else {
+            // Recovery: ask each plane only for what the agent can reach from here.
+            let mut by_m: f64 = 0.0;
+            let relaxed: Vec<Plane> = rows
+                .iter()
+                .map(|p| {
+                    let f = free[p.k];
+                    let reachable = p.h.eta[0] * f[0]
+                        + p.h.eta[1] * f[1]
+                        + RECOVERY_REACH_SHARE * self.reach_m[p.k];
+                    let l = p.h.l.min(reachable);
+                    by_m = by_m.max(p.h.l - l);
+                    Plane {
+                        k: p.k,
+                        h: HalfPlane { eta: p.h.eta, l },
+                    }
+                })
+                .collect();
+            if let Some(t) = self.solve(&relaxed, &mut qp_s)? {
+                status = AgentStatus::Relaxed { by_m };
+                trajectory = Some(t);
+            } else {
+                // Planes pulling opposite ways: ask only what the intent (a plan the agent
+                // can fly) already gives, i.e. no pair comes closer than the intents do.
+                let held: Vec<Plane> = rows
+                    .iter()
+                    .map(|p| {
+                        let q = own[p.k];
+                        let l = p.h.l.min(p.h.eta[0] * q[0] + p.h.eta[1] * q[1]);
+                        by_m = by_m.max(p.h.l - l);
+                        Plane {
+                            k: p.k,
+                            h: HalfPlane { eta: p.h.eta, l },
+                        }
+                    })
+                    .collect();
+                if let Some(t) = self.solve(&held, &mut qp_s)? {
+                    status = AgentStatus::Relaxed { by_m };
+                    trajectory = Some(t);
+                }
+            }
+        }
+        // The agent's own safety check: the plan against every neighbour's intent (slack ≥ 0
+        // means the pair keeps Δ as long as the neighbour keeps its half).
+        let min_slack_m = trajectory
+            .as_ref()
+            .map_or(f64::NAN, |t| slack(&self.model, t, &all));
+        if trajectory.is_none() || (status == AgentStatus::Solved && min_slack_m < -CHECK_SLACK_M) {
+            // The agent's own check failed (or no plan): fly the intent, which the neighbours
+            // planned against.
+            status = if self.committed.is_some() {
+                AgentStatus::KeptIntent
+            } else {
+                AgentStatus::Failed
+            };
+            trajectory = (status == AgentStatus::KeptIntent).then(|| intent_traj.clone());
+        }
+        self.committed = trajectory.clone();
+        Ok(AgentResult {
+            status,
+            trajectory,
+            qp_s,
+            compute_s: thread_cpu_s() - cpu0,
+        })
+    }
+
+    /// The reference to track this period: the target, unless a neighbour's intent start lies
+    /// within [`BLOCK_RANGE_M`] of Δ and within [`BLOCK_ANGLE_RAD`] of the way there; then a
+    /// point [`DETOUR_M`] ahead with the way turned [`DETOUR_RAD`] to the right (every agent
+    /// turning right makes a crossing a roundabout, the same sense the planes turn).
+    fn detour(
+        &self,
+        at: [f64; 2],
+        target: [f64; 2],
+        peers: &[&CorridorMessage],
+        delta_m: f64,
+    ) -> DVector<f64> {
+        let way = [target[0] - at[0], target[1] - at[1]];
+        let dist = way[0].hypot(way[1]);
+        if dist < delta_m {
+            return self.reference.clone();
+        }
+        let blocked = peers.iter().any(|m| {
+            let q = m.intent_m[0];
+            let d = [q[0] - at[0], q[1] - at[1]];
+            let r = d[0].hypot(d[1]);
+            r < delta_m + BLOCK_RANGE_M
+                && r < dist
+                && (d[0] * way[0] + d[1] * way[1]) > BLOCK_ANGLE_RAD.cos() * r * dist
+        });
+        if !blocked {
+            return self.reference.clone();
+        }
+        let (sn, cs) = (-DETOUR_RAD).sin_cos();
+        let scale = DETOUR_M.min(dist) / dist;
+        let aim = [
+            at[0] + scale * (cs * way[0] - sn * way[1]),
+            at[1] + scale * (sn * way[0] + cs * way[1]),
+        ];
+        self.model.reference(aim)
+    }
+
+    /// Solves with `planes`; the plan if clarabel found one.
+    fn solve(&mut self, planes: &[Plane], qp_s: &mut f64) -> Result<Option<Trajectory>, PlanError> {
+        let n_h = self.config.horizon;
+        let mut per_step = vec![0usize; n_h + 1];
+        for p in planes {
+            per_step[p.k] += 1;
+        }
+        let need = per_step.iter().copied().max().unwrap_or(0);
+        let fits = self.qp.as_ref().is_some_and(|q| {
+            q.per_step() >= need && (q.per_step() <= 2 || need * SHRINK_FACTOR >= q.per_step())
+        });
+        if !fits {
+            let cap = need.next_power_of_two().max(2);
+            self.qp = Some(CorridorQp::new(
+                &self.model,
+                &self.cost,
+                n_h,
+                self.config.u_max_mps,
+                self.config.arena,
+                cap,
+                self.config.time_budget_ms * 1e-3,
+            )?);
+        }
+        let Some(qp) = self.qp.as_mut() else {
+            return Ok(None);
+        };
+        qp.set_problem(&self.s0, &self.aim);
+        let mut used = vec![0usize; n_h + 1];
+        for p in planes {
+            qp.set_plane(p.k, used[p.k], Some(p.h));
+            used[p.k] += 1;
+        }
+        for k in 1..=n_h {
+            for slot in used[k]..qp.per_step() {
+                qp.set_plane(k, slot, None);
+            }
+        }
+        let t = thread_cpu_s();
+        let res = qp.solve()?;
+        *qp_s += thread_cpu_s() - t;
+        Ok(matches!(res.status, QpStatus::Solved | QpStatus::Inaccurate).then(|| qp.trajectory()))
+    }
+}
+
+/// The smallest ηᵀp(k) − l over `planes` for the plan `t`, m (+∞ without planes).
+fn slack(model: &PlanModel, t: &Trajectory, planes: &[Plane]) -> f64 {
+    planes
+        .iter()
+        .map(|p| {
+            let q = model.position(&t.states[p.k]);
+            p.h.eta[0] * q[0] + p.h.eta[1] * q[1] - p.h.l
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A plan one period on: states s(1..N) and one more step with zero input (plans end at
+/// rest, so that step holds the last position).
+fn shift(model: &PlanModel, t: &Trajectory) -> Trajectory {
+    let n_h = t.inputs.len();
+    let zero = DVector::zeros(model.nu());
+    let mut states: Vec<DVector<f64>> = t.states[1..].to_vec();
+    let tail = model.propagate(&t.states[n_h], &zero);
+    states.push(tail);
+    let mut inputs: Vec<DVector<f64>> = t.inputs[1..].to_vec();
+    inputs.push(zero);
+    Trajectory { states, inputs }
+}
+
+/// Does the pair have to pass each other to reach its targets: is the relative motion it
+/// needs, (r_i − r_j) − (p_i − p_j), pointed towards the other agent? Antisymmetric inputs give
+/// the same answer for (i, j) and (j, i).
+fn must_pass(p_i: [f64; 2], p_j: [f64; 2], r_i: [f64; 2], r_j: [f64; 2]) -> bool {
+    let d = [p_i[0] - p_j[0], p_i[1] - p_j[1]];
+    let m = [(r_i[0] - r_j[0]) - d[0], (r_i[1] - r_j[1]) - d[1]];
+    m[0] * d[0] + m[1] * d[1] < 0.0
+}
+
+/// Agent i's half of the pair's separating plane at one step, from the two intents p̄_i, p̄_j:
+/// η = R(θ)·(p̄_i − p̄_j)/‖p̄_i − p̄_j‖, ηᵀp_i ≥ ηᵀ(p̄_i + p̄_j)/2 + Δ/2. Agent j's half is the
+/// same plane seen from the other side (η negated: R(θ)(−n) = −R(θ)n), so two plans that each
+/// keep their half are ηᵀ(p_i − p_j) ≥ Δ apart, hence ‖p_i − p_j‖ ≥ Δ. θ turns a passing pair
+/// counter-clockwise (both keep right: a roundabout instead of a head-on stall), by
+/// min(30°, acos(Δ/‖p̄_i − p̄_j‖)), which the intents themselves still meet: cos θ·‖d̄‖/2 ≥
+/// Δ/2, so following its intent always keeps an agent inside its half.
+fn plane(
+    own: [f64; 2],
+    other: [f64; 2],
+    delta_m: f64,
+    passing: bool,
+    i: usize,
+    j: usize,
+) -> HalfPlane {
+    let d = [own[0] - other[0], own[1] - other[1]];
+    let norm = d[0].hypot(d[1]);
+    let n = if norm > 1e-9 {
+        [d[0] / norm, d[1] / norm]
+    } else {
+        pair_direction(i, j)
+    };
+    let theta = if passing && norm > delta_m {
+        (delta_m / norm).acos().min(TURN_MAX_RAD)
+    } else {
+        0.0
+    };
+    let (sn, cs) = theta.sin_cos();
+    let eta = [cs * n[0] - sn * n[1], sn * n[0] + cs * n[1]];
+    let mid = [(own[0] + other[0]) / 2.0, (own[1] + other[1]) / 2.0];
+    HalfPlane {
+        eta,
+        l: eta[0] * mid[0] + eta[1] * mid[1] + delta_m / 2.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_two_halves_of_a_plane_keep_delta_between_them() {
+        for (a, b, passing) in [
+            ([1.0, 0.2], [0.0, 0.0], true),
+            ([0.4, -0.3], [-0.2, 0.5], false),
+            ([0.0, 0.0], [0.0, 0.0], true),
+        ] {
+            let hi = plane(a, b, 0.33, passing, 2, 5);
+            let hj = plane(b, a, 0.33, passing, 5, 2);
+            assert!((hi.eta[0] + hj.eta[0]).abs() < 1e-12 && (hi.eta[1] + hj.eta[1]).abs() < 1e-12);
+            // Summing the halves: ηᵀ(p_i − p_j) ≥ l_i + l_j with ηᵀ(mid) cancelling = Δ.
+            assert!((hi.l + hj.l - 0.33).abs() < 1e-12);
+            // The intents meet their own halves when they are ≥ Δ apart.
+            if (a[0] - b[0]).hypot(a[1] - b[1]) >= 0.33 {
+                assert!(hi.eta[0] * a[0] + hi.eta[1] * a[1] >= hi.l - 1e-12);
+                assert!(hj.eta[0] * b[0] + hj.eta[1] * b[1] >= hj.l - 1e-12);
+            }
+        }
+        assert!(must_pass([1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]));
+        assert!(must_pass([-1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [-1.0, 0.0]));
+        assert!(!must_pass([1.0, 0.0], [-1.0, 0.0], [2.0, 0.0], [-2.0, 0.0]));
+    }
+}
