@@ -387,10 +387,8 @@ impl Planner {
         }
     }
 
-    /// The previous plan's inputs, shifted, flown from the new s(0) (zero input once they
-    /// run out: braking): positions `[agent][k]`, k = 0..=N. Unlike the previous positions
-    /// themselves this nominal is a plan the agents can fly from where they are, so when it
-    /// keeps Δ the first linearisation around it is feasible.
+    /// The previous plan's positions shifted to start at the new s(0), extended at the end
+    /// by propagating its last state with zero input.
     fn shifted_nominal(&self, s0: &[DVector<f64>]) -> Option<Vec<Vec<[f64; 2]>>> {
         let (prev, shift) = self.previous_shift()?;
         let n_h = self.config.horizon;
@@ -401,11 +399,14 @@ impl Planner {
                 .zip(s0)
                 .map(|(t, s)| {
                     let mut out = vec![self.model.position(s)];
-                    let mut state = s.clone();
-                    for k in 0..n_h {
-                        let u = t.inputs.get(shift + k).unwrap_or(&zero);
-                        state = self.model.propagate(&state, u);
-                        out.push(self.model.position(&state));
+                    let mut last = t.states[n_h].clone();
+                    for k in 1..=n_h {
+                        if shift + k <= n_h {
+                            out.push(self.model.position(&t.states[shift + k]));
+                        } else {
+                            last = self.model.propagate(&last, &zero);
+                            out.push(self.model.position(&last));
+                        }
                     }
                     out
                 })
