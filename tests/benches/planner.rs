@@ -145,12 +145,16 @@ const CASES: [(&str, &str, usize); 4] = [
 ];
 
 fn mpc_calls(c: &mut Criterion) {
-    for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+    for solver in [
+        SolverKind::Centralised,
+        SolverKind::Distributed,
+        SolverKind::Corridors,
+    ] {
         let mut group = c.benchmark_group(format!("mpc_call/{solver}"));
         group.sample_size(10).warm_up_time(Duration::from_secs(1));
         let cpu_name = match solver {
             SolverKind::Centralised => "cpu",
-            SolverKind::Distributed => "per_agent_cpu",
+            SolverKind::Distributed | SolverKind::Corridors => "per_agent_cpu",
         };
         for (name, file, horizon) in CASES {
             let mut flight = Flight::new(file, solver, horizon);
@@ -217,7 +221,11 @@ fn percentiles() {
         "case", "solver", "calls", "wall med", "wall p99", "cpu med", "cpu p99", "cpu max", "first"
     );
     for (name, file, horizon) in CASES {
-        for solver in [SolverKind::Centralised, SolverKind::Distributed] {
+        for solver in [
+            SolverKind::Centralised,
+            SolverKind::Distributed,
+            SolverKind::Corridors,
+        ] {
             let mut flight = Flight::new(file, solver, horizon);
             let flights = if name == "m25_n10" { 1 } else { 4 };
             let (mut wall, mut cpu, mut first) = (Vec::new(), Vec::new(), Vec::new());

@@ -41,6 +41,9 @@ use messages::{AgentReport, CallSetup, Envelope, StopReason};
 /// How far below Δ an ADMM plan's predicted separation may fall and still be flown, m.
 pub const SEPARATION_SLACK_M: f64 = 0.01;
 
+/// An agent's own safety verdict: (agent, closest distance m, (neighbour, step)).
+type Check = (usize, f64, Option<(usize, usize)>);
+
 /// The result of one distributed call.
 pub(crate) struct DistributedRun {
     pub status: PlanStatus,
@@ -246,7 +249,7 @@ impl AdmmNetwork {
             return run;
         }
         let stops: Vec<StopReason> = reports.iter().map(|r| r.stop).collect();
-        let checks: Vec<(usize, f64, Option<(usize, usize)>)> = reports
+        let checks: Vec<Check> = reports
             .iter()
             .map(|r| (r.agent, r.closest_m, r.closest_to))
             .collect();

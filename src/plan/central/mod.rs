@@ -402,7 +402,7 @@ impl CentralSolver {
                 (a[0] - b[0]).hypot(a[1] - b[1])
             })
             .fold(f64::INFINITY, f64::min);
-        (closest < call.delta_m).then(|| call.delta_m - closest)
+        (closest < call.delta_m).then_some(call.delta_m - closest)
     }
 }
 

@@ -326,8 +326,8 @@ impl CorridorAgent {
             qp.set_plane(p.k, used[p.k], Some(p.h));
             used[p.k] += 1;
         }
-        for k in 1..=n_h {
-            for slot in used[k]..qp.per_step() {
+        for (k, &n) in used.iter().enumerate().skip(1) {
+            for slot in n..qp.per_step() {
                 qp.set_plane(k, slot, None);
             }
         }
