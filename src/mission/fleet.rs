@@ -10,59 +10,14 @@ use crate::control::OffboardLqr;
 use crate::profile::DroneConfig;
 
 use super::bringup::DroneLink;
+use super::core::failsafe::{BatteryWatch, StaleWatch};
 use super::snapshot::{EstimatorView, LinkState};
 use super::telemetry::{StateSample, StatusSample};
 
 /// Trail length kept for the map, samples (at the 20 Hz snapshot rate: 10 s).
 pub const TRAIL_LEN: usize = 200;
-/// A state estimate older than this is stale: the drone is flown on its own (failsafe), s.
-pub const STALE_STATE_S: f64 = 0.5;
 
-/// Where a drone is in its flight.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum DroneFlight {
-    /// On the floor, motors off.
-    Idle,
-    /// Off-board: switching the firmware to rate mode before take-off.
-    Preparing,
-    /// Climbing from `from_z_m` (at mission time `t0_s`).
-    TakingOff {
-        t0_s: f64,
-        from_z_m: f64,
-    },
-    Flying,
-    /// Descending from `from_z_m` (since `t0_s`).
-    Landing {
-        t0_s: f64,
-        from_z_m: f64,
-    },
-    /// Down, motors off.
-    Landed,
-    /// Emergency-stopped (motors cut, firmware locked).
-    Stopped,
-}
-
-impl DroneFlight {
-    /// True while the drone may be in the air.
-    pub fn airborne(self) -> bool {
-        matches!(
-            self,
-            Self::TakingOff { .. } | Self::Flying | Self::Landing { .. }
-        )
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Idle => "idle",
-            Self::Preparing => "preparing",
-            Self::TakingOff { .. } => "takeoff",
-            Self::Flying => "flying",
-            Self::Landing { .. } => "landing",
-            Self::Landed => "landed",
-            Self::Stopped => "stopped",
-        }
-    }
-}
+pub use super::core::DroneFlight;
 
 /// One drone as the mission knows it.
 pub struct DroneSlot {
@@ -103,12 +58,16 @@ pub struct DroneSlot {
     pub takeover: bool,
     /// Mission time of the last setpoint sent, s.
     pub last_setpoint_s: f64,
-    /// Warned about low battery already.
-    pub battery_warned: bool,
+    /// An estimate older than this is stale (`[failsafe] stale_telemetry_s`), s.
+    pub stale_s: f64,
+    pub battery: BatteryWatch,
+    pub stale: StaleWatch,
+    /// Vertical speed at the last confirmed touchdown, m/s.
+    pub touchdown_speed_mps: Option<f64>,
 }
 
 impl DroneSlot {
-    pub fn new(cfg: DroneConfig) -> Self {
+    pub fn new(cfg: DroneConfig, stale_s: f64) -> Self {
         let start = [cfg.start_m[0], cfg.start_m[1]];
         Self {
             cfg,
@@ -135,7 +94,10 @@ impl DroneSlot {
             lqr: None,
             takeover: false,
             last_setpoint_s: f64::NEG_INFINITY,
-            battery_warned: false,
+            stale_s,
+            battery: BatteryWatch::default(),
+            stale: StaleWatch::default(),
+            touchdown_speed_mps: None,
         }
     }
 
@@ -148,7 +110,7 @@ impl DroneSlot {
     pub fn fresh_state(&self, now_s: f64) -> Option<&StateSample> {
         self.state
             .as_ref()
-            .filter(|_| now_s - self.state_t_s <= STALE_STATE_S)
+            .filter(|_| now_s - self.state_t_s <= self.stale_s)
     }
 
     /// Estimated position, m.

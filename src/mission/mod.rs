@@ -6,10 +6,16 @@
 pub mod bringup;
 pub mod console;
 pub mod control;
+pub mod core;
+mod drone_events;
 pub mod fleet;
+mod flying;
 pub mod guard;
 pub mod headless;
 pub mod ladder;
+mod logging;
+mod operator;
+mod plan_tick;
 pub mod planning;
 pub mod predict;
 pub mod runner;

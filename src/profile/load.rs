@@ -135,6 +135,7 @@ fn validate(
     raw.record.validate("record", &mut problems);
     raw.mpc.validate("mpc", &mut problems);
     raw.sim.validate("sim", &mut problems);
+    raw.failsafe.validate(&mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -365,6 +366,7 @@ fn validate(
         mpc: raw.mpc,
         lqr: raw.lqr,
         sim: raw.sim,
+        failsafe: raw.failsafe,
     })
 }
 

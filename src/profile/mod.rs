@@ -10,6 +10,7 @@
 //! Frames and units: positions are metres in the shared world frame (x forward, y left,
 //! z up; the origin is the lab's chosen floor point); yaw in radians (0 = facing +x).
 
+mod failsafe;
 mod load;
 mod uri;
 
@@ -18,6 +19,7 @@ use std::path::PathBuf;
 
 use serde::Deserialize;
 
+pub use failsafe::FailsafeConfig;
 pub use load::{ProfileError, load_file, load_str};
 pub use uri::LinkUri;
 
@@ -90,6 +92,8 @@ pub(crate) struct ProfileFile {
     pub lqr: LqrConfig,
     #[serde(default)]
     pub sim: SimConfig,
+    #[serde(default)]
+    pub failsafe: FailsafeConfig,
 }
 
 /// One `[[drone]]` entry as written.
@@ -273,6 +277,7 @@ pub struct Profile {
     pub mpc: MpcConfig,
     pub lqr: LqrConfig,
     pub sim: SimConfig,
+    pub failsafe: FailsafeConfig,
 }
 
 impl Profile {

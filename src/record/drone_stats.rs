@@ -43,6 +43,7 @@ pub(super) struct DroneAcc {
     path_m: f64,
     segments: Vec<Segment>,
     min_battery_v: Option<f64>,
+    touchdown_speed_mps: Option<f64>,
     link: Option<LinkAcc>,
 }
 
@@ -122,9 +123,13 @@ impl DroneAcc {
         }
     }
 
-    pub(super) fn on_battery(&mut self, battery_v: f64) {
+    /// A status record: battery minimum and the latest touchdown speed.
+    pub(super) fn on_status(&mut self, battery_v: f64, touchdown_speed_mps: Option<f64>) {
         if let Some(v) = finite(battery_v) {
             self.min_battery_v = Some(self.min_battery_v.map_or(v, |m| m.min(v)));
+        }
+        if let Some(v) = touchdown_speed_mps.and_then(finite) {
+            self.touchdown_speed_mps = Some(v);
         }
     }
 
@@ -201,6 +206,7 @@ impl DroneAcc {
             settled_rms_m: (n > 0).then(|| (sq / n as f64).sqrt()),
             segments,
             min_battery_v: d.min_battery_v,
+            touchdown_speed_mps: d.touchdown_speed_mps,
             link,
         }
     }

@@ -117,7 +117,9 @@ impl FlightStats {
                 self.drone(drone)
                     .on_target(t_ns, msg.position_m, &msg.source)
             }
-            Record::Status { drone, msg } => self.drone(drone).on_battery(msg.battery_v),
+            Record::Status { drone, msg } => self
+                .drone(drone)
+                .on_status(msg.battery_v, msg.touchdown_speed_mps),
             Record::Link { drone, msg } => self.drone(drone).on_link(msg),
             Record::Setpoint { drone, .. }
             | Record::Console { drone, .. }

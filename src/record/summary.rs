@@ -65,6 +65,9 @@ pub struct DroneSummary {
     pub worst_final_error_m: Option<f64>,
     pub settled_rms_m: Option<f64>,
     pub min_battery_v: Option<f64>,
+    /// Descent speed at its last confirmed touchdown, m/s (`None`: never confirmed down).
+    #[serde(default)]
+    pub touchdown_speed_mps: Option<f64>,
     pub link: Option<LinkSummary>,
 }
 
@@ -214,19 +217,28 @@ impl fmt::Display for FlightSummary {
         )?;
         writeln!(
             f,
-            "  {:<8} {:>8} {:>9} {:>13} {:>12} {:>9} {:>7}",
-            "drone", "path m", "reached", "worst final m", "settled RMS", "min batt", "states"
+            "  {:<8} {:>8} {:>9} {:>13} {:>12} {:>9} {:>11} {:>7}",
+            "drone",
+            "path m",
+            "reached",
+            "worst final m",
+            "settled RMS",
+            "min batt",
+            "touchdown",
+            "states"
         )?;
         for d in &self.drones {
             writeln!(
                 f,
-                "  {:<8} {:>8.2} {:>9} {:>13} {:>12} {:>9} {:>7}",
+                "  {:<8} {:>8.2} {:>9} {:>13} {:>12} {:>9} {:>11} {:>7}",
                 d.name,
                 d.path_length_m,
                 format!("{}/{}", d.targets_reached, d.targets_total),
                 opt(d.worst_final_error_m, 3),
                 opt(d.settled_rms_m, 4),
                 opt(d.min_battery_v, 2),
+                d.touchdown_speed_mps
+                    .map_or("-".to_string(), |v| format!("{v:.2} m/s")),
                 d.state_samples
             )?;
         }

@@ -276,6 +276,7 @@ impl SyntheticFlight {
                                 supervisor_bits: 0b11_0011,
                                 estimator_converged: true,
                                 flight_phase: "flying".into(),
+                                touchdown_speed_mps: None,
                             },
                         },
                     ));

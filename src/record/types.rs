@@ -221,6 +221,9 @@ pub struct DroneStatus {
     pub estimator_converged: bool,
     /// The console's flight phase for this drone (e.g. `idle`, `takeoff`, `flying`, `landing`).
     pub flight_phase: String,
+    /// Descent speed at the drone's last confirmed touchdown, m/s (absent until it lands).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub touchdown_speed_mps: Option<f64>,
 }
 
 /// `/<drone>/console`: one line of firmware console text.

@@ -1,0 +1,296 @@
+//! What the drones tell the mission: bring-up progress, connection, loss, telemetry and
+//! status, console lines, pings; and the off-board rate-mode switch before a take-off. Each
+//! is logged; a loss in flight makes the drone an obstacle for the others
+//! ([`super::core::failsafe::LostDrone`]); battery readings go through the battery rule.
+
+use crate::control::OffboardLqr;
+use crate::record::types::{DroneState, DroneStatus};
+use crate::record::{
+    EventKind, Record,
+    foxglove::{Time, Vector3},
+};
+
+use super::bringup::{self, DroneEvent};
+use super::control;
+use super::core::failsafe::{BatteryLevel, LostDrone, PM_LOW_POWER};
+use super::fleet::{DroneFlight, battery_name, supervisor_name};
+use super::runner::Mission;
+use super::snapshot::{EstimatorView, EventLevel, LinkState};
+
+impl Mission {
+    pub(super) fn start_bring_up(&mut self, i: usize) {
+        let slot = &mut self.slots[i];
+        if slot.connecting {
+            return;
+        }
+        slot.connecting = true;
+        slot.link = None;
+        slot.link_state = LinkState::Connecting("starting".into());
+        slot.estimator = EstimatorView::Unknown;
+        tokio::spawn(bringup::bring_up(
+            i,
+            slot.cfg.clone(),
+            self.env.clone(),
+            self.profile.flight.clone(),
+            self.drone_tx.clone(),
+        ));
+    }
+
+    pub(super) fn on_drone_event(&mut self, ev: DroneEvent, now_s: f64) {
+        match ev {
+            DroneEvent::Stage(i, s) => {
+                if self.slots[i].connecting {
+                    self.slots[i].link_state = LinkState::Connecting(s);
+                }
+            }
+            DroneEvent::Converging(i, spread) => {
+                self.slots[i].estimator = EstimatorView::Converging { spread };
+            }
+            DroneEvent::OriginSet(i, converged) => {
+                let [x, y, z] = self.slots[i].cfg.start_m;
+                if converged {
+                    self.slots[i].estimator = EstimatorView::Converged;
+                    self.event(
+                        EventLevel::Info,
+                        EventKind::Origin,
+                        Some(i),
+                        format!(
+                            "Kalman origin set to ({x:.2}, {y:.2}, {z:.2}) m; estimator converged"
+                        ),
+                    );
+                } else {
+                    self.slots[i].estimator = EstimatorView::TimedOut;
+                    self.event(
+                        EventLevel::Error,
+                        EventKind::Origin,
+                        Some(i),
+                        "estimator did not converge after the origin reset",
+                    );
+                }
+            }
+            DroneEvent::Ready(i, link) => {
+                let slot = &mut self.slots[i];
+                slot.connecting = false;
+                slot.link = Some(*link);
+                slot.link_state = LinkState::Connected;
+                slot.flight = DroneFlight::Idle;
+                let uri = slot.cfg.uri.to_string();
+                self.event(
+                    EventLevel::Info,
+                    EventKind::Connect,
+                    Some(i),
+                    format!("connected on {uri}"),
+                );
+            }
+            DroneEvent::Failed(i, reason) => {
+                let slot = &mut self.slots[i];
+                slot.connecting = false;
+                slot.link = None;
+                slot.link_state = LinkState::Failed(reason.clone());
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Connect,
+                    Some(i),
+                    format!("failed: {reason}"),
+                );
+            }
+            DroneEvent::Lost(i, reason) => {
+                let slot = &mut self.slots[i];
+                if slot.link.is_none() {
+                    return;
+                }
+                slot.link = None;
+                slot.link_state = LinkState::Lost(reason.clone());
+                let flight = slot.flight;
+                let airborne = flight.airborne();
+                if !airborne {
+                    self.event(
+                        EventLevel::Error,
+                        EventKind::Disconnect,
+                        Some(i),
+                        format!("link lost ({reason})"),
+                    );
+                    return;
+                }
+                slot.flight = DroneFlight::Stopped;
+                // Where it may still be, for the others: its last known position, grown by
+                // how far it can drift until the firmware has it down.
+                let p = slot
+                    .position()
+                    .unwrap_or([slot.hold_m[0], slot.hold_m[1], 0.5]);
+                let v = slot
+                    .state
+                    .map_or([0.0; 2], |s| [s.velocity_mps[0], s.velocity_mps[1]]);
+                let until = match flight {
+                    DroneFlight::FirmwareLanding { until_s, .. } => Some(until_s),
+                    _ => None,
+                };
+                let last_heard_s = slot.state_t_s.max(now_s - 10.0);
+                let lost = LostDrone::new(
+                    i,
+                    p,
+                    v,
+                    slot.plan_cmd.unwrap_or([0.0; 2]),
+                    last_heard_s,
+                    until,
+                );
+                self.lost.retain(|l| l.drone != i);
+                self.lost.push(lost);
+                let fs = &self.profile.failsafe;
+                let text = format!(
+                    "link lost in flight ({reason}); {} at ({:.2}, {:.2}, {:.2}) m; an obstacle of up to {:.2} m until {:.1} s",
+                    if until.is_some() {
+                        "the firmware's landing goes on"
+                    } else {
+                        "the firmware watchdog levels it out and stops it"
+                    },
+                    p[0],
+                    p[1],
+                    p[2],
+                    lost.drift_m(lost.down_at_s, fs),
+                    lost.down_at_s
+                );
+                self.event(EventLevel::Error, EventKind::Disconnect, Some(i), text);
+            }
+            DroneEvent::State(i, s) => {
+                let slot = &mut self.slots[i];
+                slot.state = Some(s);
+                slot.state_t_s = now_s;
+                let name = slot.cfg.name.clone();
+                let t = self.t_ns();
+                let msg = DroneState {
+                    timestamp: Time::from_ns(t),
+                    cf_time_ms: s.cf_time_ms,
+                    position_m: Vector3::from_array(s.position_m),
+                    velocity_mps: Vector3::from_array(s.velocity_mps),
+                    roll_rad: s.attitude_rad[0],
+                    pitch_rad: s.attitude_rad[1],
+                    yaw_rad: s.attitude_rad[2],
+                };
+                self.logbook.log(t, Record::State { drone: name, msg });
+            }
+            DroneEvent::Status(i, s) => {
+                self.slots[i].status = Some(s);
+                self.on_battery(i, s.battery_v, s.battery_state, now_s);
+                let slot = &self.slots[i];
+                let t = self.t_ns();
+                let msg = DroneStatus {
+                    timestamp: Time::from_ns(t),
+                    battery_v: s.battery_v,
+                    battery_state: battery_name(s.battery_state).into(),
+                    supervisor_state: supervisor_name(s.supervisor_bits).into(),
+                    supervisor_bits: s.supervisor_bits,
+                    estimator_converged: slot.estimator == EstimatorView::Converged,
+                    flight_phase: slot.flight.name().into(),
+                    touchdown_speed_mps: slot.touchdown_speed_mps,
+                };
+                let drone = slot.cfg.name.clone();
+                self.logbook.log(t, Record::Status { drone, msg });
+            }
+            DroneEvent::Console(i, line) => {
+                let t = self.t_ns();
+                let drone = self.slots[i].cfg.name.clone();
+                self.logbook.log(
+                    t,
+                    Record::Console {
+                        drone,
+                        msg: crate::record::types::ConsoleLine {
+                            timestamp: Time::from_ns(t),
+                            text: line,
+                        },
+                    },
+                );
+            }
+            DroneEvent::Ping(i, rtt) => {
+                let p = &mut self.slots[i].pings;
+                p.push_back(rtt);
+                if p.len() > 10 {
+                    p.pop_front();
+                }
+            }
+            DroneEvent::Warning(i, text) => {
+                self.event(EventLevel::Warning, EventKind::Info, Some(i), text);
+            }
+        }
+    }
+
+    /// A drone finished switching to (or from) rate mode for off-board flight.
+    pub(super) async fn on_prepared(&mut self, i: usize, r: Result<(), String>, now_s: f64) {
+        if self.slots[i].flight != DroneFlight::Preparing {
+            return;
+        }
+        match r {
+            Ok(()) => {
+                let Some(cf) = self.slots[i].link.as_ref().map(|l| l.cf.clone()) else {
+                    return;
+                };
+                control::send_rpyt_zero(&cf).await;
+                match OffboardLqr::new(&self.profile.vehicle, &self.profile.lqr) {
+                    Ok(lqr) => {
+                        self.slots[i].lqr = Some(lqr);
+                        self.begin_takeoff(i, now_s);
+                    }
+                    Err(e) => {
+                        self.slots[i].flight = DroneFlight::Idle;
+                        self.event(
+                            EventLevel::Error,
+                            EventKind::Error,
+                            Some(i),
+                            format!("off-board LQR design failed: {e}"),
+                        );
+                    }
+                }
+            }
+            Err(e) => {
+                self.slots[i].flight = DroneFlight::Idle;
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Takeoff,
+                    Some(i),
+                    format!("cannot enter rate mode: {e}"),
+                );
+            }
+        }
+    }
+
+    /// A battery reading of drone `i`: warn, or land it when critical.
+    fn on_battery(&mut self, i: usize, battery_v: f64, pm_state: i8, now_s: f64) {
+        let fs = self.profile.failsafe.clone();
+        let airborne = self.slots[i].flight.airborne();
+        let Some(level) = self.slots[i]
+            .battery
+            .update(now_s, battery_v, pm_state, airborne, &fs)
+        else {
+            return;
+        };
+        let low_power = if pm_state == PM_LOW_POWER {
+            "; the firmware reports low power"
+        } else {
+            ""
+        };
+        match level {
+            BatteryLevel::Warning => self.event(
+                EventLevel::Warning,
+                EventKind::Failsafe,
+                Some(i),
+                format!(
+                    "battery warning: {battery_v:.2} V under load (< {:.2} V){low_power}: land soon",
+                    fs.battery_warning_v
+                ),
+            ),
+            BatteryLevel::Critical => {
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Failsafe,
+                    Some(i),
+                    format!(
+                        "battery CRITICAL: {battery_v:.2} V under load (critical {:.2} V){low_power}: landing",
+                        fs.battery_critical_v
+                    ),
+                );
+                self.begin_landing(i, now_s);
+            }
+            BatteryLevel::Ok => {}
+        }
+    }
+}

@@ -1,0 +1,400 @@
+//! The control tick (100 Hz): for every airborne drone, the failsafes of this tick
+//! (geofence, stale telemetry), one step of its flight state machine
+//! ([`super::core::flight`]) and what that step asks for — a setpoint at the step's height
+//! (on-board hover setpoint from the plan or the hold law; off-board LQR), motors off at a
+//! confirmed touchdown, or the hand-over to the firmware's high-level landing.
+//!
+//! Units: m, m/s, rad; mission time s.
+
+use crazyflie_lib::Crazyflie;
+
+use crate::control::Reference;
+use crate::profile::FlightMode;
+use crate::record::EventKind;
+use crate::record::types::SetpointCommand;
+
+use super::control::{self, hold_velocity};
+use super::core::failsafe::{self, Freshness, LostDrone, Obstacle, PlanPath};
+use super::core::{DroneFlight, FlightChange, FlightRules, Fresh};
+use super::runner::{CONTROL_PERIOD_S, Mission};
+use super::snapshot::EventLevel;
+
+/// The firmware's landing is asked for this many times (a lost packet must not leave the
+/// drone hovering): repeated high-level `land` commands replan from where it is.
+const FIRMWARE_LAND_SENDS: usize = 2;
+
+fn speed_text(speed_mps: Option<f64>) -> String {
+    speed_mps.map_or("touchdown speed unknown".into(), |v| {
+        format!("touchdown {v:.2} m/s")
+    })
+}
+
+impl Mission {
+    pub(super) fn flight_rules(&self) -> FlightRules {
+        FlightRules::new(&self.profile.flight, &self.profile.failsafe)
+    }
+
+    /// Where the others must not go: drones lost in flight until known down, airborne
+    /// drones whose telemetry is stale, each at its last known position growing with its
+    /// drift, and drones landing (no longer planned) where they descend.
+    pub(super) fn obstacles(&self, now_s: f64) -> Vec<Obstacle> {
+        let mut out: Vec<Obstacle> = self
+            .lost
+            .iter()
+            .filter(|l| l.in_the_air(now_s))
+            .map(|l| Obstacle::of(*l))
+            .collect();
+        for (i, s) in self.slots.iter().enumerate() {
+            if !s.flight.airborne() || s.link.is_none() {
+                continue;
+            }
+            let Some(st) = s.state else { continue };
+            let fresh = s.fresh_state(now_s).is_some();
+            let landing = matches!(
+                s.flight,
+                DroneFlight::Landing { .. } | DroneFlight::FirmwareLanding { .. }
+            );
+            // Unseen (stale) drones drift from where they were last seen; landing drones
+            // are no planner agents any more: the others keep clear of where they descend.
+            if fresh && !landing {
+                continue;
+            }
+            let (heard_s, command) = if fresh {
+                (now_s, [0.0; 2])
+            } else {
+                (s.state_t_s, s.plan_cmd.unwrap_or([0.0; 2]))
+            };
+            out.push(Obstacle::of(LostDrone::new(
+                i,
+                st.position_m,
+                [st.velocity_mps[0], st.velocity_mps[1]],
+                command,
+                heard_s,
+                None,
+            )));
+        }
+        out
+    }
+
+    /// Pause the planned flight while any planned drone's plan crosses an obstacle: every
+    /// planned drone holds where it is (holding together keeps the plan's separation),
+    /// until no plan does.
+    fn update_obstacle_hold(&mut self, now_s: f64) {
+        let obstacles = self.obstacles(now_s);
+        let clearance_m = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let period_s = self.planner.period_s();
+        let fs = &self.profile.failsafe;
+        let conflict = self.planner_on
+            && self
+                .slots
+                .iter()
+                .enumerate()
+                .find_map(|(i, s)| {
+                    if s.flight != DroneFlight::Flying || obstacles.iter().any(|o| o.drone == i) {
+                        return None;
+                    }
+                    let p = s.fresh_state(now_s)?.position_m;
+                    let path = PlanPath {
+                        position_m: [p[0], p[1]],
+                        plan_m: &s.plan_m,
+                        plan_t0_s: s.plan_t0_s,
+                        period_s,
+                    };
+                    obstacles
+                        .iter()
+                        .find(|o| failsafe::plan_conflicts(&path, now_s, o, clearance_m, fs))
+                        .map(|o| (i, o.drone))
+                })
+                .is_some();
+        if conflict == self.obstacle_hold {
+            return;
+        }
+        self.obstacle_hold = conflict;
+        if conflict {
+            for s in &mut self.slots {
+                if s.flight == DroneFlight::Flying
+                    && let Some(p) = s.position()
+                {
+                    s.hold_m = [p[0], p[1]];
+                }
+            }
+            let names: Vec<String> = obstacles
+                .iter()
+                .map(|o| self.slots[o.drone].cfg.name.clone())
+                .collect();
+            self.event(
+                EventLevel::Error,
+                EventKind::Failsafe,
+                None,
+                format!(
+                    "holding: a plan crosses where {} may be (lost, unseen or landing: kept as an obstacle)",
+                    names.join(", ")
+                ),
+            );
+        } else {
+            self.event(
+                EventLevel::Info,
+                EventKind::Failsafe,
+                None,
+                "plans clear of every obstacle: flying on",
+            );
+        }
+    }
+
+    pub(super) async fn control_tick(&mut self, now_s: f64, setpoint_due: bool) {
+        let rules = self.flight_rules();
+        let fs = self.profile.failsafe.clone();
+        self.update_obstacle_hold(now_s);
+        for i in 0..self.slots.len() {
+            let phase = self.slots[i].flight;
+            if !phase.airborne() {
+                continue;
+            }
+            let Some(cf) = self.slots[i].link.as_ref().map(|l| l.cf.clone()) else {
+                continue;
+            };
+            // Geofence: far outside the arena → land this drone.
+            if let (Some(a), Some(p)) = (&self.profile.arena, self.slots[i].position())
+                && phase == DroneFlight::Flying
+                && failsafe::outside_geofence(p, a, fs.geofence_slack_m)
+            {
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Failsafe,
+                    Some(i),
+                    format!(
+                        "left the arena at ({:.2}, {:.2}, {:.2}) m: landing",
+                        p[0], p[1], p[2]
+                    ),
+                );
+                self.begin_landing(i, now_s);
+                continue;
+            }
+            // Stale telemetry: the firmware holds the drone; too long, the firmware lands it.
+            if phase.host_flown() {
+                let age_s = now_s - self.slots[i].state_t_s;
+                match self.slots[i].stale.update(age_s, &fs) {
+                    Some(Freshness::Stale) => self.event(
+                        EventLevel::Warning,
+                        EventKind::Failsafe,
+                        Some(i),
+                        format!(
+                            "telemetry stale (no estimate for {:.1} s): holding on the firmware",
+                            age_s.min(1e3)
+                        ),
+                    ),
+                    Some(Freshness::StaleLand) => {
+                        let z = self.slots[i].position().map_or(rules.height_m, |p| p[2]);
+                        if let Some(d) = self.slots[i].flight.hand_to_firmware(now_s, z, &rules) {
+                            self.event(
+                                EventLevel::Error,
+                                EventKind::Failsafe,
+                                Some(i),
+                                format!(
+                                    "telemetry stale for {:.1} s: handed to the firmware's landing ({d:.1} s)",
+                                    fs.stale_land_s
+                                ),
+                            );
+                            self.firmware_land(i, &cf, d).await;
+                            continue;
+                        }
+                    }
+                    Some(Freshness::Fresh) => self.event(
+                        EventLevel::Info,
+                        EventKind::Failsafe,
+                        Some(i),
+                        "telemetry fresh again",
+                    ),
+                    None => {}
+                }
+            }
+            let state = self.slots[i].fresh_state(now_s).copied();
+            let fresh = state.map(|s| Fresh {
+                z_m: s.position_m[2],
+                vz_mps: s.velocity_mps[2],
+            });
+            let step = self.slots[i].flight.step(now_s, fresh, &rules);
+            match step.change {
+                Some(FlightChange::Touchdown { speed_mps }) => {
+                    control::send_stop(&cf).await;
+                    self.record_setpoint(i, SetpointCommand::Stop);
+                    self.on_down(i, speed_mps, &cf);
+                    self.event(
+                        EventLevel::Info,
+                        EventKind::Land,
+                        Some(i),
+                        format!("landed ({}); motors off", speed_text(speed_mps)),
+                    );
+                    continue;
+                }
+                Some(FlightChange::HandToFirmware {
+                    from_z_m,
+                    duration_s,
+                }) => {
+                    self.event(
+                        EventLevel::Warning,
+                        EventKind::Failsafe,
+                        Some(i),
+                        format!(
+                            "not confirmed down ({}): handed to the firmware's landing from {from_z_m:.2} m",
+                            match state {
+                                Some(s) => format!("estimate {:.2} m, {:+.2} m/s", s.position_m[2], s.velocity_mps[2]),
+                                None => "no fresh telemetry".into(),
+                            }
+                        ),
+                    );
+                    self.firmware_land(i, &cf, duration_s).await;
+                    continue;
+                }
+                Some(FlightChange::FirmwareTouchdown { speed_mps }) => {
+                    control::send_stop(&cf).await;
+                    self.record_setpoint(i, SetpointCommand::Stop);
+                    self.on_down(i, speed_mps, &cf);
+                    self.event(
+                        EventLevel::Info,
+                        EventKind::Land,
+                        Some(i),
+                        format!(
+                            "landed by the firmware's landing ({}); motors off",
+                            speed_text(speed_mps)
+                        ),
+                    );
+                    continue;
+                }
+                Some(FlightChange::Unconfirmed) => {
+                    self.event(
+                        EventLevel::Error,
+                        EventKind::Failsafe,
+                        Some(i),
+                        "landing UNCONFIRMED: the firmware's landing should be over but no fresh telemetry shows the drone down; check it",
+                    );
+                    continue;
+                }
+                Some(FlightChange::Airborne) | None => {}
+            }
+            let Some(z_ref) = step.z_ref_m else { continue };
+            let phase = self.slots[i].flight;
+            let slot = &self.slots[i];
+            let planned = (phase == DroneFlight::Flying && self.planner_on && !self.obstacle_hold)
+                .then_some(slot.plan_cmd)
+                .flatten();
+            let offboard = self.mode == FlightMode::Offboard && slot.lqr.is_some();
+            if offboard && state.is_none() && !slot.takeover {
+                self.slots[i].takeover = true;
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Failsafe,
+                    Some(i),
+                    "telemetry stale in off-board flight: the firmware's own controller takes over (hover)",
+                );
+            }
+            let slot = &self.slots[i];
+            let cmd = if offboard && !slot.takeover {
+                let Some(st) = state else { continue };
+                let reference = self.offboard_reference(i, now_s, z_ref);
+                let map = self.thrust_map;
+                let slot = &mut self.slots[i];
+                let Some(lqr) = slot.lqr.as_mut() else {
+                    continue;
+                };
+                let (cmd, _ok) =
+                    control::send_offboard(&cf, lqr, &map, &st, &reference, CONTROL_PERIOD_S).await;
+                cmd
+            } else {
+                if !setpoint_due {
+                    continue;
+                }
+                let (v, yaw) = match state {
+                    Some(st) => (
+                        planned.unwrap_or_else(|| hold_velocity(slot.hold_m, st.position_m)),
+                        st.attitude_rad[2],
+                    ),
+                    // No fresh estimate: ask the firmware to hold still at the height.
+                    None => ([0.0, 0.0], slot.cfg.start_yaw_rad),
+                };
+                let (cmd, _ok) = control::send_hover(&cf, v, yaw, z_ref).await;
+                cmd
+            };
+            self.slots[i].last_setpoint_s = now_s;
+            self.slots[i].command = control::describe(&cmd);
+            self.record_setpoint(i, cmd);
+        }
+    }
+
+    /// Drone `i` is confirmed down: keep its touchdown speed, drop its controller, give the
+    /// firmware its angle mode back after off-board flight.
+    fn on_down(&mut self, i: usize, speed_mps: Option<f64>, cf: &std::sync::Arc<Crazyflie>) {
+        let slot = &mut self.slots[i];
+        slot.touchdown_speed_mps = speed_mps;
+        slot.lqr = None;
+        slot.plan_cmd = None;
+        if self.mode == FlightMode::Offboard {
+            let cf = cf.clone();
+            tokio::spawn(async move {
+                let _ = control::set_rate_mode(&cf, false).await;
+            });
+        }
+    }
+
+    /// Hand drone `i` to the firmware's high-level landing: stop streaming (notify, so the
+    /// high-level commander's priority wins again: `commander.c`, `commanderRelaxPriority`)
+    /// and ask it to land to the floor over `duration_s`. It flies that on board, whatever
+    /// the link does next.
+    pub(super) async fn firmware_land(&mut self, i: usize, cf: &Crazyflie, duration_s: f64) {
+        for _ in 0..FIRMWARE_LAND_SENDS {
+            let _ = cf.commander.notify_setpoint_stop(0).await;
+            let _ = cf
+                .high_level_commander
+                .land(0.0, None, duration_s as f32, None)
+                .await;
+        }
+        let slot = &mut self.slots[i];
+        slot.plan_cmd = None;
+        slot.command = format!("firmware landing ({duration_s:.1} s)");
+    }
+
+    /// The off-board LQR's reference for drone `i` at `now_s`, at height `z_ref`: while the
+    /// planner drives the drone, the plan's state interpolated a step ahead — position,
+    /// velocity and tilt, so the LQR tracks the planned trajectory with its velocity and
+    /// attitude as feed-forward instead of chasing positions; otherwise the hold point, at
+    /// rest, level.
+    pub(super) fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> Reference {
+        use crate::model::PlanningModel as Pm;
+        let slot = &self.slots[i];
+        let t = self.planner.period_s();
+        let yaw = slot.cfg.start_yaw_rad;
+        let states = &slot.plan_states;
+        let planned = self.planner_on
+            && !self.obstacle_hold
+            && slot.flight == DroneFlight::Flying
+            && states.len() >= 2
+            && states
+                .iter()
+                .all(|s| s.len() > Pm::TILT[0].max(Pm::TILT[1]));
+        if !planned {
+            return Reference {
+                position_m: [slot.hold_m[0], slot.hold_m[1], z_ref],
+                yaw_rad: yaw,
+                ..Default::default()
+            };
+        }
+        let last = states.len() - 1;
+        // One step ahead of the plan's clock: the LQR closes on its reference with a lag of
+        // about a period. Measured on sim-3 off-board (minimum separation, Δ = 0.33 m):
+        // 0.345 m with the lead, 0.336 m without; ten drones 0.342 m against 0.207 m.
+        let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, last as f64);
+        let k = (f.floor() as usize).min(last - 1);
+        let a = f - k as f64;
+        let at = |row: usize| states[k][row] * (1.0 - a) + states[k + 1][row] * a;
+        let [pitch_w, roll_w] = Pm::TILT.map(at);
+        // World-frame tilt → body Euler angles at the heading (the inverse of
+        // `PlanningModel::state_from_measurement`).
+        let (sy, cy) = yaw.sin_cos();
+        Reference {
+            position_m: [at(Pm::POSITION[0]), at(Pm::POSITION[1]), z_ref],
+            velocity_mps: [at(Pm::VELOCITY[0]), at(Pm::VELOCITY[1]), 0.0],
+            attitude_rad: [sy * pitch_w + cy * roll_w, cy * pitch_w - sy * roll_w],
+            yaw_rad: yaw,
+        }
+    }
+}

@@ -1,0 +1,200 @@
+//! What the mission writes besides events: targets and setpoints as they are sent, the
+//! separation monitor (20 Hz, `/separation` and its alarm events), the scene and transforms
+//! (10 Hz, `/scene`, `/tf`) and the link statistics (1 Hz, `/cfN/link`).
+//!
+//! Units: m, m/s, packets/s; log times in ns since the Unix epoch.
+
+use crate::record::types::{DroneState, LinkStats, Setpoint, Target};
+use crate::record::{
+    EventKind, Record,
+    foxglove::{Time, Vector3},
+    scene,
+};
+
+use super::fleet::TRAIL_LEN;
+use super::runner::Mission;
+use super::snapshot::{AlarmLevel, EventLevel};
+
+impl Mission {
+    /// Record drone `i`'s target (at flight height; `landing` targets are on the floor).
+    pub(super) fn log_target(&mut self, i: usize, source: &str) {
+        let t = self.t_ns();
+        let slot = &self.slots[i];
+        let z = if source == "land" {
+            0.0
+        } else {
+            self.profile.flight.height_m
+        };
+        let msg = Target {
+            timestamp: Time::from_ns(t),
+            position_m: Vector3::new(slot.target_m[0], slot.target_m[1], z),
+            yaw_rad: slot.cfg.start_yaw_rad,
+            source: source.into(),
+        };
+        let drone = slot.cfg.name.clone();
+        self.logbook.log(t, Record::Target { drone, msg });
+    }
+
+    pub(super) fn record_setpoint(
+        &mut self,
+        i: usize,
+        command: crate::record::types::SetpointCommand,
+    ) {
+        let t = self.t_ns();
+        let drone = self.slots[i].cfg.name.clone();
+        self.logbook.log(
+            t,
+            Record::Setpoint {
+                drone,
+                msg: Setpoint {
+                    timestamp: Time::from_ns(t),
+                    command,
+                },
+            },
+        );
+    }
+
+    pub(super) fn separation_tick(&mut self, now_s: f64) {
+        let positions: Vec<Option<[f64; 3]>> = self
+            .slots
+            .iter()
+            .map(|s| if s.active() { s.position() } else { None })
+            .collect();
+        for (slot, p) in self.slots.iter_mut().zip(&positions) {
+            if let Some(p) = p {
+                slot.trail.push_back([p[0], p[1]]);
+                if slot.trail.len() > TRAIL_LEN {
+                    slot.trail.pop_front();
+                }
+            }
+        }
+        let change = self.separation.update(now_s, &positions);
+        let t = self.t_ns();
+        let named: Vec<(&str, [f64; 3])> = self
+            .slots
+            .iter()
+            .zip(&positions)
+            .filter_map(|(s, p)| p.map(|p| (s.cfg.name.as_str(), p)))
+            .collect();
+        if named.len() >= 2 {
+            let sep = scene::separation(
+                t,
+                named,
+                self.profile.flight.safety_radius_m,
+                self.profile.flight.alarm_margin_m,
+            );
+            self.logbook.log(t, Record::Separation(sep));
+        }
+        if let Some(c) = change {
+            let pair = c.pair.map(|(a, b, d)| {
+                format!(
+                    "{}–{} {:.3} m",
+                    self.slots[a].cfg.name, self.slots[b].cfg.name, d
+                )
+            });
+            let delta = self.profile.flight.safety_radius_m;
+            let margin = self.profile.flight.alarm_margin_m;
+            let pair = pair.unwrap_or_default();
+            match c.to {
+                AlarmLevel::Violation => self.event(
+                    EventLevel::Error,
+                    EventKind::Alarm,
+                    None,
+                    format!("SEPARATION VIOLATION {pair} < Δ {delta:.2} m"),
+                ),
+                AlarmLevel::Warning => self.event(
+                    EventLevel::Warning,
+                    EventKind::Alarm,
+                    None,
+                    format!("separation warning {pair} < Δ + {margin:.2} m"),
+                ),
+                AlarmLevel::Clear => {
+                    self.event(EventLevel::Info, EventKind::Alarm, None, "separation clear")
+                }
+            }
+        }
+    }
+
+    pub(super) fn scene_tick(&mut self, _now_s: f64) {
+        let t = self.t_ns();
+        let h = self.profile.flight.height_m;
+        let drones: Vec<scene::SceneDrone> = self
+            .slots
+            .iter()
+            .filter(|s| s.active())
+            .filter_map(|s| {
+                let p = s.position()?;
+                Some(scene::SceneDrone {
+                    name: s.cfg.name.clone(),
+                    position_m: p,
+                    target_m: s
+                        .flight
+                        .airborne()
+                        .then_some([s.target_m[0], s.target_m[1], h]),
+                    plan_m: s.plan_m.iter().map(|q| [q[0], q[1], h]).collect(),
+                })
+            })
+            .collect();
+        if drones.is_empty() {
+            return;
+        }
+        let states: Vec<(String, DroneState)> = self
+            .slots
+            .iter()
+            .filter(|s| s.active())
+            .filter_map(|s| {
+                let st = s.state?;
+                Some((
+                    s.cfg.name.clone(),
+                    DroneState {
+                        timestamp: Time::from_ns(t),
+                        cf_time_ms: st.cf_time_ms,
+                        position_m: Vector3::from_array(st.position_m),
+                        velocity_mps: Vector3::from_array(st.velocity_mps),
+                        roll_rad: st.attitude_rad[0],
+                        pitch_rad: st.attitude_rad[1],
+                        yaw_rad: st.attitude_rad[2],
+                    },
+                ))
+            })
+            .collect();
+        let update = scene::update(&scene::SceneInput {
+            t_ns: t,
+            frame_id: "world".into(),
+            delta_m: self.profile.flight.safety_radius_m,
+            alarm_margin_m: self.profile.flight.alarm_margin_m,
+            drones,
+        });
+        self.logbook.log(t, Record::Scene(update));
+        let tf = scene::transforms(t, "world", states.iter().map(|(n, s)| (n.as_str(), s)));
+        self.logbook.log(t, Record::Tf(tf));
+    }
+
+    pub(super) fn link_tick(&mut self, now_s: f64) {
+        let t = self.t_ns();
+        for i in 0..self.slots.len() {
+            let Some(link) = &self.slots[i].link else {
+                continue;
+            };
+            let (up, down) = link.probe.counters.packets();
+            let (t0, up0, down0) = self.slots[i].counters_at;
+            let dt = (now_s - t0).max(1e-3);
+            let pps = ((up - up0) as f64 / dt, (down - down0) as f64 / dt);
+            let slot = &mut self.slots[i];
+            slot.pps = pps;
+            slot.counters_at = (now_s, up, down);
+            let lost = slot.pings.iter().filter(|p| p.is_none()).count() as u64;
+            let msg = LinkStats {
+                timestamp: Time::from_ns(t),
+                ack_rate: slot.ack_rate().unwrap_or(f64::NAN),
+                latency_ms: slot.latency_ms(),
+                up_pps: pps.0,
+                down_pps: pps.1,
+                lost_total: lost,
+                ..Default::default()
+            };
+            let drone = slot.cfg.name.clone();
+            self.logbook.log(t, Record::Link { drone, msg });
+        }
+    }
+}

@@ -1,0 +1,319 @@
+//! The operator's actions carried out: the decisions come from [`super::core::actions`]
+//! (who takes off, who lands, what may change only on the floor, …); this file does what
+//! they need — spawning the rate-mode switch, starting bring-ups, logging targets and
+//! events — and derives the mission's phase each tick.
+
+use crate::profile::FlightMode;
+use crate::record::EventKind;
+
+use super::control;
+use super::core::actions::{self, DroneFacts, PhaseEvent};
+use super::fleet::DroneFlight;
+use super::runner::Mission;
+use super::snapshot::{Action, EstimatorView, EventLevel, LinkState, Phase};
+
+impl Mission {
+    /// The facts the core's rules read, one per drone.
+    pub(super) fn facts(&self) -> Vec<DroneFacts> {
+        self.slots
+            .iter()
+            .map(|s| DroneFacts {
+                flight: s.flight,
+                active: s.active(),
+                connecting: s.connecting,
+                excluded: s.excluded,
+                converged: s.estimator == EstimatorView::Converged,
+                link_down: matches!(s.link_state, LinkState::Failed(_) | LinkState::Lost(_)),
+            })
+            .collect()
+    }
+
+    pub(super) fn begin_takeoff(&mut self, i: usize, now_s: f64) {
+        let slot = &mut self.slots[i];
+        let p = slot.position().unwrap_or(slot.cfg.start_m);
+        if !slot.flight.take_off(now_s, p[2]) {
+            return;
+        }
+        slot.hold_m = [p[0], p[1]];
+        slot.target_m = slot.hold_m;
+        slot.takeover = false;
+        slot.touchdown_speed_mps = None;
+        self.ever_airborne[i] = true;
+        self.log_target(i, "takeoff");
+    }
+
+    pub(super) async fn on_action(&mut self, a: Action, now_s: f64) {
+        match a {
+            Action::TakeOff => self.take_off(now_s),
+            Action::Land => self.land_all(now_s),
+            Action::Quit => {
+                self.quit = true;
+                if self.slots.iter().any(|s| s.flight.airborne()) {
+                    self.event(
+                        EventLevel::Info,
+                        EventKind::Land,
+                        None,
+                        "quit: landing first",
+                    );
+                    self.land_all(now_s);
+                }
+            }
+            Action::StopAll => self.stop_all().await,
+            Action::TogglePlanner => {
+                if self.planner_on {
+                    self.stop_planner(now_s, "planner stopped by the operator; holding position");
+                } else {
+                    self.start_planner();
+                }
+            }
+            Action::NextFormation => self.next_formation(now_s),
+            Action::ToggleMode => match actions::toggle_mode(self.mode, &self.facts()) {
+                Ok(m) => {
+                    self.mode = m;
+                    self.event(
+                        EventLevel::Info,
+                        EventKind::Mode,
+                        None,
+                        format!("mode: {m}"),
+                    );
+                }
+                Err(why) => self.event(EventLevel::Warning, EventKind::Mode, None, why),
+            },
+            Action::ToggleSolver => {
+                let s = actions::toggle_solver(self.planner.solver());
+                self.planner.set_solver(s);
+                self.event(
+                    EventLevel::Info,
+                    EventKind::Mode,
+                    None,
+                    format!("solver: {s}"),
+                );
+            }
+            Action::RetryFailed => {
+                for i in actions::retry(&self.facts()) {
+                    self.event(EventLevel::Info, EventKind::Connect, Some(i), "retrying");
+                    self.start_bring_up(i);
+                }
+            }
+            Action::ToggleExclude(i) => match actions::toggle_exclude(&self.facts(), i) {
+                Ok(excluded) => {
+                    self.slots[i].excluded = excluded;
+                    let text = if excluded {
+                        "left out of the flight"
+                    } else {
+                        "back in the flight"
+                    };
+                    self.event(EventLevel::Info, EventKind::Info, Some(i), text);
+                }
+                Err(why) if i < self.slots.len() => {
+                    self.event(EventLevel::Warning, EventKind::Info, Some(i), why)
+                }
+                Err(_) => {}
+            },
+            Action::NudgeTarget { drone, dx_m, dy_m } => {
+                let Some(slot) = self.slots.get(drone) else {
+                    return;
+                };
+                let Some(t) = actions::nudge(
+                    slot.flight,
+                    slot.target_m,
+                    dx_m,
+                    dy_m,
+                    self.profile.arena.as_ref(),
+                ) else {
+                    return;
+                };
+                self.slots[drone].target_m = t;
+                self.log_target(drone, "manual");
+                if !self.planner_on {
+                    self.start_planner();
+                }
+            }
+        }
+    }
+
+    pub(super) fn take_off(&mut self, now_s: f64) {
+        let ready = match actions::take_off(self.phase, &self.facts()) {
+            Ok(r) => r,
+            Err(why) => {
+                let level = if matches!(self.phase, Phase::Ready | Phase::Landed) {
+                    EventLevel::Error
+                } else {
+                    EventLevel::Warning
+                };
+                self.event(level, EventKind::Takeoff, None, why);
+                return;
+            }
+        };
+        let mode = self.mode;
+        self.event(
+            EventLevel::Info,
+            EventKind::Takeoff,
+            None,
+            format!(
+                "take-off of {} drone{} to {:.2} m ({mode})",
+                ready.len(),
+                if ready.len() == 1 { "" } else { "s" },
+                self.profile.flight.height_m
+            ),
+        );
+        self.formation = None;
+        for i in ready {
+            match self.mode {
+                FlightMode::Onboard => self.begin_takeoff(i, now_s),
+                FlightMode::Offboard => {
+                    let Some(cf) = self.slots[i].link.as_ref().map(|l| l.cf.clone()) else {
+                        continue;
+                    };
+                    self.slots[i].flight = DroneFlight::Preparing;
+                    let tx = self.prep_tx.clone();
+                    tokio::spawn(async move {
+                        let r = control::set_rate_mode(&cf, true).await;
+                        let _ = tx.send((i, r));
+                    });
+                }
+            }
+        }
+        self.phase = Phase::TakingOff;
+    }
+
+    pub(super) fn land_all(&mut self, now_s: f64) {
+        if self.planner_on {
+            self.stop_planner(now_s, "planner stopped for landing");
+        }
+        let (land, cancel) = actions::land(&self.facts());
+        for &i in &land {
+            self.begin_landing(i, now_s);
+        }
+        for i in cancel {
+            self.slots[i].flight = DroneFlight::Idle;
+        }
+        let n = land.len();
+        if n > 0 {
+            self.phase = Phase::Landing;
+            self.event(
+                EventLevel::Info,
+                EventKind::Land,
+                None,
+                format!("landing {n} drone{}", if n == 1 { "" } else { "s" }),
+            );
+        }
+    }
+
+    pub(super) fn begin_landing(&mut self, i: usize, now_s: f64) {
+        let slot = &mut self.slots[i];
+        let p = slot
+            .position()
+            .unwrap_or([slot.hold_m[0], slot.hold_m[1], 0.3]);
+        if !slot.flight.land(now_s, p[2]) {
+            return;
+        }
+        slot.hold_m = [p[0], p[1]];
+        slot.target_m = slot.hold_m;
+        slot.plan_cmd = None;
+        self.log_target(i, "land");
+    }
+
+    pub(super) fn start_planner(&mut self) {
+        if let Err(why) = actions::start_planner(self.phase) {
+            self.event(EventLevel::Warning, EventKind::Info, None, why);
+            return;
+        }
+        self.planner_on = true;
+        let s = self.planner.solver();
+        self.event(
+            EventLevel::Info,
+            EventKind::Info,
+            None,
+            format!(
+                "planner started ({s}, N = {}, T = {:.2} s)",
+                self.planner.config().horizon,
+                self.planner.period_s()
+            ),
+        );
+    }
+
+    pub(super) fn stop_planner(&mut self, now_s: f64, why: &str) {
+        self.planner_on = false;
+        self.planner.stop();
+        for slot in &mut self.slots {
+            if slot.flight == DroneFlight::Flying
+                && let Some(p) = slot.position()
+            {
+                slot.hold_m = [p[0], p[1]];
+            }
+            slot.plan_cmd = None;
+            slot.plan_m.clear();
+            slot.plan_states.clear();
+        }
+        let _ = now_s;
+        self.last_plan_status = "stopped".into();
+        self.event(EventLevel::Info, EventKind::Info, None, why.to_string());
+    }
+
+    pub(super) fn next_formation(&mut self, now_s: f64) {
+        let next = match actions::next_formation(
+            self.phase,
+            self.formation,
+            self.profile.formations.len(),
+        ) {
+            Ok(n) => n,
+            Err(why) => {
+                self.event(EventLevel::Warning, EventKind::Formation, None, why);
+                return;
+            }
+        };
+        self.formation = Some(next);
+        self.formation_t0_s = now_s;
+        let f = self.profile.formations[next].clone();
+        for i in 0..self.slots.len() {
+            self.slots[i].target_m = f.targets_m[i];
+            if self.slots[i].flight == DroneFlight::Flying {
+                self.log_target(i, "formation");
+            }
+        }
+        self.event(
+            EventLevel::Info,
+            EventKind::Formation,
+            None,
+            format!(
+                "formation {}/{} `{}`",
+                next + 1,
+                self.profile.formations.len(),
+                f.name
+            ),
+        );
+        if !self.planner_on {
+            self.start_planner();
+        }
+    }
+
+    /// Derive the mission phase from the drones' phases.
+    pub(super) fn update_phase(&mut self) {
+        let (phase, ev) = actions::mission_phase(self.phase, &self.facts());
+        self.phase = phase;
+        match ev {
+            Some(PhaseEvent::Connected { ok, n }) => self.event(
+                EventLevel::Info,
+                EventKind::Connect,
+                None,
+                format!("{ok} of {n} drones connected and ready"),
+            ),
+            Some(PhaseEvent::Airborne) => self.event(
+                EventLevel::Info,
+                EventKind::Takeoff,
+                None,
+                "airborne and holding",
+            ),
+            Some(PhaseEvent::AllDown) => {
+                self.event(EventLevel::Info, EventKind::Land, None, "all drones down")
+            }
+            None => {}
+        }
+    }
+
+    /// Every drone that flew is down, and nothing is in the air or about to be.
+    pub(super) fn finished(&self) -> bool {
+        actions::finished(self.phase, &self.facts())
+    }
+}

@@ -1,0 +1,173 @@
+//! The planner tick of the mission (every `mpc.period_s`): gathers the flying drones' fresh
+//! estimates and targets, runs [`super::planning::PlannerLink::tick`], and takes in its
+//! result — the velocity references, the plans flown or the fallback, the planner's status
+//! events and the `/planner` record. Moved out of the runner as it was.
+
+use crate::record::{EventKind, Record, foxglove::Time, scene};
+
+use super::fleet::DroneFlight;
+use super::planning::AgentInput;
+use super::runner::Mission;
+use super::snapshot::{EventLevel, Phase};
+
+impl Mission {
+    pub(super) fn planner_tick(&mut self, now_s: f64) {
+        if !self.planner_on || self.phase != Phase::Flying {
+            return;
+        }
+        let inputs: Vec<AgentInput> = (0..self.slots.len())
+            .filter_map(|i| {
+                let s = &self.slots[i];
+                if s.flight != DroneFlight::Flying || !s.active() {
+                    return None;
+                }
+                let st = s.fresh_state(now_s)?;
+                let x = crate::model::PlanningModel::state_from_measurement(
+                    st.position_m,
+                    st.velocity_mps,
+                    st.attitude_rad[0],
+                    st.attitude_rad[1],
+                    st.attitude_rad[2],
+                );
+                Some(AgentInput {
+                    drone: i,
+                    state: x.iter().copied().collect(),
+                    target_m: s.target_m,
+                })
+            })
+            .collect();
+        if inputs.is_empty() {
+            return;
+        }
+        // Plan with a buffer above Δ: the drones track their plans with a few centimetres of
+        // error, and Δ is the distance they must keep, not the one they plan to.
+        let delta_plan = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let result = self.planner.tick(&inputs, delta_plan);
+        for (i, cmd) in &result.commands {
+            self.slots[*i].plan_cmd = Some(*cmd);
+        }
+        let period_ms = self.planner.period_s() * 1e3;
+        let t = self.t_ns();
+        if let Some(o) = &result.outcome {
+            let usable = o.is_usable();
+            let t0 = now_s; // p(0) of this plan is the state at the request time + T = now
+            let hold = matches!(o.fallback.kind, crate::plan::FallbackKind::HoldPosition);
+            for (k, (i, _)) in result.commands.iter().enumerate() {
+                // What the drones fly: a usable plan; else the fallback — the previous plan
+                // (kept, so it runs on shifted) or holding where each drone is. Off-board
+                // drones track the stored plan, so a rejected one must not replace it.
+                let slot = &mut self.slots[*i];
+                if usable {
+                    if let Some(a) = o.agents.get(k) {
+                        slot.plan_m = a.positions_m.clone();
+                        slot.plan_states = a.states.clone();
+                        slot.plan_t0_s = t0;
+                    }
+                } else if hold {
+                    slot.plan_m.clear();
+                    slot.plan_states.clear();
+                    if let Some(p) = slot.position() {
+                        slot.hold_m = [p[0], p[1]];
+                    }
+                }
+                if let Some(a) = o.agents.get(k) {
+                    let h = self.profile.flight.height_m;
+                    let pts: Vec<[f64; 3]> =
+                        a.positions_m.iter().map(|p| [p[0], p[1], h]).collect();
+                    let drone = self.slots[*i].cfg.name.clone();
+                    self.logbook.log(
+                        t,
+                        Record::Plan {
+                            drone,
+                            msg: scene::plan(t, "world", &pts),
+                        },
+                    );
+                }
+            }
+            self.last_plan_ms = o.timings.total_ms;
+            self.last_iterations = o.iterations as usize;
+            self.last_residuals = o
+                .residuals
+                .last()
+                .map_or((None, None), |r| (Some(r.primal_m), Some(r.dual)));
+            let holding = !usable;
+            if holding && !self.last_plan_holding {
+                let why = o.reason.clone().unwrap_or_default();
+                self.event(
+                    EventLevel::Warning,
+                    EventKind::Failsafe,
+                    None,
+                    format!("planner {}: {} ({why})", o.status, o.fallback.reason),
+                );
+            }
+            self.last_plan_holding = holding;
+            let recovering = o.status == crate::plan::PlanStatus::Recovering;
+            if recovering && !self.last_plan_recovering {
+                let why = o.reason.clone().unwrap_or_default();
+                self.event(
+                    EventLevel::Warning,
+                    EventKind::Failsafe,
+                    None,
+                    format!("planner {}: {why}", o.status),
+                );
+            }
+            self.last_plan_recovering = recovering;
+            self.last_plan_status = if usable {
+                o.status.to_string()
+            } else {
+                format!("{} (holding)", o.status)
+            };
+            self.logbook.log(
+                t,
+                Record::Planner(crate::record::types::PlannerCall {
+                    timestamp: Time::from_ns(t),
+                    solver: o.solver.to_string(),
+                    status: o.status.to_string(),
+                    objective: o.objective,
+                    iterations: o.iterations,
+                    assemble_ms: o.timings.assembly_ms,
+                    solve_ms: o.timings.solve_ms,
+                    total_ms: o.timings.total_ms,
+                    deadline_ms: period_ms,
+                    deadline_missed: false,
+                    admm_primal_residual: o.residuals.iter().map(|r| r.primal_m).collect(),
+                    admm_dual_residual: o.residuals.iter().map(|r| r.dual).collect(),
+                }),
+            );
+        } else if result.deadline_missed {
+            self.last_plan_status = "late (holding)".into();
+            self.last_plan_holding = true;
+            self.event(
+                EventLevel::Warning,
+                EventKind::Failsafe,
+                None,
+                format!("planner missed its {period_ms:.0} ms deadline; holding this period"),
+            );
+            self.logbook.log(
+                t,
+                Record::Planner(crate::record::types::PlannerCall {
+                    timestamp: Time::from_ns(t),
+                    solver: self.planner.solver().to_string(),
+                    status: "late".into(),
+                    objective: None,
+                    iterations: 0,
+                    assemble_ms: f64::NAN,
+                    solve_ms: f64::NAN,
+                    total_ms: f64::NAN,
+                    deadline_ms: period_ms,
+                    deadline_missed: true,
+                    admm_primal_residual: vec![],
+                    admm_dual_residual: vec![],
+                }),
+            );
+        }
+        if let Some(e) = result.error {
+            self.event(
+                EventLevel::Error,
+                EventKind::Error,
+                None,
+                format!("planner: {e}"),
+            );
+        }
+    }
+}
