@@ -169,6 +169,10 @@ fn a_link_cut_mid_crossing_keeps_the_lost_drone_as_an_obstacle() {
         },
     );
     let (out, truth, log) = fly(p, "fs-cut");
+    let t0 = log.start_ns().unwrap_or(0);
+    for e in log.events() {
+        println!("{:7.2} s {}", (e.t_ns - t0) as f64 * 1e-9, e.message);
+    }
     assert_eq!(out.failures.len(), 1, "{:?}", out.failures);
     assert!(
         out.failures[0].starts_with("cf1 failed"),
@@ -182,7 +186,21 @@ fn a_link_cut_mid_crossing_keeps_the_lost_drone_as_an_obstacle() {
         "{:?}",
         log.events().iter().map(|e| &e.message).collect::<Vec<_>>()
     );
-    println!("{:?}", lost[0]);
+    // Mid-crossing: cf1 was last seen near the centre, moving.
+    let seen = log
+        .states("cf1")
+        .last()
+        .map(|(_, st)| (st.position_m, st.velocity_mps))
+        .expect("cf1 states");
+    let (p, v) = (seen.0, seen.1);
+    println!(
+        "cf1 last seen at ({:.2}, {:.2}) m, v ({:.2}, {:.2}) m/s",
+        p.x, p.y, v.x, v.y
+    );
+    assert!(
+        p.x.hypot(p.y) < 0.5 && v.x.hypot(v.y) > 0.1,
+        "not mid-crossing"
+    );
     let hold = events(
         &log,
         EventKind::Failsafe,
@@ -204,7 +222,7 @@ fn a_link_cut_mid_crossing_keeps_the_lost_drone_as_an_obstacle() {
 }
 
 /// Mission-relative time of the cut, s (boot + connect + origin + take-off + 2 s of the swap).
-const CUT_AT_S: f64 = 11.0;
+const CUT_AT_S: f64 = 6.6;
 
 #[tokio::test(start_paused = true)]
 async fn the_firmware_landing_finishes_on_board_without_the_link() {

@@ -172,20 +172,7 @@ impl Mission {
             DroneEvent::Status(i, s) => {
                 self.slots[i].status = Some(s);
                 self.on_battery(i, s.battery_v, s.battery_state, now_s);
-                let slot = &self.slots[i];
-                let t = self.t_ns();
-                let msg = DroneStatus {
-                    timestamp: Time::from_ns(t),
-                    battery_v: s.battery_v,
-                    battery_state: battery_name(s.battery_state).into(),
-                    supervisor_state: supervisor_name(s.supervisor_bits).into(),
-                    supervisor_bits: s.supervisor_bits,
-                    estimator_converged: slot.estimator == EstimatorView::Converged,
-                    flight_phase: slot.flight.name().into(),
-                    touchdown_speed_mps: slot.touchdown_speed_mps,
-                };
-                let drone = slot.cfg.name.clone();
-                self.logbook.log(t, Record::Status { drone, msg });
+                self.log_status(i);
             }
             DroneEvent::Console(i, line) => {
                 let t = self.t_ns();
@@ -251,6 +238,25 @@ impl Mission {
                 );
             }
         }
+    }
+
+    /// Record drone `i`'s status (`/cfN/status`) from its latest status sample and flight.
+    pub(super) fn log_status(&mut self, i: usize) {
+        let slot = &self.slots[i];
+        let Some(s) = slot.status else { return };
+        let t = self.t_ns();
+        let msg = DroneStatus {
+            timestamp: Time::from_ns(t),
+            battery_v: s.battery_v,
+            battery_state: battery_name(s.battery_state).into(),
+            supervisor_state: supervisor_name(s.supervisor_bits).into(),
+            supervisor_bits: s.supervisor_bits,
+            estimator_converged: slot.estimator == EstimatorView::Converged,
+            flight_phase: slot.flight.name().into(),
+            touchdown_speed_mps: slot.touchdown_speed_mps,
+        };
+        let drone = slot.cfg.name.clone();
+        self.logbook.log(t, Record::Status { drone, msg });
     }
 
     /// A battery reading of drone `i`: warn, or land it when critical.

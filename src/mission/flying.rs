@@ -328,6 +328,9 @@ impl Mission {
         slot.touchdown_speed_mps = speed_mps;
         slot.lqr = None;
         slot.plan_cmd = None;
+        // The touchdown in the log now, not at the next status sample (the mission may end
+        // before it).
+        self.log_status(i);
         if self.mode == FlightMode::Offboard {
             let cf = cf.clone();
             tokio::spawn(async move {
