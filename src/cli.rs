@@ -537,7 +537,10 @@ fn soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     } else {
         "virtual radio, 20 % loss each way, 30 ms latency + 10 ms jitter"
     };
-    out(&format!("fault soak: {} seeds from {}, {faults}", a.seeds, a.first_seed));
+    out(&format!(
+        "fault soak: {} seeds from {}, {faults}",
+        a.seeds, a.first_seed
+    ));
     let mut runs = Vec::new();
     for seed in a.first_seed..a.first_seed + a.seeds {
         let r = soak::run_seed(seed, link)?;

@@ -42,7 +42,10 @@ async fn connect_all(
         .collect();
     let mut out = Vec::new();
     for t in tasks {
-        let (cf, probe) = t.await.unwrap().expect("connects through the virtual radio");
+        let (cf, probe) = t
+            .await
+            .unwrap()
+            .expect("connects through the virtual radio");
         out.push((Arc::new(cf), probe));
     }
     out
@@ -167,7 +170,11 @@ fn ten_drones_on_one_radio_at_the_shipped_rates_keep_their_telemetry() {
     let profile = common::load("profiles/sim-10.toml");
     let b = budget::budgets(&profile);
     assert_eq!(b.len(), 1, "all ten share virtual radio 0");
-    assert!(b[0].fits(), "{}", b[0].describe(profile.flight.telemetry_period_ms));
+    assert!(
+        b[0].fits(),
+        "{}",
+        b[0].describe(profile.flight.telemetry_period_ms)
+    );
     let t = stream(&profile, 8);
     // The radio is busy all the time (continuous polling) and no faster than its 1 ms
     // transactions allow.
@@ -194,7 +201,11 @@ fn ten_drones_at_100_hz_overload_the_radio_and_the_fit_repairs_it() {
     );
     let fit = budget::fit(&mut profile);
     assert!(!fit.budgets[0].fits());
-    assert!(fit.lines()[0].1.contains("OVER BUDGET"), "{:?}", fit.lines());
+    assert!(
+        fit.lines()[0].1.contains("OVER BUDGET"),
+        "{:?}",
+        fit.lines()
+    );
     assert!(profile.flight.telemetry_period_ms > 10);
     let fitted = stream(&profile, 6);
     assert!(fitted.fraction >= 0.9, "telemetry {:.3}", fitted.fraction);
@@ -224,10 +235,17 @@ fn connect_survives_heavy_radio_loss_and_the_toc_cache_skips_the_download() {
         assert!(c.acked < c.sent && c.retries > 0, "{c:?}");
         drop(cold);
         let cached = std::fs::read_dir(&dir).unwrap().count();
-        assert_eq!(cached, 2, "one log and one parameter TOC (same firmware on all drones)");
+        assert_eq!(
+            cached, 2,
+            "one log and one parameter TOC (same firmware on all drones)"
+        );
         let warm = connect_all(&profile, &fleet, &cache).await;
         let (up_warm, _) = warm[0].1.counters.packets();
-        assert_eq!(warm[0].0.log.names().len(), log_items, "the same TOC, from the cache");
+        assert_eq!(
+            warm[0].0.log.names().len(),
+            log_items,
+            "the same TOC, from the cache"
+        );
         assert!(
             up_warm * 4 < up_cold,
             "a cached connect sends far fewer packets: {up_warm} vs {up_cold}"

@@ -154,10 +154,7 @@ impl RadioBudget {
             100.0 * need / share,
         );
         if self.fits() {
-            return format!(
-                "{head}: fits (limit {:.0} %)",
-                100.0 * UTILISATION_LIMIT
-            );
+            return format!("{head}: fits (limit {:.0} %)", 100.0 * UTILISATION_LIMIT);
         }
         let over = 100.0 * (self.load - 1.0);
         match self.fitted_period_ms {

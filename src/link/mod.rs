@@ -21,8 +21,8 @@ pub mod udp;
 use std::sync::Arc;
 use std::time::Duration;
 
-use crazyflie_lib::crazyflie_link::{Connection, LinkContext};
 use crazyflie_lib::Crazyflie;
+use crazyflie_lib::crazyflie_link::{Connection, LinkContext};
 
 use crate::profile::LinkUri;
 pub use observe::{ConnectStage, LinkCounters, LinkProbe, ObservedConnection};

@@ -10,9 +10,13 @@
 //! Which requests (CRTP ports and channels as in the firmware's `crtp.h`, crazyflie-lib's
 //! subsystems): platform version queries (13/1); parameter TOC (2/0), read (2/1) and write
 //! (2/2: writing a value twice leaves it written); log TOC (5/0) and the log control commands
-//! reset, start, stop, create and delete (5/1). A create or delete that was resent can find
-//! its first copy done: the firmware then answers `EEXIST` (17) / `ENOENT` (2) (`log.c`), which
-//! is the success the lost first reply carried, and is passed on as success. Setpoints,
+//! reset, start, stop, create, append and delete (5/1). A create or delete that was resent can
+//! find its first copy done: the firmware then answers `EEXIST` (17) / `ENOENT` (2) (`log.c`),
+//! which is the success the lost first reply carried, and is passed on as success. An append
+//! resent after its reply was lost appends its variables a second time, at the end of the
+//! block: crazyflie-lib decodes a sample by its own variable list from the start and ignores
+//! what follows, so that costs only bytes; if they no longer fit, the firmware answers `E2BIG`
+//! (7) to the copy, which is passed on as the first copy's success. Setpoints,
 //! console and log data are streams and pass untouched; so does everything on a link that
 //! loses nothing (the radio's own ARQ already hides its losses: a resend there only happens
 //! when a reply is later than [`RESEND_AFTER`], and its duplicate is dropped).
@@ -35,6 +39,9 @@ const MAX_RESENDS: u32 = 50;
 const EXTRA_TTL: Duration = Duration::from_secs(5);
 
 const LOG_CONTROL_DELETE: u8 = 2;
+const LOG_CONTROL_APPEND: u8 = 1;
+const LOG_CONTROL_APPEND_V2: u8 = 7;
+const ERRNO_E2BIG: u8 = 7;
 const LOG_CONTROL_CREATE_V2: u8 = 6;
 const LOG_CONTROL_CREATE: u8 = 0;
 const ERRNO_ENOENT: u8 = 2;
@@ -54,9 +61,13 @@ fn reply_prefix(pk: &Packet) -> Option<usize> {
         (5, 0) if n >= 1 => Some(n.min(3)),
         (5, 1) if n >= 1 => match data[0] {
             5 => Some(1),
-            LOG_CONTROL_CREATE | LOG_CONTROL_CREATE_V2 | LOG_CONTROL_DELETE | 3 | 4 if n >= 2 => {
-                Some(2)
-            }
+            LOG_CONTROL_CREATE
+            | LOG_CONTROL_CREATE_V2
+            | LOG_CONTROL_APPEND
+            | LOG_CONTROL_APPEND_V2
+            | LOG_CONTROL_DELETE
+            | 3
+            | 4 if n >= 2 => Some(2),
             _ => None,
         },
         _ => None,
@@ -204,7 +215,9 @@ fn as_first_reply(req: &Pending, pk: Packet) -> Packet {
     }
     let done_already = matches!(
         (rq[0], data[2]),
-        (LOG_CONTROL_CREATE | LOG_CONTROL_CREATE_V2, ERRNO_EEXIST) | (LOG_CONTROL_DELETE, ERRNO_ENOENT)
+        (LOG_CONTROL_CREATE | LOG_CONTROL_CREATE_V2, ERRNO_EEXIST)
+            | (LOG_CONTROL_DELETE, ERRNO_ENOENT)
+            | (LOG_CONTROL_APPEND | LOG_CONTROL_APPEND_V2, ERRNO_E2BIG)
     );
     if !done_already {
         return pk;
@@ -278,9 +291,23 @@ mod tests {
 
     #[test]
     fn streams_are_not_retried_and_requests_are() {
-        assert!(reply_prefix(&Packet::new(7, 0, vec![0; 14])).is_none(), "setpoint");
-        assert!(reply_prefix(&Packet::new(5, 2, vec![0; 10])).is_none(), "log data");
-        assert!(reply_prefix(&Packet::new(5, 1, vec![7, 1, 2, 3])).is_none(), "append");
+        assert!(
+            reply_prefix(&Packet::new(7, 0, vec![0; 14])).is_none(),
+            "setpoint"
+        );
+        assert!(
+            reply_prefix(&Packet::new(5, 2, vec![0; 10])).is_none(),
+            "log data"
+        );
+        assert_eq!(
+            reply_prefix(&Packet::new(5, 1, vec![7, 1, 2, 3])),
+            Some(2),
+            "append"
+        );
+        assert!(
+            reply_prefix(&Packet::new(5, 1, vec![9, 1])).is_none(),
+            "unknown command"
+        );
         assert_eq!(reply_prefix(&Packet::new(2, 0, vec![2, 5, 0])), Some(3));
         assert_eq!(reply_prefix(&Packet::new(13, 1, vec![0])), Some(1));
         assert_eq!(reply_prefix(&Packet::new(2, 2, vec![4, 0, 9, 9])), Some(2));

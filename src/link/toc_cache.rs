@@ -109,7 +109,10 @@ mod tests {
         assert_eq!(default_dir(p("/c"), p("/x"), p("/h")), p("/c"));
         assert_eq!(default_dir(p("off"), p("/x"), p("/h")), None);
         assert_eq!(default_dir(None, p("/x"), p("/h")), p("/x/cfswarm/toc"));
-        assert_eq!(default_dir(None, p("rel"), p("/h")), p("/h/.cache/cfswarm/toc"));
+        assert_eq!(
+            default_dir(None, p("rel"), p("/h")),
+            p("/h/.cache/cfswarm/toc")
+        );
         assert_eq!(default_dir(None, None, None), None);
     }
 
@@ -119,7 +122,10 @@ mod tests {
         let c = DiskTocCache::at(&dir);
         assert_eq!(c.get_toc(&[1, 2, 3]), None);
         c.store_toc(&[1, 2, 3], r#"{"a.b":[0,"U8"]}"#);
-        assert_eq!(c.get_toc(&[1, 2, 3]).as_deref(), Some(r#"{"a.b":[0,"U8"]}"#));
+        assert_eq!(
+            c.get_toc(&[1, 2, 3]).as_deref(),
+            Some(r#"{"a.b":[0,"U8"]}"#)
+        );
         assert_eq!(c.get_toc(&[1, 2, 4]), None);
         std::fs::write(dir.join("010204.json"), "{trunc").unwrap();
         assert_eq!(c.get_toc(&[1, 2, 4]), None);

@@ -54,15 +54,16 @@ pub fn views(slots: &[DroneSlot]) -> Vec<RadioView> {
         .map(|(radio, ds)| {
             let stats: Vec<_> = ds.iter().filter_map(|d| d.radio.as_ref()).collect();
             let tx: f64 = stats.iter().map(|r| r.radio_send_rate as f64).sum();
-            let weighted = |f: &dyn Fn(&crazyflie_lib::crazyflie_link::RadioLinkStatistics) -> f64| {
-                (tx > 0.0).then(|| {
-                    stats
-                        .iter()
-                        .map(|r| f(r) * r.radio_send_rate as f64)
-                        .sum::<f64>()
-                        / tx
-                })
-            };
+            let weighted =
+                |f: &dyn Fn(&crazyflie_lib::crazyflie_link::RadioLinkStatistics) -> f64| {
+                    (tx > 0.0).then(|| {
+                        stats
+                            .iter()
+                            .map(|r| f(r) * r.radio_send_rate as f64)
+                            .sum::<f64>()
+                            / tx
+                    })
+                };
             let lat: Vec<f64> = ds.iter().filter_map(|d| d.latency_ms()).collect();
             RadioView {
                 radio,

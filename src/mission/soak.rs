@@ -22,6 +22,12 @@ use super::runner::MissionOptions;
 
 /// Δ of every soak mission, m (the default profile's).
 pub const DELTA_M: f64 = 0.33;
+/// The planner's margin over Δ in the soak, m: a link 30–40 ms late each way delays both
+/// the estimates and the setpoints by about a tenth of a second, which at the soak's speed
+/// is this much distance (the default profiles plan 3–5 cm over Δ on a clean link).
+pub const PLAN_MARGIN_M: f64 = 0.10;
+/// The planner's speed limit in the soak, m/s.
+pub const U_MAX_MPS: f64 = 0.7;
 /// The true separation every run must keep, as a fraction of Δ.
 pub const TRUE_SEPARATION_FRACTION: f64 = 0.95;
 
@@ -139,10 +145,10 @@ pub fn mission(seed: u64, uri: impl Fn(usize) -> String) -> Profile {
     }
     let mut t = format!(
         "name = \"soak-{seed}\"\nmode = \"onboard\"\n\
-         [flight]\nsafety_radius_m = {DELTA_M}\nalarm_margin_m = 0.05\nplan_margin_m = 0.05\n\
+         [flight]\nsafety_radius_m = {DELTA_M}\nalarm_margin_m = 0.05\nplan_margin_m = {PLAN_MARGIN_M}\n\
          height_m = 0.5\ntakeoff_s = 2.5\nland_s = 2.5\nconnect_timeout_s = 30.0\n\
          [arena]\nx_m = [-1.5, 1.5]\ny_m = [-1.5, 1.5]\nz_max_m = 2.0\n\
-         [sim]\nseed = {seed}\n[record]\nenabled = false\n"
+         [sim]\nseed = {seed}\n[record]\nenabled = false\n[mpc]\nu_max_mps = {U_MAX_MPS}\n"
     );
     for (i, s) in starts.iter().enumerate() {
         t.push_str(&format!(
@@ -171,6 +177,11 @@ pub fn mission(seed: u64, uri: impl Fn(usize) -> String) -> Profile {
     ));
     profile::load_str(&t, &format!("soak-{seed}.toml"), None)
         .expect("the soak's generated missions are valid profiles")
+}
+
+/// `CFSWARM_SOAK_VERBOSE=1` prints each flight's progress lines.
+fn verbose() -> bool {
+    std::env::var_os("CFSWARM_SOAK_VERBOSE").is_some_and(|v| v != "0")
 }
 
 fn min_pair_m(states: &[TruthState]) -> f64 {
@@ -212,16 +223,17 @@ fn judge(
 ) -> SoakRun {
     let r = &outcome.report;
     let mut failures = outcome.failures.clone();
-    let targets = r
-        .summary
-        .drones
-        .iter()
-        .fold((0, 0), |(a, b), d| (a + d.targets_reached, b + d.targets_total));
+    let targets = r.summary.drones.iter().fold((0, 0), |(a, b), d| {
+        (a + d.targets_reached, b + d.targets_total)
+    });
     if targets.0 < targets.1 {
         failures.push(format!("{} of {} targets reached", targets.0, targets.1));
     }
     if r.summary.drones.len() < drones {
-        failures.push(format!("{} of {drones} drones flew", r.summary.drones.len()));
+        failures.push(format!(
+            "{} of {drones} drones flew",
+            r.summary.drones.len()
+        ));
     }
     if min_true_m < TRUE_SEPARATION_FRACTION * DELTA_M {
         failures.push(format!(
@@ -255,7 +267,7 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     opts.run_kind = "soak".into();
     let (fleet_tx, fleet_rx) = tokio::sync::oneshot::channel();
     let t0 = tokio::time::Instant::now();
-    let flight = tokio::spawn(headless::fly_with(p, opts, false, Some(fleet_tx)));
+    let flight = tokio::spawn(headless::fly_with(p, opts, verbose(), Some(fleet_tx)));
     let fleet = fleet_rx.await.expect("the mission hands over its fleet");
     let min = Arc::new(Mutex::new(f64::INFINITY));
     let f2 = fleet.clone();
@@ -270,7 +282,9 @@ pub async fn run_sim(seed: u64) -> SoakRun {
         .radios()
         .values()
         .map(|r| r.counters())
-        .fold((0u64, 0u64, 0u64), |a, c| (a.0 + c.sent, a.1 + c.acked, a.2 + c.retries));
+        .fold((0u64, 0u64, 0u64), |a, c| {
+            (a.0 + c.sent, a.1 + c.acked, a.2 + c.retries)
+        });
     let radio = (c.0 > 0).then(|| (c.1 as f64 / c.0 as f64, c.2 as f64 / c.1.max(1) as f64));
     fleet.shutdown();
     let min_true = *min.lock().unwrap_or_else(|e| e.into_inner());
@@ -318,7 +332,7 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
         min.clone(),
     );
     let t0 = tokio::time::Instant::now();
-    let outcome = headless::fly(p, opts, false).await;
+    let outcome = headless::fly(p, opts, verbose()).await;
     tokio::time::sleep(Duration::from_secs(1)).await;
     sampler.abort();
     drop(servers);
@@ -421,7 +435,10 @@ mod tests {
                 let (dx, dy) = (tgt[0] - s[0], tgt[1] - s[1]);
                 let along = -(s[0] * dx + s[1] * dy) / (dx * dx + dy * dy);
                 let (cx, cy) = (s[0] + along * dx, s[1] + along * dy);
-                assert!((cx * cx + cy * cy).sqrt() < 0.2, "seed {seed}: path misses the centre");
+                assert!(
+                    (cx * cx + cy * cy).sqrt() < 0.2,
+                    "seed {seed}: path misses the centre"
+                );
             }
         }
         assert_eq!(sizes.len(), 4, "3, 4, 5 and 6 drones all occur: {sizes:?}");

@@ -151,7 +151,10 @@ impl VirtualRadio {
     /// Drones on this radio and how many have an open link.
     pub fn members(&self) -> (usize, usize) {
         let s = self.shared.lock().unwrap_or_else(|e| e.into_inner());
-        (s.members.len(), s.members.values().filter(|m| m.open).count())
+        (
+            s.members.len(),
+            s.members.values().filter(|m| m.open).count(),
+        )
     }
 
     /// The counters of every drone on this radio, summed.
@@ -311,7 +314,10 @@ impl RadioLink {
         if self.ack_payload.is_none() && !cut {
             self.ack_payload = peer.next_downlink();
         }
-        let data = self.up.front_due(t).map(|(_, queued, p)| (*queued, p.clone()));
+        let data = self
+            .up
+            .front_due(t)
+            .map(|(_, queued, p)| (*queued, p.clone()));
         let mut acked_after = None;
         for attempt in 0..=max_retries {
             if cut || self.rng.chance(f.uplink_loss) {
@@ -426,11 +432,7 @@ mod tests {
         let total: u64 = links.iter().map(|l| l.counters.sent).sum();
         assert!((990..=1010).contains(&total), "radio total {total}/s");
         for l in &links {
-            assert!(
-                (95..=105).contains(&l.counters.sent),
-                "{}",
-                l.counters.sent
-            );
+            assert!((95..=105).contains(&l.counters.sent), "{}", l.counters.sent);
         }
         assert_eq!(radio.members(), (10, 10));
         assert_eq!(radio.counters().sent, total);

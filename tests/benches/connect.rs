@@ -63,7 +63,12 @@ fn cache_dir(tag: &str) -> PathBuf {
 
 fn connect(c: &mut Criterion) {
     let profile = three_on_one_radio();
-    assert!(profile.drones.iter().all(|d| matches!(d.uri, LinkUri::Sim { radio: 0, .. })));
+    assert!(
+        profile
+            .drones
+            .iter()
+            .all(|d| matches!(d.uri, LinkUri::Sim { radio: 0, .. }))
+    );
     let mut g = c.benchmark_group("connect 3 drones on one virtual radio (simulated time)");
     g.sample_size(10);
     g.bench_function("cold (no TOC cache)", |b| {
