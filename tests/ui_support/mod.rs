@@ -108,6 +108,7 @@ pub fn sample() -> Snapshot {
             z_max_m: 2.0,
         }),
         drones,
+        radios: Vec::new(),
         formation: Some(FormationView {
             index: 1,
             count: 4,
