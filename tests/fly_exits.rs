@@ -12,6 +12,7 @@ mod common;
 mod link_support;
 
 use std::process::Command;
+use std::sync::Mutex;
 use std::time::Duration;
 
 use cfswarm::record::{self, Record};
@@ -140,18 +141,29 @@ fn signal_lands_every_drone(sig: &str, name: &str) {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// These tests fly the real binary in real time and judge timing (touchdown speed, exit
+/// within a bound): one at a time, so that on two cores they do not starve each other.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 #[test]
 fn sigterm_lands_every_drone_and_finishes_the_log() {
+    let _serial = serial();
     signal_lands_every_drone("TERM", "SIGTERM");
 }
 
 #[test]
 fn sighup_lands_every_drone_and_finishes_the_log() {
+    let _serial = serial();
     signal_lands_every_drone("HUP", "SIGHUP");
 }
 
 #[test]
 fn sigint_lands_every_drone_and_finishes_the_log() {
+    let _serial = serial();
     signal_lands_every_drone("INT", "SIGINT");
 }
 
@@ -159,6 +171,7 @@ fn sigint_lands_every_drone_and_finishes_the_log() {
 /// is still finished.
 #[test]
 fn a_second_signal_stops_every_drone_at_once() {
+    let _serial = serial();
     let dir = common::temp_dir("exit-twice");
     let mut run = Running::spawn(&mut fly_headless(&dir, &[]));
     run.wait_line("airborne and holding", Duration::from_secs(30));
@@ -186,6 +199,7 @@ fn a_second_signal_stops_every_drone_at_once() {
 /// the process exits non-zero.
 #[test]
 fn closing_the_terminal_lands_every_drone() {
+    let _serial = serial();
     let dir = common::temp_dir("exit-pty");
     let profile = common::profile_path("profiles/sim-3.toml");
     let mut pty = common::pty::Pty::spawn(
@@ -265,12 +279,14 @@ fn injected_fault_lands_every_drone(fault: &str, reason: &str) -> record::Flight
 
 #[test]
 fn a_panic_in_the_planner_thread_lands_every_drone() {
+    let _serial = serial();
     let log = injected_fault_lands_every_drone("planner-panic", "panic");
     assert_landed_softly(&log);
 }
 
 #[test]
 fn a_recorder_error_lands_every_drone_and_still_finishes_the_file() {
+    let _serial = serial();
     let log = injected_fault_lands_every_drone("recorder-error", "the recorder failed");
     // The file stops at the failure (so no truth of the landing in it), but it is finished
     // and shows the drones airborne when it stopped.
@@ -290,6 +306,7 @@ fn a_recorder_error_lands_every_drone_and_still_finishes_the_file() {
 /// fails the run naming the signal.
 #[test]
 fn sigterm_lands_the_ladder_drone() {
+    let _serial = serial();
     let dir = common::temp_dir("exit-ladder");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cfswarm"));
     cmd.args(["ladder", "--headless", "--log-dir"])

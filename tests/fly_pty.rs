@@ -62,7 +62,8 @@ fn fly_takeoff_formation_quit_lands_and_restores_the_terminal() {
         assert!(
             texts
                 .iter()
-                .any(|t| t == &format!("{d}: landed; motors off")),
+                .any(|t| t.starts_with(&format!("{d}: landed (touchdown "))
+                    && t.ends_with("; motors off")),
             "{d} landing missing from {texts:#?}"
         );
     }

@@ -345,7 +345,9 @@ async fn run_one(
             }
         }
         let z_ref = match abort {
-            Some((ta, za)) => (za * (1.0 - (t - ta) / land_s.max(0.5))).max(0.0),
+            // The descent goes on 5 cm below the floor, so the drone is on the floor (not
+            // hovering a centimetre above it on a biased estimate) when its motors stop.
+            Some((ta, za)) => (za * (1.0 - (t - ta) / land_s.max(0.5))).max(-0.05),
             None => z_ref_at(t),
         };
         let Some(state) = latest else { continue };

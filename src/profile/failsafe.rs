@@ -20,7 +20,9 @@ pub struct FailsafeConfig {
     pub battery_critical_v: f64,
     /// A threshold counts once the voltage stays below it this long (noise, short sags), s.
     pub battery_debounce_s: f64,
-    /// A state estimate older than this is stale: the drone is held by the firmware, s.
+    /// A state estimate older than this is stale: the drone is held by the firmware and the
+    /// others plan around it as an obstacle, s (20 periods of 100 Hz telemetry: a cut link
+    /// must not be planned as a moving agent for long).
     pub stale_telemetry_s: f64,
     /// Stale this long in flight: handed to the firmware's own landing, s.
     pub stale_land_s: f64,
@@ -47,7 +49,7 @@ impl Default for FailsafeConfig {
             battery_warning_v: 3.8,
             battery_critical_v: 3.7,
             battery_debounce_s: 1.0,
-            stale_telemetry_s: 0.5,
+            stale_telemetry_s: 0.2,
             stale_land_s: 2.0,
             geofence_slack_m: 0.3,
             landed_z_m: 0.06,
