@@ -129,7 +129,7 @@ impl Rng {
 
 /// The mission of `seed` as a profile, its drones reached by `uri(i)`.
 pub fn mission(seed: u64, uri: impl Fn(usize) -> String) -> Profile {
-    let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0xC0FF_EE);
+    let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0x00C0_FFEE);
     let n = 3 + (rng.next() % 4) as usize;
     let radius = rng.uniform(0.8, 1.1);
     let rot = rng.uniform(0.0, std::f64::consts::TAU);

@@ -299,6 +299,10 @@ mod tests {
         );
         assert_eq!(
             toggle_solver(SolverKind::Distributed),
+            SolverKind::Corridors
+        );
+        assert_eq!(
+            toggle_solver(SolverKind::Corridors),
             SolverKind::Centralised
         );
     }
