@@ -133,7 +133,9 @@ fn check_others_waited_no_longer_than(t_fail: f64, lift: [f64; 2]) {
     );
     for t in lift {
         assert!(
-            t >= t_fail && t < t_fail + 1.0,
+            // A take-off command's worth, plus one resend round of the connect retry layer
+            // (200 ms, `link/retry.rs`).
+            t >= t_fail && t < t_fail + 1.2,
             "took off at {t:.2} s, cf3 failed at {t_fail:.2} s"
         );
     }

@@ -308,12 +308,13 @@ async fn reduced_model_predicts_the_virtual_crazyflie_within_its_error_budget() 
         let mut hover_rows = vec![vec![Vec::new(); 2]; 2];
         let mut flying = [[(0.0f64, 0.0f64); 2]; 2];
         for t in &traces {
-            // Estimate and truth share the sample grid (the truth is the firmware tick after
-            // the logged estimate's).
+            // Estimate and truth share the sample grid (the truth is read when the logged
+            // estimate arrives: the firmware tick after it, plus the virtual radio's few
+            // 1 ms transactions of delivery).
             for s in &t.samples {
                 let lag_ms = (s.truth.time_ns / 1_000_000) as i64 - s.est.cf_time_ms as i64;
                 assert!(
-                    (0..=1).contains(&lag_ms),
+                    (0..=5).contains(&lag_ms),
                     "truth {lag_ms} ms after the estimate"
                 );
             }

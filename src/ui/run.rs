@@ -33,56 +33,12 @@ pub struct CrosstermEvents;
 
 impl EventSource for CrosstermEvents {
     fn next_event(&mut self, timeout: Duration) -> io::Result<Option<Event>> {
-        // A hung-up terminal (its window closed) must end the loop: crossterm's poll can spin
-        // on it without ever returning, so the wait itself is a poll(2) of our own that sees
-        // the hang-up; crossterm then only reads what is there (or already buffered).
-        terminal_ready(Duration::ZERO)?;
-        if event::poll(Duration::ZERO)? {
-            return event::read().map(Some);
-        }
-        if !terminal_ready(timeout)? {
-            return Ok(None);
-        }
-        if event::poll(Duration::ZERO)? {
+        if event::poll(timeout)? {
             event::read().map(Some)
         } else {
             Ok(None)
         }
     }
-}
-
-/// Wait up to `timeout` for input on the terminal (standard input); an error once the
-/// terminal has hung up or is gone.
-#[cfg(unix)]
-fn terminal_ready(timeout: Duration) -> io::Result<bool> {
-    let mut fds = libc::pollfd {
-        fd: libc::STDIN_FILENO,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
-    // SAFETY: one valid pollfd, its count, and a bounded timeout.
-    let r = unsafe { libc::poll(&mut fds, 1, ms) };
-    if r < 0 {
-        let e = io::Error::last_os_error();
-        return if e.kind() == io::ErrorKind::Interrupted {
-            Ok(false)
-        } else {
-            Err(e)
-        };
-    }
-    if fds.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
-        return Err(io::Error::new(
-            io::ErrorKind::BrokenPipe,
-            "the terminal hung up",
-        ));
-    }
-    Ok(r > 0)
-}
-
-#[cfg(not(unix))]
-fn terminal_ready(timeout: Duration) -> io::Result<bool> {
-    event::poll(timeout)
 }
 
 /// What the loop hands to its sink.
