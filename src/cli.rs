@@ -78,6 +78,24 @@ pub enum Command {
     /// must connect every drone, reach every target, land, keep the estimated separation ≥ Δ
     /// and the true separation ≥ 0.95 Δ.
     Soak(SoakArgs),
+    /// Print the console's keys (the built-in ones, or your key map applied to them).
+    ///
+    /// Your key map is `keys.toml` in your config directory (`$XDG_CONFIG_HOME/cfswarm/`,
+    /// `~/.config/cfswarm/` on Linux) or the file given with `--keys`; it rebinds commands by
+    /// name (`[live] take_off = "T"`). An invalid map is reported with file, line, command and
+    /// reason, and the console refuses to start with it.
+    Keys {
+        /// Key map file (default: your config directory's `cfswarm/keys.toml`, if any).
+        #[arg(long, value_name = "FILE")]
+        keys: Option<PathBuf>,
+    },
+    /// Print a shell completion script: `cfswarm completions bash > ~/.local/share/bash-completion/completions/cfswarm`.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the manual page (roff): `cfswarm man > cfswarm.1; man ./cfswarm.1`.
+    Man,
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
@@ -134,6 +152,10 @@ pub struct FlyArgs {
     /// Do not record.
     #[arg(long)]
     pub no_record: bool,
+    /// Key map file (default: your config directory's `cfswarm/keys.toml`, if any; see
+    /// `cfswarm keys --help`).
+    #[arg(long, value_name = "FILE")]
+    pub keys: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -221,6 +243,10 @@ pub struct ReviewArgs {
     /// Review screen frame rate, Hz.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
+    /// Key map file (default: your config directory's `cfswarm/keys.toml`, if any; see
+    /// `cfswarm keys --help`).
+    #[arg(long, value_name = "FILE")]
+    pub keys: Option<PathBuf>,
 }
 
 /// Load the profile named on the command line, or the embedded default.
@@ -269,6 +295,36 @@ pub fn main() -> ExitCode {
 fn run(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Check { profiles } => Ok(check(&profiles)),
+        Command::Keys { keys } => {
+            let tables = crate::ui::keymap::resolve(keys.as_deref())?;
+            out(&match tables.source {
+                Some(p) => format!("key map: {}", p.display()),
+                None => "key map: built in (no keys.toml found)".to_string(),
+            });
+            out(&format!(
+                "\nlive flight:\n{}",
+                crate::ui::keys::help_text(tables.live)
+            ));
+            out(&format!(
+                "\nreview:\n{}",
+                crate::ui::keys::help_text(tables.review)
+            ));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Completions { shell } => {
+            use clap::CommandFactory;
+            let mut buf = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "cfswarm", &mut buf);
+            out(String::from_utf8_lossy(&buf).trim_end());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Man => {
+            use clap::CommandFactory;
+            let mut buf = Vec::new();
+            clap_mangen::Man::new(Cli::command()).render(&mut buf)?;
+            out(String::from_utf8_lossy(&buf).trim_end());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Soak(a) => soak(&a),
         Command::Model {
             profile,
@@ -287,18 +343,31 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Review(a) => crate::ui::review::run_command(&crate::ui::review::ReviewRequest {
-            file: a.file,
-            summary: a.summary,
-            json: a.json,
-            csv: a.csv,
-            frame_rate_hz: a.fps,
-        }),
-        Command::Fly(args) => fly(args),
+        Command::Review(a) => {
+            crate::ui::keymap::install(crate::ui::keymap::resolve(a.keys.as_deref())?);
+            review(a)
+        }
+        Command::Fly(args) => {
+            // Headless flights read no keys: only a map asked for by name must be valid.
+            if args.keys.is_some() || !(args.headless || args.fast) {
+                crate::ui::keymap::install(crate::ui::keymap::resolve(args.keys.as_deref())?);
+            }
+            fly(args)
+        }
         Command::Sim(args) => serve_sim(args),
         Command::Ladder(args) => ladder(args),
         Command::Plan(args) => plan(args),
     }
+}
+
+fn review(a: ReviewArgs) -> anyhow::Result<ExitCode> {
+    crate::ui::review::run_command(&crate::ui::review::ReviewRequest {
+        file: a.file,
+        summary: a.summary,
+        json: a.json,
+        csv: a.csv,
+        frame_rate_hz: a.fps,
+    })
 }
 
 fn plan(args: PlanArgs) -> anyhow::Result<ExitCode> {

@@ -38,9 +38,14 @@ pub fn check_range(
     unit: &str,
 ) {
     if !value.is_finite() || value < lo || value > hi {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         problems.push(ConfigProblem::new(
             key,
-            format!("{value} {unit} is out of range; expected {lo} ..= {hi} {unit}"),
+            format!("{value}{unit} is out of range; expected {lo} ..= {hi}{unit}"),
         ));
     }
 }

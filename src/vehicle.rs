@@ -189,6 +189,103 @@ pub struct FirmwareGains {
     pub vel_max_z_mps: f64,
 }
 
+impl FirmwareGains {
+    /// Range checks, reported under `prefix` (e.g. `firmware`). The bounds are wide (a lab
+    /// tunes gains) but keep what the firmware and the on-board model (6.9) need: gains and
+    /// integral limits finite and not negative, thrust within the 16-bit command range
+    /// (`motors.h`, 0 ..= 65535) with the minimum below the base, tilt and speed limits
+    /// positive (`position_controller_pid.c`).
+    pub fn validate(&self, prefix: &str, problems: &mut Vec<ConfigProblem>) {
+        let loops = [
+            ("pos_xy", &self.pos_xy),
+            ("pos_z", &self.pos_z),
+            ("vel_xy", &self.vel_xy),
+            ("vel_z", &self.vel_z),
+            ("att_rp", &self.att_rp),
+            ("att_yaw", &self.att_yaw),
+            ("rate_rp", &self.rate_rp),
+            ("rate_yaw", &self.rate_yaw),
+        ];
+        for (name, pid) in loops {
+            for (field, value) in [
+                ("kp", pid.kp),
+                ("ki", pid.ki),
+                ("kd", pid.kd),
+                ("i_limit", pid.i_limit),
+            ] {
+                check_range(
+                    problems,
+                    &format!("{prefix}.{name}.{field}"),
+                    value,
+                    0.0,
+                    1e6,
+                    "",
+                );
+            }
+        }
+        check_range(
+            problems,
+            &format!("{prefix}.thrust_base"),
+            self.thrust_base,
+            1.0,
+            65535.0,
+            "(16-bit thrust units)",
+        );
+        check_range(
+            problems,
+            &format!("{prefix}.thrust_min"),
+            self.thrust_min,
+            0.0,
+            65535.0,
+            "(16-bit thrust units)",
+        );
+        if self.thrust_min.is_finite()
+            && self.thrust_base.is_finite()
+            && self.thrust_min > self.thrust_base
+        {
+            problems.push(ConfigProblem::new(
+                format!("{prefix}.thrust_min"),
+                format!(
+                    "{} is above thrust_base {}: the minimum thrust must not exceed the base",
+                    self.thrust_min, self.thrust_base
+                ),
+            ));
+        }
+        check_range(
+            problems,
+            &format!("{prefix}.thrust_scale"),
+            self.thrust_scale,
+            1.0,
+            1e5,
+            "",
+        );
+        check_range(
+            problems,
+            &format!("{prefix}.rp_limit_deg"),
+            self.rp_limit_deg,
+            1.0,
+            60.0,
+            "°",
+        );
+        check_range(
+            problems,
+            &format!("{prefix}.vel_max_xy_mps"),
+            self.vel_max_xy_mps,
+            0.05,
+            5.0,
+            "m/s",
+        );
+        check_range(
+            problems,
+            &format!("{prefix}.vel_max_z_mps"),
+            self.vel_max_z_mps,
+            0.05,
+            5.0,
+            "m/s",
+        );
+    }
+}
+
 impl Default for FirmwareGains {
     fn default() -> Self {
         Self {

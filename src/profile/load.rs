@@ -187,6 +187,7 @@ fn validate(
     let mut problems = Vec::new();
     raw.flight.validate(&mut problems);
     raw.vehicle.validate("vehicle", &mut problems);
+    raw.firmware.validate("firmware", &mut problems);
     raw.ladder.validate(&mut problems);
     raw.lqr.validate("lqr", &mut problems);
     raw.record.validate("record", &mut problems);

@@ -326,6 +326,7 @@ impl FlightConfig {
             1.0,
             "m",
         );
+        check_range(p, "flight.plan_margin_m", self.plan_margin_m, 0.0, 0.5, "m");
         check_range(p, "flight.height_m", self.height_m, 0.2, 3.0, "m");
         check_range(p, "flight.takeoff_s", self.takeoff_s, 0.5, 20.0, "s");
         check_range(p, "flight.land_s", self.land_s, 0.5, 20.0, "s");
@@ -408,5 +409,20 @@ impl LadderConfig {
             0.5,
             "m",
         );
+        // Compared with hold_s only when that is valid (its own rule reports it otherwise).
+        let hold_ok = self.hold_s.is_finite() && (1.0..=120.0).contains(&self.hold_s);
+        if hold_ok
+            && !(self.steady_after_s.is_finite()
+                && self.steady_after_s >= 0.0
+                && self.steady_after_s < self.hold_s)
+        {
+            problems.push(ConfigProblem::new(
+                "ladder.steady_after_s",
+                format!(
+                    "{} s: expected 0 ..< hold_s ({} s), or no step has a settled hover to measure",
+                    self.steady_after_s, self.hold_s
+                ),
+            ));
+        }
     }
 }

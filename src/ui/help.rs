@@ -9,7 +9,7 @@ use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Cell, Clear, Row, Table, Widget};
 
-use super::keys::{self, KeyBinding, KeyCommand};
+use super::keys::{self, KeyBinding, KeyCommand, ReviewAction};
 use super::{UiState, theme};
 use crate::mission::snapshot::{Action, Snapshot};
 
@@ -81,9 +81,12 @@ pub fn render_bar(area: Rect, buf: &mut Buffer, s: &Snapshot, ui: &UiState) {
     let rank = |b: &KeyBinding, i: usize| -> usize {
         if i == 0 {
             0
-        } else if b.label == "q" {
+        } else if matches!(
+            b.command,
+            KeyCommand::Send(Action::Quit) | KeyCommand::Review(ReviewAction::Quit)
+        ) {
             1
-        } else if b.label == "?" {
+        } else if b.command == KeyCommand::ToggleHelp {
             2
         } else {
             3
@@ -135,10 +138,19 @@ pub fn render_overlay(screen: Rect, buf: &mut Buffer, s: &Snapshot) {
         w,
         h,
     );
-    let title = if s.review.is_some() {
-        " keys: review "
+    let screen_name = if s.review.is_some() {
+        "review"
     } else {
-        " keys: live flight "
+        "live flight"
+    };
+    // Whose keys these are: the operator's own map is named, so a rebound key is no surprise.
+    let title = match super::keymap::active().source {
+        Some(p) => format!(
+            " keys: {screen_name} · your map {} ",
+            p.file_name()
+                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into())
+        ),
+        None => format!(" keys: {screen_name} "),
     };
     let rows: Vec<Row> = shown
         .iter()

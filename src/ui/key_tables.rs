@@ -41,6 +41,7 @@ const DIGITS: &[KeySpec] = &[
 ];
 
 const fn bind(
+    id: &'static str,
     keys: &'static [KeySpec],
     label: &'static str,
     command: KeyCommand,
@@ -48,6 +49,7 @@ const fn bind(
     bar: Option<(&'static str, &'static str)>,
 ) -> KeyBinding {
     KeyBinding {
+        id,
         keys,
         label,
         command,
@@ -68,6 +70,7 @@ const fn covered(b: KeyBinding) -> KeyBinding {
 /// Keys while flying (or getting ready to).
 pub static LIVE_KEYS: &[KeyBinding] = &[
     bind(
+        "stop_all",
         &[key(' ')],
         "space",
         KeyCommand::Send(Action::StopAll),
@@ -75,6 +78,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("space", "STOP ALL")),
     ),
     bind(
+        "take_off",
         &[key('t')],
         "t",
         KeyCommand::Send(Action::TakeOff),
@@ -82,6 +86,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("t", "take off")),
     ),
     bind(
+        "land",
         &[key('l')],
         "l",
         KeyCommand::Send(Action::Land),
@@ -89,6 +94,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("l", "land")),
     ),
     bind(
+        "planner",
         &[key('p')],
         "p",
         KeyCommand::Send(Action::TogglePlanner),
@@ -96,6 +102,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("p", "planner")),
     ),
     bind(
+        "next_formation",
         &[key('n')],
         "n",
         KeyCommand::Send(Action::NextFormation),
@@ -103,6 +110,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("n", "next")),
     ),
     bind(
+        "mode",
         &[key('m')],
         "m",
         KeyCommand::Send(Action::ToggleMode),
@@ -110,13 +118,15 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("m", "mode")),
     ),
     bind(
+        "solver",
         &[key('s')],
         "s",
         KeyCommand::Send(Action::ToggleSolver),
-        "switch centralised / distributed solver",
+        "next solver: centralised → distributed → corridors",
         Some(("s", "solver")),
     ),
     bind(
+        "retry",
         &[key('c')],
         "c",
         KeyCommand::Send(Action::RetryFailed),
@@ -124,6 +134,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("c", "retry")),
     ),
     bind(
+        "exclude",
         &[key('x')],
         "x 1-9",
         KeyCommand::ExcludePrefix,
@@ -131,6 +142,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("x N", "exclude")),
     ),
     bind(
+        "select",
         DIGITS,
         "1-9",
         KeyCommand::SelectDigit,
@@ -138,6 +150,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("1-9 Tab", "select")),
     ),
     bind(
+        "select_next",
         &[code(KeyCode::Tab)],
         "Tab S-Tab",
         KeyCommand::SelectNext,
@@ -145,6 +158,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     ),
     covered(bind(
+        "select_prev",
         &[code(KeyCode::BackTab)],
         "S-Tab",
         KeyCommand::SelectPrev,
@@ -152,6 +166,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     )),
     bind(
+        "nudge_up",
         &[code(KeyCode::Up), key('K')],
         "←↑↓→ HJKL",
         KeyCommand::Nudge {
@@ -162,6 +177,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("←↑↓→", "nudge")),
     ),
     covered(bind(
+        "nudge_down",
         &[code(KeyCode::Down), key('J')],
         "↓ J",
         KeyCommand::Nudge {
@@ -172,6 +188,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     )),
     covered(bind(
+        "nudge_left",
         &[code(KeyCode::Left), key('H')],
         "← H",
         KeyCommand::Nudge {
@@ -182,6 +199,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     )),
     covered(bind(
+        "nudge_right",
         &[code(KeyCode::Right), key('L')],
         "→ L",
         KeyCommand::Nudge {
@@ -192,6 +210,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     )),
     bind(
+        "help",
         &[key('?')],
         "?",
         KeyCommand::ToggleHelp,
@@ -199,6 +218,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("?", "help")),
     ),
     bind(
+        "cancel",
         &[code(KeyCode::Esc)],
         "Esc",
         KeyCommand::Cancel,
@@ -206,6 +226,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         None,
     ),
     bind(
+        "quit",
         &[key('q')],
         "q",
         KeyCommand::Send(Action::Quit),
@@ -213,6 +234,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("q", "quit")),
     ),
     bind(
+        "interrupt",
         &[ctrl('c'), ctrl('C')],
         "Ctrl-C",
         KeyCommand::Interrupt,
@@ -224,6 +246,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
 /// Keys while reviewing a log.
 pub static REVIEW_KEYS: &[KeyBinding] = &[
     bind(
+        "play",
         &[key(' ')],
         "space",
         KeyCommand::Review(ReviewAction::TogglePlay),
@@ -231,6 +254,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("space", "play/pause")),
     ),
     bind(
+        "faster",
         &[key('+'), key('=')],
         "+",
         KeyCommand::Review(ReviewAction::Faster),
@@ -238,6 +262,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("+", "faster")),
     ),
     bind(
+        "slower",
         &[key('-'), key('_')],
         "-",
         KeyCommand::Review(ReviewAction::Slower),
@@ -245,6 +270,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("-", "slower")),
     ),
     bind(
+        "step_forward",
         &[code(KeyCode::Right)],
         "→",
         KeyCommand::Review(ReviewAction::StepForward),
@@ -252,6 +278,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("←→", "step")),
     ),
     bind(
+        "step_back",
         &[code(KeyCode::Left)],
         "←",
         KeyCommand::Review(ReviewAction::StepBack),
@@ -259,6 +286,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         None,
     ),
     bind(
+        "seek_forward",
         &[key(']')],
         "]",
         KeyCommand::Review(ReviewAction::Seek { delta_s: 10.0 }),
@@ -266,6 +294,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("]", "+10 s")),
     ),
     bind(
+        "seek_back",
         &[key('[')],
         "[",
         KeyCommand::Review(ReviewAction::Seek { delta_s: -10.0 }),
@@ -273,6 +302,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("[", "-10 s")),
     ),
     bind(
+        "next_event",
         &[key('n')],
         "n",
         KeyCommand::Review(ReviewAction::NextEvent),
@@ -280,6 +310,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("n", "next event")),
     ),
     bind(
+        "prev_event",
         &[key('N')],
         "N",
         KeyCommand::Review(ReviewAction::PrevEvent),
@@ -287,6 +318,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         None,
     ),
     bind(
+        "next_alarm",
         &[key('a')],
         "a",
         KeyCommand::Review(ReviewAction::NextAlarm),
@@ -294,6 +326,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("a", "next alarm")),
     ),
     bind(
+        "help",
         &[key('?')],
         "?",
         KeyCommand::ToggleHelp,
@@ -301,6 +334,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("?", "help")),
     ),
     bind(
+        "cancel",
         &[code(KeyCode::Esc)],
         "Esc",
         KeyCommand::Cancel,
@@ -308,6 +342,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         None,
     ),
     bind(
+        "quit",
         &[key('q')],
         "q",
         KeyCommand::Review(ReviewAction::Quit),
@@ -315,6 +350,7 @@ pub static REVIEW_KEYS: &[KeyBinding] = &[
         Some(("q", "quit")),
     ),
     bind(
+        "interrupt",
         &[ctrl('c'), ctrl('C')],
         "Ctrl-C",
         KeyCommand::Interrupt,

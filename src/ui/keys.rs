@@ -89,6 +89,8 @@ impl KeySpec {
 /// One row of a key table.
 #[derive(Clone, Copy, Debug)]
 pub struct KeyBinding {
+    /// The command's name in the operator's `keys.toml` ([`super::keymap`]).
+    pub id: &'static str,
     /// Every key that triggers this binding.
     pub keys: &'static [KeySpec],
     /// How the key is written on screen (`space`, `x 1-9`).
@@ -136,8 +138,11 @@ pub fn digit_index(event: &KeyEvent) -> Option<usize> {
 }
 
 /// The key table for a live or a review screen.
+/// The key table for a live or a review screen: the operator's key map if one is in force
+/// ([`super::keymap::install`]), else the built-in table.
 pub fn table_for(review: bool) -> &'static [KeyBinding] {
-    if review { REVIEW_KEYS } else { LIVE_KEYS }
+    let t = super::keymap::active();
+    if review { t.review } else { t.live }
 }
 
 #[cfg(test)]

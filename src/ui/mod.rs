@@ -21,6 +21,7 @@ mod header;
 mod heights;
 mod help;
 mod key_tables;
+pub mod keymap;
 pub mod keys;
 pub mod ladder_chart;
 mod layout;
