@@ -102,6 +102,13 @@ fn stop_all_stops_every_motor_within_100_ms_on_lossy_links() {
                 "{n}'s motors stopped {s:?} after STOP ALL"
             );
         }
+        // The log says what pressed it (issue 14: every STOP ALL logged with its source).
+        let said = snaps
+            .borrow()
+            .events
+            .iter()
+            .any(|e| e.text.starts_with("STOP ALL (the operator's STOP ALL key)"));
+        assert!(said, "{:#?}", snaps.borrow().events);
         action_tx.send(Action::Quit).await.unwrap();
         let report = tokio::time::timeout(Duration::from_secs(30), mission)
             .await

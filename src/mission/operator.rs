@@ -59,7 +59,7 @@ impl Mission {
                     self.land_all(now_s);
                 }
             }
-            Action::StopAll => self.stop_all().await,
+            Action::StopAll => self.stop_all("the operator's STOP ALL key").await,
             Action::TogglePlanner => {
                 if self.planner_on {
                     self.stop_planner(now_s, "planner stopped by the operator; holding position");

@@ -359,7 +359,7 @@ pub async fn run(
                         None,
                         format!("{reason} again while landing: stopping every drone"),
                     );
-                    m.stop_all().await;
+                    m.stop_all(&format!("{reason} again")).await;
                 }
             }
         }
@@ -434,7 +434,8 @@ impl Mission {
             .log(t, Record::event(t, lvl, kind, name.as_deref(), text));
     }
 
-    pub(super) async fn stop_all(&mut self) {
+    /// Emergency stop of every drone; `by` says what asked for it (logged with the event).
+    pub(super) async fn stop_all(&mut self, by: &str) {
         // Every drone's stop goes out from its own task, repeated (see `estop`): nothing
         // here waits for a link.
         let links: Vec<SharedCf> = self
@@ -459,7 +460,7 @@ impl Mission {
             EventKind::Failsafe,
             None,
             format!(
-                "STOP ALL: emergency stop sent to {n} drone(s) ({} times each); they are locked until rebooted",
+                "STOP ALL ({by}): emergency stop sent to {n} drone(s) ({} times each); they are locked until rebooted",
                 super::estop::STOP_REPEATS
             ),
         );
