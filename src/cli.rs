@@ -669,6 +669,12 @@ fn check(paths: &[PathBuf]) -> ExitCode {
                     if p.formations.len() == 1 { "" } else { "s" },
                     p.mode
                 );
+                if !p.shelved.is_empty() {
+                    println!(
+                        "  on the shelf (enabled = false, not flown): {}",
+                        p.shelved.join(", ")
+                    );
+                }
                 let mut fitted = p.clone();
                 let fit = crate::link::budget::fit(&mut fitted);
                 for (fits, line) in fit.lines() {

@@ -242,3 +242,58 @@ fn every_bad_fixture_is_reported_by_check_with_file_line_key_and_reason() {
     );
     assert!(checked >= 100, "only {checked} rules checked");
 }
+
+/// `enabled = false` keeps a drone on the shelf: checked, but not flown, and the formation
+/// targets written for it do not count; `cfswarm check` says which drones stay down.
+#[test]
+fn a_drone_on_the_shelf_is_checked_but_not_flown() {
+    let text = r#"
+[[drone]]
+name = "cf1"
+uri = "sim://cf1"
+start = [0.0, 0.0]
+
+[[drone]]
+name = "cf2"
+uri = "sim://cf2"
+start = [0.1, 0.0]      # closer than Δ to cf1: fine, cf2 stays down
+enabled = false
+
+[[formation]]
+name = "swap"
+hold_s = 2.0
+targets = { cf1 = [1.0, 0.0], cf2 = [0.0, 0.0] }
+"#;
+    let dir = std::env::temp_dir().join(format!("cfswarm-shelf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("shelf.toml");
+    std::fs::write(&path, text).unwrap();
+    let p = profile::load_file(&path).expect("a shelved drone is no error");
+    assert_eq!(p.drones.len(), 1);
+    assert_eq!(p.drones[0].name, "cf1");
+    assert_eq!(p.shelved, vec!["cf2".to_string()]);
+    assert_eq!(p.formations[0].targets_m, vec![[1.0, 0.0]]);
+
+    // Its fields are still checked: a typo in a shelved drone is an error.
+    std::fs::write(
+        &path,
+        text.replace("enabled = false", "enabled = false\nstrat = [0, 0]"),
+    )
+    .unwrap();
+    let e = profile::load_file(&path).unwrap_err().to_string();
+    assert!(e.contains("unknown field `strat`"), "{e}");
+
+    std::fs::write(&path, text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+        .arg("check")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(stdout.contains("1 drone,"), "{stdout}");
+    assert!(
+        stdout.contains("on the shelf (enabled = false, not flown): cf2"),
+        "{stdout}"
+    );
+}

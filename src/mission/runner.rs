@@ -297,6 +297,17 @@ pub async fn run(
             format!("planning model: {e}; the planner cannot run"),
         );
     }
+    if !m.profile.shelved.is_empty() {
+        m.event(
+            EventLevel::Info,
+            EventKind::Info,
+            None,
+            format!(
+                "on the shelf (enabled = false, not flown): {}",
+                m.profile.shelved.join(", ")
+            ),
+        );
+    }
     if let Some(e) = recorder_error {
         m.event(
             EventLevel::Error,

@@ -227,6 +227,7 @@ fn validate(
         ));
     }
     let mut drones = Vec::new();
+    let mut shelved = Vec::new();
     for (i, d) in raw.drones.iter().enumerate() {
         let key = format!("drone[{i}]");
         if d.name.trim().is_empty()
@@ -296,7 +297,9 @@ fn validate(
         if let Some(f) = &d.faults {
             f.validate(&format!("{key}.faults"), &mut problems);
         }
-        if let (Some(uri), Some(start)) = (uri, start) {
+        if !d.enabled {
+            shelved.push(d.name.clone());
+        } else if let (Some(uri), Some(start)) = (uri, start) {
             drones.push(DroneConfig {
                 name: d.name.clone(),
                 uri,
@@ -364,6 +367,9 @@ fn validate(
         for (name, target) in &f.targets {
             let tkey = format!("{key}.targets.{name}");
             let Some(idx) = drones.iter().position(|d| &d.name == name) else {
+                if shelved.contains(name) {
+                    continue; // on the shelf: its targets wait for the day it flies
+                }
                 problems.push(ConfigProblem::new(
                     tkey,
                     format!("there is no drone called `{name}` in this profile"),
@@ -393,6 +399,18 @@ fn validate(
         });
     }
 
+    if !raw.drones.is_empty() && raw.drones.iter().all(|d| !d.enabled) {
+        problems.push(ConfigProblem::new(
+            "drone",
+            "every [[drone]] has enabled = false: nothing would fly; enable at least one",
+        ));
+    }
+    if let Some(name) = raw.ladder.drone.as_ref().filter(|n| shelved.contains(*n)) {
+        problems.push(ConfigProblem::new(
+            "ladder.drone",
+            format!("`{name}` is on the shelf (enabled = false)"),
+        ));
+    }
     if let Some(name) = raw
         .ladder
         .drone
@@ -431,6 +449,7 @@ fn validate(
         flight: raw.flight,
         arena: raw.arena,
         drones,
+        shelved,
         formations,
         vehicle: raw.vehicle,
         firmware: raw.firmware,

@@ -108,6 +108,14 @@ pub(crate) struct DroneFile {
     pub start_yaw_rad: f64,
     #[serde(default)]
     pub faults: Option<FaultConfig>,
+    /// `false`: the drone stays on the shelf (Crazyswarm2's `enabled`): checked like the
+    /// others, but not connected, planned or flown; formation targets for it are ignored.
+    #[serde(default = "enabled_by_default")]
+    pub enabled: bool,
+}
+
+fn enabled_by_default() -> bool {
+    true
 }
 
 /// One `[[formation]]` entry as written.
@@ -275,7 +283,10 @@ pub struct Profile {
     pub mode: FlightMode,
     pub flight: FlightConfig,
     pub arena: Option<Arena>,
+    /// The drones that fly (those with `enabled = false` are left out).
     pub drones: Vec<DroneConfig>,
+    /// Names of the drones on the shelf (`enabled = false`), in profile order.
+    pub shelved: Vec<String>,
     pub formations: Vec<Formation>,
     pub vehicle: VehicleParams,
     pub firmware: FirmwareGains,
