@@ -250,11 +250,21 @@ pub struct ReviewArgs {
 }
 
 /// Load the profile named on the command line, or the embedded default.
-pub fn load_profile(path: Option<&Path>) -> Result<Profile, profile::ProfileError> {
+/// A bare name that is no file here is looked for among the user's profiles
+/// ([`crate::places`]).
+pub fn load_profile(path: Option<&Path>) -> anyhow::Result<Profile> {
     match path {
-        Some(p) => profile::load_file(p),
-        None => Profile::embedded_default(),
+        Some(p) => load_named(p),
+        None => Ok(Profile::embedded_default()?),
     }
+}
+
+fn load_named(arg: &Path) -> anyhow::Result<Profile> {
+    let path = crate::places::resolve_profile(arg);
+    profile::load_file(&path).map_err(|e| match crate::places::user_profile_hint(&path) {
+        Some(hint) => anyhow::anyhow!("{e} ({hint})"),
+        None => e.into(),
+    })
 }
 
 /// Entry point used by `src/main.rs`.
@@ -419,9 +429,7 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
     if let Some(s) = &args.solver {
         opts.solver = s.parse().map_err(anyhow::Error::msg)?;
     }
-    if let Some(dir) = &args.log_dir {
-        opts.record_dir = dir.clone();
-    }
+    opts.record_dir = crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir);
     if args.no_record {
         opts.record = false;
     }
@@ -481,7 +489,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
     use crate::profile::LadderMode;
 
     let mut profile = match args.profile.as_deref() {
-        Some(p) => profile::load_file(p)?,
+        Some(p) => load_named(p)?,
         None => Profile::embedded_ladder()?,
     };
     if let Some(m) = &args.mode {
@@ -508,10 +516,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
     let opts = LadderOptions {
         virtual_time: args.fast,
         record: profile.record.enabled && !args.no_record,
-        record_dir: args
-            .log_dir
-            .clone()
-            .unwrap_or_else(|| profile.record.dir.clone()),
+        record_dir: crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir),
         print: !args.json,
         exits: Some(crate::mission::exits::ExitWatch::install()),
     };
@@ -657,11 +662,11 @@ fn soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
 fn check(paths: &[PathBuf]) -> ExitCode {
     let mut ok = true;
     for path in paths {
-        match profile::load_file(path) {
+        match load_named(path) {
             Ok(p) => {
                 println!(
                     "{}: ok — profile `{}`, {} drone{}, {} formation{}, mode {}",
-                    path.display(),
+                    crate::places::resolve_profile(path).display(),
                     p.name,
                     p.drones.len(),
                     if p.drones.len() == 1 { "" } else { "s" },

@@ -32,6 +32,7 @@ pub mod control;
 pub mod link;
 pub mod mission;
 pub mod model;
+pub mod places;
 pub mod plan;
 pub mod profile;
 pub mod record;

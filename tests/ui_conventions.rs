@@ -232,3 +232,63 @@ fn the_manual_page_renders_with_every_subcommand() {
         );
     }
 }
+
+/// The XDG base directories: a bare profile name is found among the user's profiles, and a
+/// flight started outside a project checkout logs to the user's data directory, not `./logs`.
+#[test]
+fn user_profiles_and_logs_follow_the_xdg_directories() {
+    let home = std::env::temp_dir().join(format!("cfswarm-xdg-{}", std::process::id()));
+    let config = home.join("config");
+    let data = home.join("data");
+    let work = home.join("work");
+    for d in [config.join("cfswarm/profiles"), data.clone(), work.clone()] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let sim3 = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/sim-3.toml"))
+        .unwrap();
+    std::fs::write(config.join("cfswarm/profiles/lab-a.toml"), &sim3).unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+            .args(args)
+            .current_dir(&work)
+            .env("XDG_CONFIG_HOME", &config)
+            .env("XDG_DATA_HOME", &data)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap()
+    };
+    let out = run(&["check", "lab-a"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("cfswarm/profiles/lab-a.toml: ok"),
+        "{stdout}"
+    );
+    let out = run(&["check", "lab-b"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr.contains("lab-b") && stderr.contains("cfswarm/profiles/lab-b.toml"),
+        "{stderr}"
+    );
+
+    let out = run(&["fly", "--fast", "--headless"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!work.join("logs").exists(), "no ./logs outside a checkout");
+    let logs: Vec<_> = std::fs::read_dir(data.join("cfswarm/logs"))
+        .expect("the user's log directory")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert_eq!(logs.len(), 1, "{logs:?}");
+    let summary = run(&["review", "--summary", logs[0].to_str().unwrap()]);
+    assert!(summary.status.success());
+}

@@ -79,7 +79,7 @@ pub fn active() -> KeyTables {
 
 /// Where the user's key map lives when no `--keys` is given (it may not exist).
 pub fn default_path() -> Option<PathBuf> {
-    dirs::config_dir().map(|d| d.join("cfswarm").join("keys.toml"))
+    crate::places::config_dir().map(|d| d.join("keys.toml"))
 }
 
 /// The tables for an explicit `--keys FILE` (must exist), else the user's file if there is
