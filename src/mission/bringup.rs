@@ -19,7 +19,7 @@ use super::telemetry::{
     TelemetryError, VARIANCE_VARIABLES,
 };
 use crate::link::{self, LinkEnv, LinkProbe};
-use crate::profile::{DroneConfig, FlightConfig};
+use crate::profile::{DroneConfig, FirmwareParam, FlightConfig};
 
 /// What a drone's tasks report to the mission.
 #[derive(Debug)]
@@ -43,6 +43,8 @@ pub enum DroneEvent {
     Lost(usize, String),
     /// A non-fatal problem worth an event line.
     Warning(usize, String),
+    /// Something done at bring-up worth an event line (parameters set and read back).
+    Info(usize, String),
 }
 
 /// A drone whose link is up.
@@ -142,6 +144,17 @@ async fn bring_up_inner(
         }
     }
 
+    if !drone.firmware_params.is_empty() {
+        stage("setting parameters");
+        let done = tokio::time::timeout(connect_timeout, apply_params(&cf, &drone.firmware_params))
+            .await
+            .map_err(|_| "setting the profile's firmware parameters timed out".to_string())??;
+        let _ = events.send(DroneEvent::Info(
+            index,
+            format!("firmware parameters set and read back: {done}"),
+        ));
+    }
+
     stage("setting origin");
     let origin_timeout = Duration::from_secs_f64(flight.origin_timeout_s);
     let converged = tokio::time::timeout(
@@ -210,6 +223,69 @@ async fn bring_up_inner(
     }));
 
     Ok(DroneLink { cf, probe, tasks })
+}
+
+/// Write the profile's firmware parameters and read each back (the firmware stores a value
+/// in the parameter's TOC type, so 2.5 written to a `uint8_t` reads back 2: a mismatch is an
+/// error, as is a name the drone's TOC does not have (with its near names) or a read-only
+/// one). Returns `name = value, …` as read back.
+pub async fn apply_params(cf: &Crazyflie, params: &[FirmwareParam]) -> Result<String, String> {
+    let names = cf.param.names();
+    let mut done = Vec::new();
+    for p in params {
+        if !names.iter().any(|n| n == &p.name) {
+            return Err(format!(
+                "firmware parameter `{}` is not in this drone's TOC{}",
+                p.name,
+                near_names(&names, &p.name)
+            ));
+        }
+        if !cf.param.is_writable(&p.name).unwrap_or(false) {
+            return Err(format!("firmware parameter `{}` is read-only", p.name));
+        }
+        cf.param
+            .set_lossy(&p.name, p.value)
+            .await
+            .map_err(|e| format!("cannot set firmware parameter `{}`: {e}", p.name))?;
+        let read = cf
+            .param
+            .get_lossy(&p.name)
+            .await
+            .map_err(|e| format!("cannot read back firmware parameter `{}`: {e}", p.name))?;
+        // Floats are stored as f32: equal to f32 precision counts as equal.
+        if (read - p.value).abs() > 1e-6 * p.value.abs().max(1.0) {
+            return Err(format!(
+                "firmware parameter `{}`: wrote {}, reads back {read} (its type cannot hold the value)",
+                p.name, p.value
+            ));
+        }
+        done.push(format!("{} = {read}", p.name));
+    }
+    Ok(done.join(", "))
+}
+
+/// "; did you mean `a`, `b`?" for up to three names of `names` close to `name`, or "".
+fn near_names(names: &[String], name: &str) -> String {
+    let mut scored: Vec<(f64, &String)> = names
+        .iter()
+        .map(|n| {
+            (
+                strsim::jaro_winkler(&n.to_lowercase(), &name.to_lowercase()),
+                n,
+            )
+        })
+        .filter(|(s, _)| *s > 0.85)
+        .collect();
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    if scored.is_empty() {
+        return String::new();
+    }
+    let list: Vec<String> = scored
+        .iter()
+        .take(3)
+        .map(|(_, n)| format!("`{n}`"))
+        .collect();
+    format!("; did you mean {}?", list.join(", "))
 }
 
 /// The next sample of `stream`: `Ok(None)` when the link is gone, `Err` for a packet that could

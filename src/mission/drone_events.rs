@@ -198,6 +198,9 @@ impl Mission {
             DroneEvent::Warning(i, text) => {
                 self.event(EventLevel::Warning, EventKind::Info, Some(i), text);
             }
+            DroneEvent::Info(i, text) => {
+                self.event(EventLevel::Info, EventKind::Info, Some(i), text);
+            }
         }
     }
 

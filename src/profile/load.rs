@@ -226,6 +226,8 @@ fn validate(
             "the profile has no [[drone]] entries; add at least one with name, uri and start",
         ));
     }
+    let shared_params =
+        super::params::parse(&raw.firmware_params, "firmware_params", &mut problems);
     let mut drones = Vec::new();
     let mut shelved = Vec::new();
     for (i, d) in raw.drones.iter().enumerate() {
@@ -297,6 +299,11 @@ fn validate(
         if let Some(f) = &d.faults {
             f.validate(&format!("{key}.faults"), &mut problems);
         }
+        let own_params = super::params::parse(
+            &d.firmware_params,
+            &format!("{key}.firmware_params"),
+            &mut problems,
+        );
         if !d.enabled {
             shelved.push(d.name.clone());
         } else if let (Some(uri), Some(start)) = (uri, start) {
@@ -306,6 +313,7 @@ fn validate(
                 start_m: start,
                 start_yaw_rad: d.start_yaw_rad,
                 faults: d.faults.clone(),
+                firmware_params: super::params::merge(&shared_params, &own_params),
             });
         }
     }

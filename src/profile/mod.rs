@@ -12,6 +12,7 @@
 
 mod failsafe;
 mod load;
+pub mod params;
 mod uri;
 
 use std::collections::BTreeMap;
@@ -21,6 +22,7 @@ use serde::Deserialize;
 
 pub use failsafe::FailsafeConfig;
 pub use load::{Located, ProfileError, load_file, load_str};
+pub use params::FirmwareParam;
 pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
@@ -94,6 +96,9 @@ pub(crate) struct ProfileFile {
     pub sim: SimConfig,
     #[serde(default)]
     pub failsafe: FailsafeConfig,
+    /// Firmware parameters for every drone ([`params`]).
+    #[serde(default)]
+    pub firmware_params: toml::Table,
 }
 
 /// One `[[drone]]` entry as written.
@@ -112,6 +117,9 @@ pub(crate) struct DroneFile {
     /// others, but not connected, planned or flown; formation targets for it are ignored.
     #[serde(default = "enabled_by_default")]
     pub enabled: bool,
+    /// This drone's own firmware parameters, over the shared `[firmware_params]`.
+    #[serde(default)]
+    pub firmware_params: toml::Table,
 }
 
 fn enabled_by_default() -> bool {
@@ -261,6 +269,9 @@ pub struct DroneConfig {
     /// Simulator faults for this drone (only used by virtual Crazyflies; `None`: the
     /// profile's `[sim] default_faults`).
     pub faults: Option<FaultConfig>,
+    /// Firmware parameters written (and read back) at connect: the shared ones with this
+    /// drone's own on top ([`params`]).
+    pub firmware_params: Vec<FirmwareParam>,
 }
 
 /// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
