@@ -1,9 +1,14 @@
-//! Process-level exit paths of a flight: SIGINT, SIGTERM, SIGHUP (a closed terminal hangs up
-//! its session, so a lost terminal arrives here too) and a panic in any thread or task of the
-//! process. Each is an *exit event*; the mission polls [`ExitWatch::poll`] every control tick:
-//! the first event lands every airborne drone and ends the flight (failed, with the reason),
-//! and every further **signal** stops every drone at once (STOP ALL), as Ctrl-C twice does in
-//! the console. A panic never escalates to STOP ALL (one bug must not cut motors in the air).
+//! Process-level exit paths of a flight: SIGINT, SIGTERM, a lost terminal (SIGHUP, or the
+//! console finding its terminal hung up: a hang-up on its input, a failed write) and a panic in
+//! any thread or task of the process. Each is an *exit event*; the mission polls
+//! [`ExitWatch::poll`] every control tick: the first event lands every airborne drone and ends
+//! the flight (failed, with the reason), and every further **operator signal** (SIGINT,
+//! SIGTERM) stops every drone at once (STOP ALL), as Ctrl-C twice does in the console.
+//!
+//! Neither a panic nor a lost terminal ever escalates to STOP ALL: one bug must not cut motors
+//! in the air, and a closed terminal is one event however many ways it shows (the kernel's
+//! SIGHUP, a shell passing SIGHUP on to its jobs, the screen's read and write errors, a panic
+//! message that cannot be printed): only the first of them is noted at all.
 //!
 //! Only the binary listens ([`ExitWatch::install`] registers the process-wide panic hook, and
 //! [`ExitWatch::listen`] the signal handlers); library callers and tests pass no watch and
@@ -22,10 +27,23 @@ pub enum ExitRequest {
     StopAll { reason: String },
 }
 
+/// What kind of exit event: it decides whether a later one escalates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExitCause {
+    /// SIGINT or SIGTERM: the operator (or a supervisor) asks the process to end. A second
+    /// one while landing stops every drone.
+    Signal,
+    /// The terminal is gone (SIGHUP, or the screen found it hung up). Noted once; never
+    /// escalates.
+    TerminalClosed,
+    /// A panic or a fatal fault. Never escalates.
+    Fault,
+}
+
 #[derive(Debug, Default)]
 struct Events {
-    /// Every event so far, in order: (signal?, text).
-    seen: Vec<(bool, String)>,
+    /// Every event so far, in order.
+    seen: Vec<(ExitCause, String)>,
 }
 
 /// Exit events of this process, shared by the signal listener, the panic hook and the
@@ -58,7 +76,8 @@ impl ExitWatch {
                 let w = watch.clone();
                 let previous = std::panic::take_hook();
                 std::panic::set_hook(Box::new(move |info| {
-                    previous(info);
+                    // Noted before anything is printed: printing goes to a terminal that may
+                    // be gone, and nothing it does may keep the mission from landing.
                     let thread = std::thread::current()
                         .name()
                         .unwrap_or("unnamed")
@@ -69,7 +88,18 @@ impl ExitWatch {
                         .map(|s| s.to_string())
                         .or_else(|| info.payload().downcast_ref::<String>().cloned())
                         .unwrap_or_else(|| "(no message)".into());
-                    w.note(false, format!("a panic in thread `{thread}`: {payload}"));
+                    w.note(
+                        ExitCause::Fault,
+                        match info.location() {
+                            Some(at) => format!(
+                                "a panic in thread `{thread}` at {}:{}: {payload}",
+                                at.file(),
+                                at.line()
+                            ),
+                            None => format!("a panic in thread `{thread}`: {payload}"),
+                        },
+                    );
+                    previous(info);
                 }));
                 watch
             })
@@ -81,10 +111,26 @@ impl ExitWatch {
         self.quiet.store(quiet, Ordering::Relaxed);
     }
 
-    /// Record an exit event: `signal` (true) or a panic / fatal fault (false).
-    pub fn note(&self, signal: bool, text: String) {
+    /// Record an exit event. A lost terminal is recorded only once (the first way it shows);
+    /// returns whether this one was recorded.
+    pub fn note(&self, cause: ExitCause, text: String) -> bool {
         let mut e = self.events.lock().unwrap_or_else(|p| p.into_inner());
-        e.seen.push((signal, text));
+        if cause == ExitCause::TerminalClosed
+            && e.seen.iter().any(|(c, _)| *c == ExitCause::TerminalClosed)
+        {
+            return false;
+        }
+        e.seen.push((cause, text));
+        true
+    }
+
+    /// The console found its terminal gone (`how`: a hang-up on its input, a failed write):
+    /// the same event as SIGHUP, noted only if no SIGHUP came first.
+    pub fn terminal_closed(&self, how: &str) {
+        self.note(
+            ExitCause::TerminalClosed,
+            format!("the terminal hung up ({how})"),
+        );
     }
 
     /// The first exit event, if any (why the process is ending).
@@ -94,22 +140,23 @@ impl ExitWatch {
     }
 
     /// What the mission must do about events it has not seen yet (at most one request per
-    /// call; call every tick). The first event lands; a later signal stops all.
+    /// call; call every tick). The first event lands; a later SIGINT/SIGTERM stops all.
     pub fn poll(&self) -> Option<ExitRequest> {
         let e = self.events.lock().unwrap_or_else(|p| p.into_inner());
         let taken = self.taken.load(Ordering::Relaxed) as usize;
-        let (k, (signal, text)) = e.seen.iter().enumerate().nth(taken)?;
+        let (k, (cause, text)) = e.seen.iter().enumerate().nth(taken)?;
         self.taken.store(k as u32 + 1, Ordering::Relaxed);
         Some(if k == 0 {
             ExitRequest::LandAndEnd {
                 reason: text.clone(),
             }
-        } else if *signal {
+        } else if *cause == ExitCause::Signal {
             ExitRequest::StopAll {
                 reason: text.clone(),
             }
         } else {
-            // A further panic while landing: nothing more to do (already ending).
+            // A further panic, or the terminal closing, while landing: nothing more to do
+            // (already ending).
             return None;
         })
     }
@@ -130,32 +177,35 @@ impl ExitWatch {
                 return;
             };
             loop {
-                let name = tokio::select! {
-                    _ = int.recv() => "SIGINT (interrupted)",
-                    _ = term.recv() => "SIGTERM (terminated)",
-                    _ = hup.recv() => "SIGHUP (the terminal hung up)",
+                let (cause, name) = tokio::select! {
+                    _ = int.recv() => (ExitCause::Signal, "SIGINT (interrupted)"),
+                    _ = term.recv() => (ExitCause::Signal, "SIGTERM (terminated)"),
+                    _ = hup.recv() => (ExitCause::TerminalClosed, "SIGHUP (the terminal hung up)"),
                 };
-                self.signalled(name);
+                self.signalled(cause, name);
             }
         }
         #[cfg(not(unix))]
         {
             while tokio::signal::ctrl_c().await.is_ok() {
-                self.signalled("Ctrl-C (interrupted)");
+                self.signalled(ExitCause::Signal, "Ctrl-C (interrupted)");
             }
         }
     }
 
-    fn signalled(&self, name: &str) {
+    fn signalled(&self, cause: ExitCause, name: &str) {
         let first = self.reason().is_none();
-        self.note(true, name.to_string());
-        if !self.quiet.load(Ordering::Relaxed) {
-            say(&if first {
-                format!("cfswarm: {name}: landing every drone (a second signal stops every motor)")
-            } else {
-                format!("cfswarm: {name} again: STOP ALL")
-            });
+        if !self.note(cause, name.to_string()) || self.quiet.load(Ordering::Relaxed) {
+            return;
         }
+        say(&match (first, cause) {
+            (true, ExitCause::Signal) => format!(
+                "cfswarm: {name}: landing every drone (SIGINT or SIGTERM again stops every motor)"
+            ),
+            (true, _) => format!("cfswarm: {name}: landing every drone"),
+            (false, ExitCause::Signal) => format!("cfswarm: {name} while landing: STOP ALL"),
+            (false, _) => format!("cfswarm: {name} while landing: still landing"),
+        });
     }
 }
 
@@ -181,7 +231,7 @@ mod tests {
     fn first_event_lands_a_second_signal_stops_all_and_panics_never_escalate() {
         let w = ExitWatch::new();
         assert_eq!(w.poll(), None);
-        w.note(false, "a panic in thread `x`: boom".into());
+        w.note(ExitCause::Fault, "a panic in thread `x`: boom".into());
         assert_eq!(
             w.poll(),
             Some(ExitRequest::LandAndEnd {
@@ -189,9 +239,9 @@ mod tests {
             })
         );
         assert_eq!(w.poll(), None, "acted on once");
-        w.note(false, "another panic".into());
+        w.note(ExitCause::Fault, "another panic".into());
         assert_eq!(w.poll(), None, "a second panic does not stop the motors");
-        w.note(true, "SIGTERM".into());
+        w.note(ExitCause::Signal, "SIGTERM".into());
         assert_eq!(
             w.poll(),
             Some(ExitRequest::StopAll {
@@ -204,10 +254,50 @@ mod tests {
     #[test]
     fn two_signals_between_polls_are_both_acted_on_in_order() {
         let w = ExitWatch::new();
-        w.note(true, "SIGHUP".into());
-        w.note(true, "SIGTERM".into());
+        w.note(ExitCause::Signal, "SIGINT".into());
+        w.note(ExitCause::Signal, "SIGTERM".into());
         assert!(matches!(w.poll(), Some(ExitRequest::LandAndEnd { .. })));
         assert!(matches!(w.poll(), Some(ExitRequest::StopAll { .. })));
         assert_eq!(w.poll(), None);
+    }
+
+    /// A closed terminal shows several ways at once (SIGHUP from the kernel and again from a
+    /// shell, the screen's read and write errors): one event, whatever shows first, and it
+    /// never stops the motors of a landing fleet.
+    #[test]
+    fn a_closed_terminal_is_one_event_and_never_stops_all() {
+        let w = ExitWatch::new();
+        w.terminal_closed("its input hung up");
+        assert!(!w.note(ExitCause::TerminalClosed, "SIGHUP".into()));
+        w.terminal_closed("writing to it failed");
+        assert_eq!(
+            w.poll(),
+            Some(ExitRequest::LandAndEnd {
+                reason: "the terminal hung up (its input hung up)".into()
+            })
+        );
+        assert_eq!(w.poll(), None, "the same event, not a second one");
+        // The operator's SIGTERM on top still stops every drone.
+        w.note(ExitCause::Signal, "SIGTERM".into());
+        assert!(matches!(w.poll(), Some(ExitRequest::StopAll { .. })));
+    }
+
+    /// A panic first (say, printing to the dead terminal), the kernel's SIGHUP second: still
+    /// only a landing.
+    #[test]
+    fn a_hang_up_after_another_event_does_not_escalate() {
+        let w = ExitWatch::new();
+        w.note(
+            ExitCause::Fault,
+            "a panic in thread `ui`: failed printing".into(),
+        );
+        assert!(matches!(w.poll(), Some(ExitRequest::LandAndEnd { .. })));
+        assert!(w.note(ExitCause::TerminalClosed, "SIGHUP".into()));
+        assert_eq!(w.poll(), None);
+        let w = ExitWatch::new();
+        w.note(ExitCause::Signal, "SIGTERM".into());
+        w.note(ExitCause::TerminalClosed, "SIGHUP".into());
+        assert!(matches!(w.poll(), Some(ExitRequest::LandAndEnd { .. })));
+        assert_eq!(w.poll(), None, "SIGHUP after SIGTERM: still landing");
     }
 }
