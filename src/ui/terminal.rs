@@ -3,10 +3,14 @@
 //! message prints, so the message is readable). Restoring is idempotent: the guard's drop, the
 //! panic hook and an explicit [`restore`] may all run, and only the first one writes.
 //!
+//! Nothing here may panic on a terminal that has gone away (hung up): every write's error is
+//! ignored or returned, never printed.
+//!
 //! This module owns the terminal only; it must not stop drones — a panic's effect on the fleet
 //! is the mission's concern.
 
 use std::io::{self, Stdout, Write};
+use std::mem::ManuallyDrop;
 use std::panic::PanicHookInfo;
 use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -96,7 +100,12 @@ pub fn install_panic_hook() {
 
 /// Raw mode + alternate screen for as long as it lives.
 pub struct TerminalGuard {
-    terminal: Terminal<CrosstermBackend<Stdout>>,
+    /// Dropped by hand in [`TerminalGuard`]'s drop, and only when the terminal still takes
+    /// writes: ratatui's own drop shows the cursor and, when that fails (a hung-up terminal),
+    /// `eprintln!`s the failure (ratatui-core 0.1.2, `Terminal`'s `Drop`), which panics with
+    /// stderr gone too — in the screen thread, or, while unwinding from another panic, as an
+    /// abort of the whole process.
+    terminal: ManuallyDrop<Terminal<CrosstermBackend<Stdout>>>,
 }
 
 impl TerminalGuard {
@@ -119,7 +128,9 @@ impl TerminalGuard {
             Terminal::new(CrosstermBackend::new(io::stdout()))
         })();
         match entered {
-            Ok(terminal) => Ok(Self { terminal }),
+            Ok(terminal) => Ok(Self {
+                terminal: ManuallyDrop::new(terminal),
+            }),
             Err(e) => {
                 let _ = restore();
                 Err(e)
@@ -135,6 +146,12 @@ impl TerminalGuard {
 impl Drop for TerminalGuard {
     fn drop(&mut self) {
         let _ = restore();
+        if self.terminal.show_cursor().is_ok() {
+            // SAFETY: dropped once, here, and never used again.
+            unsafe { ManuallyDrop::drop(&mut self.terminal) };
+        }
+        // Otherwise the terminal is gone: leak its buffers (once per process) rather than
+        // let ratatui's drop print to a dead stderr.
     }
 }
 
