@@ -260,7 +260,8 @@ pub fn main() -> ExitCode {
     match run(command) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("cfswarm: {e:#}");
+            // Not eprintln!: it panics when the terminal is gone (hung up).
+            crate::mission::exits::say(&format!("cfswarm: {e:#}"));
             ExitCode::FAILURE
         }
     }
@@ -400,10 +401,14 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
             ExitCode::FAILURE
         })
     } else {
-        runtime.block_on(async move {
+        let code = runtime.block_on(async move {
             tokio::spawn(listener.listen());
             crate::mission::console::fly(profile, opts, args.auto, Some(exits)).await
-        })
+        });
+        // Dropping the runtime would wait for every blocking thread: a screen thread stuck
+        // on a dead terminal must not keep the process alive after the flight ended.
+        runtime.shutdown_timeout(std::time::Duration::from_secs(1));
+        code
     }
 }
 

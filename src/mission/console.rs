@@ -3,11 +3,14 @@
 //! mission lands every drone before the process exits, and the terminal is restored first.
 //! Signals (SIGINT/SIGTERM sent with `kill`, which raw mode does not swallow, and SIGHUP from
 //! a closed terminal) and panics reach the mission through the [`ExitWatch`]: the first lands
-//! every drone and ends the flight, a second signal stops every drone. Nothing printed after
-//! the terminal is gone may panic.
+//! every drone and ends the flight, a second signal stops every drone. A terminal that hangs
+//! up ends the screen ([`crate::ui::TerminalLost`]) and is noted as the same one event as its
+//! SIGHUP, never a second: the mission lands headless, then the process exits non-zero with
+//! the reason in the log. Nothing printed after the terminal is gone may panic.
 
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::time::Duration;
 
 use tokio::sync::{mpsc, watch};
 
@@ -20,6 +23,11 @@ use super::snapshot::{Action, Snapshot};
 
 /// Console frame rate, Hz (drawing is separate from the 100 Hz control loop).
 pub const FRAME_RATE_HZ: f64 = 20.0;
+
+/// How long the screen may take to close once the mission has ended (it sees the closed
+/// snapshot channel within a frame), s, on the runtime's clock. Past it the process goes on
+/// without the screen: a screen thread stuck on a dead terminal must not keep it alive.
+const SCREEN_CLOSE_S: f64 = 2.0;
 
 /// Fly `profile` with the console until the operator quits and every drone is down. With
 /// `auto`, the profile's mission script flies itself (take off, formations, land) while the
@@ -59,8 +67,27 @@ pub async fn fly(
         ))
     });
     let quit_tx = action_tx.clone();
-    let ui = crate::ui::run(snap_rx, action_tx, FRAME_RATE_HZ).await;
+    let screen = crate::ui::run(snap_rx, action_tx, FRAME_RATE_HZ);
+    tokio::pin!(screen);
+    let mut mission = mission;
+    let mut ended = None;
+    let ui = tokio::select! {
+        ui = &mut screen => ui,
+        report = &mut mission => {
+            ended = Some(report);
+            tokio::time::timeout(Duration::from_secs_f64(SCREEN_CLOSE_S), &mut screen)
+                .await
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("the screen did not close")))
+        }
+    };
     // The screen is gone (and the terminal restored): make sure the mission lands and ends.
+    // A lost terminal is the SIGHUP event (noted once, whichever shows first), so the
+    // flight ends for it and nothing escalates.
+    if let (Err(e), Some(x)) = (&ui, &exits)
+        && let Some(lost) = e.downcast_ref::<crate::ui::TerminalLost>()
+    {
+        x.terminal_closed(lost.how);
+    }
     if let Some(x) = &exits {
         x.set_quiet(false);
     }
@@ -75,7 +102,11 @@ pub async fn fly(
     if guard.airborne() > 0 {
         say("cfswarm: landing every drone before exiting…");
     }
-    let report = match mission.await {
+    let joined = match ended {
+        Some(r) => r,
+        None => mission.await,
+    };
+    let report = match joined {
         Ok(r) => r,
         Err(e) => {
             say(&format!(

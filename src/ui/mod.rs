@@ -42,7 +42,7 @@ pub use keys::{
 };
 pub use layout::{Areas, plan_layout};
 pub use map::{MapProjection, fit_bounds};
-pub use run::{EventSource, Output, run, run_loop, run_review};
+pub use run::{EventSource, Output, TerminalLost, run, run_loop, run_review};
 pub use state::{KeyOutcome, UiState};
 
 /// Draw one frame of the console for `snapshot` (live or review, as `snapshot.review` says).

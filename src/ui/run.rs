@@ -7,6 +7,13 @@
 //! Frame pacing uses the wall clock: the screen is for a human on a real terminal, and nothing
 //! on it feeds back into control. [`run_loop`] is generic over the backend and the event
 //! source so tests drive it with a `TestBackend` and scripted keys.
+//!
+//! A terminal that goes away (its window closed, the SSH session dropped: the kernel hangs it
+//! up) ends the loop with [`TerminalLost`], found either by our own poll(2) of the terminal
+//! before every read (a hang-up) or by a failed write while drawing. After that the loop
+//! neither reads nor draws: crossterm's reader, asked to read a hung-up terminal, loops for
+//! ever on its end-of-file (crossterm 0.29, `event/source/unix/mio.rs`, `try_read`), so it is
+//! only asked once our poll has seen input and no hang-up.
 
 use std::io;
 use std::time::{Duration, Instant};
@@ -28,17 +35,102 @@ pub trait EventSource {
     fn next_event(&mut self, timeout: Duration) -> io::Result<Option<Event>>;
 }
 
-/// Events from the real terminal (crossterm's poll/read).
+/// The terminal is gone: it hung up (its window was closed) or can no longer be written. The
+/// screen loop ends with this error; the caller treats it as the SIGHUP it is (land and end).
+#[derive(Debug, thiserror::Error)]
+#[error("the terminal hung up ({how})")]
+pub struct TerminalLost {
+    /// How it showed: a hang-up on its input, a failed read or write.
+    pub how: &'static str,
+}
+
+impl TerminalLost {
+    /// The error an event source returns for a hung-up terminal.
+    pub fn io(how: &'static str) -> io::Error {
+        io::Error::new(io::ErrorKind::BrokenPipe, Self { how })
+    }
+
+    /// Whether `e` says the terminal is gone: our own hang-up error, or the errors a
+    /// hung-up or closed terminal gives (EIO on a hung-up tty, EPIPE, ENXIO, EBADF).
+    pub fn from_io(e: &io::Error, how: &'static str) -> Option<Self> {
+        if let Some(lost) = e.get_ref().and_then(|inner| inner.downcast_ref::<Self>()) {
+            return Some(Self { how: lost.how });
+        }
+        let gone = e.kind() == io::ErrorKind::BrokenPipe
+            || matches!(e.raw_os_error(), Some(code) if is_gone_errno(code));
+        gone.then_some(Self { how })
+    }
+}
+
+#[cfg(unix)]
+fn is_gone_errno(code: i32) -> bool {
+    matches!(code, libc::EIO | libc::ENXIO | libc::EBADF | libc::EPIPE)
+}
+
+#[cfg(not(unix))]
+fn is_gone_errno(_code: i32) -> bool {
+    false
+}
+
+/// Events from the real terminal: our own poll(2) of it for the wait (it sees a hang-up),
+/// crossterm's poll/read only for input that is there (or already buffered by crossterm).
 pub struct CrosstermEvents;
 
 impl EventSource for CrosstermEvents {
     fn next_event(&mut self, timeout: Duration) -> io::Result<Option<Event>> {
-        if event::poll(timeout)? {
+        // A hang-up first: crossterm's own poll would read the dead terminal and spin.
+        terminal_ready(Duration::ZERO)?;
+        // Events crossterm already holds (a paste or fast typing gives several per read).
+        if event::poll(Duration::ZERO)? {
+            return event::read().map(Some);
+        }
+        if !terminal_ready(timeout)? {
+            return Ok(None);
+        }
+        if event::poll(Duration::ZERO)? {
             event::read().map(Some)
         } else {
-            Ok(None)
+            Ok(None) // a partial escape sequence: the rest comes with the next poll
         }
     }
+}
+
+/// Wait up to `timeout` for input on the terminal crossterm reads (standard input when it is
+/// a terminal, as crossterm 0.29's `tty_fd` chooses; otherwise `/dev/tty`, which we do not
+/// poll and crossterm's poll waits for). `Ok(true)`: input is there; an error once the
+/// terminal has hung up or is gone.
+#[cfg(unix)]
+fn terminal_ready(timeout: Duration) -> io::Result<bool> {
+    // SAFETY: isatty only inspects the descriptor.
+    if unsafe { libc::isatty(libc::STDIN_FILENO) } != 1 {
+        return event::poll(timeout);
+    }
+    let mut fds = libc::pollfd {
+        fd: libc::STDIN_FILENO,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
+    // SAFETY: one valid pollfd, its count, and a bounded timeout.
+    let r = unsafe { libc::poll(&mut fds, 1, ms) };
+    if r < 0 {
+        let e = io::Error::last_os_error();
+        return if e.kind() == io::ErrorKind::Interrupted {
+            Ok(false) // a signal (SIGWINCH, SIGHUP): the caller polls again
+        } else {
+            Err(e)
+        };
+    }
+    // A hung-up tty polls as POLLHUP (Linux `hung_up_tty_poll`); a closed one as POLLNVAL.
+    if fds.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+        return Err(TerminalLost::io("a hang-up on its input"));
+    }
+    Ok(r > 0)
+}
+
+#[cfg(not(unix))]
+fn terminal_ready(timeout: Duration) -> io::Result<bool> {
+    event::poll(timeout)
 }
 
 /// What the loop hands to its sink.
@@ -134,9 +226,15 @@ where
         if ui.should_exit(&snapshot) {
             return Ok(());
         }
-        terminal
-            .draw(|frame| super::draw(frame, &snapshot, &ui))
-            .context("drawing the console")?;
+        if let Err(e) = terminal.draw(|frame| super::draw(frame, &snapshot, &ui)) {
+            let lost = (&e as &(dyn std::error::Error + 'static))
+                .downcast_ref::<io::Error>()
+                .and_then(|io| TerminalLost::from_io(io, "writing to it failed"));
+            return Err(match lost {
+                Some(lost) => lost.into(),
+                None => anyhow::Error::new(e).context("drawing the console"),
+            });
+        }
         // Scheduled frames advance the schedule; a redraw after a key does not.
         let now = Instant::now();
         if now >= next_frame {
@@ -148,8 +246,15 @@ where
         // Handle input until the next frame is due; a key redraws at once.
         loop {
             let timeout = next_frame.saturating_duration_since(Instant::now());
-            let Some(ev) = events.next_event(timeout).context("reading the terminal")? else {
-                break;
+            let ev = match events.next_event(timeout) {
+                Ok(Some(ev)) => ev,
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(match TerminalLost::from_io(&e, "reading it failed") {
+                        Some(lost) => lost.into(),
+                        None => anyhow::Error::new(e).context("reading the terminal"),
+                    });
+                }
             };
             let Event::Key(key) = ev else {
                 if matches!(ev, Event::Resize(..)) {
