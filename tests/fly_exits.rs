@@ -198,7 +198,6 @@ fn a_second_signal_stops_every_drone_at_once() {
 /// window): the kernel hangs up the session; every drone lands, the file is finished, and
 /// the process exits non-zero.
 #[test]
-#[ignore = "known failure: after a hang-up the drones land and the log is finished, but crossterm's poll spins on the dead terminal and the process does not exit (see the issue 11 note)"]
 fn closing_the_terminal_lands_every_drone() {
     let _serial = serial();
     let dir = common::temp_dir("exit-pty");
@@ -231,9 +230,23 @@ fn closing_the_terminal_lands_every_drone() {
     assert!(!status.success(), "non-zero exit after the hangup");
     let log = assert_finished(&the_recording(&dir));
     let events: Vec<String> = log.events().iter().map(|e| e.message.clone()).collect();
+    eprintln!("events: {events:#?}");
+    // One exit event (SIGHUP, or the screen's hang-up, whichever showed first), never a
+    // second one that stops the motors.
     assert!(
-        events.iter().any(|e| e.contains("SIGHUP")),
+        events.iter().any(|e| e.contains("hung up")),
         "the log names the hangup: {events:#?}"
+    );
+    assert!(
+        !events
+            .iter()
+            .any(|e| e.contains("STOP ALL") || e.contains("stopping every drone")),
+        "nothing escalated to STOP ALL: {events:#?}"
+    );
+    // Nothing panicked on the dead terminal (ratatui's drop printing to it did, once).
+    assert!(
+        !events.iter().any(|e| e.contains("panic")),
+        "no panic on the dead terminal: {events:#?}"
     );
     assert_landed_softly(&log);
     let _ = std::fs::remove_dir_all(dir);

@@ -138,3 +138,14 @@ impl Pty {
         panic!("cfswarm did not exit; screen:\n{}", self.screen());
     }
 }
+
+/// A test that fails (or forgets) leaves no `cfswarm` behind: a child still running when the
+/// driver goes is killed and reaped.
+impl Drop for Pty {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
