@@ -1,5 +1,6 @@
 //! `cfswarm review FILE` on a pseudo-terminal: the real binary opens the review screen,
-//! answers the review keys (next alarm, play), and leaves the terminal as it found it on `q`.
+//! answers the review keys (next alarm, play), and leaves the terminal as it found it on `q`;
+//! a terminal closed under it ends it instead of leaving it spinning on the dead terminal.
 //! The screen is read back through a vt100 parser.
 
 mod common;
@@ -49,4 +50,32 @@ fn the_review_screen_jumps_to_the_alarm_plays_and_quits_cleanly() {
     let screen = pty.parser.screen();
     assert!(!screen.alternate_screen(), "alternate screen left");
     assert!(!screen.hide_cursor(), "cursor shown again");
+}
+
+/// The terminal closes under a playing review whose SIGHUP is ignored (`nohup`, `trap '' HUP`):
+/// the screen finds the hang-up itself and the process exits (non-zero: the screen did not
+/// end on `q`) instead of spinning in crossterm's reader on the dead terminal.
+#[test]
+fn a_closed_terminal_ends_the_review() {
+    let dir = scratch("review_pty_hangup");
+    let (path, _) = write_flight(&dir, &SyntheticFlight::default());
+    let path = path.to_str().expect("utf-8 path").to_string();
+    let mut pty = Pty::spawn_ignoring_hangup(&["review", &path], 40, 120);
+    pty.wait_for("cfswarm review");
+    pty.press(b" ");
+    pty.wait_for("playing");
+    pty.hang_up();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let status = loop {
+        if let Ok(Some(s)) = pty.child.try_wait() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "cfswarm review still running 10 s after its terminal closed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert_eq!(status.signal(), None, "ended by itself, not by a signal");
+    assert!(!status.success(), "non-zero exit after the hang-up");
 }

@@ -28,6 +28,24 @@ impl Pty {
 
     /// Run `cfswarm ARGS` in directory `cwd` on a `rows` × `cols` terminal.
     pub fn spawn_in(cwd: &std::path::Path, args: &[&str], rows: u16, cols: u16) -> Self {
+        let mut cmd = CommandBuilder::new(env!("CARGO_BIN_EXE_cfswarm"));
+        cmd.args(args);
+        cmd.cwd(cwd);
+        Self::spawn_command(cmd, rows, cols)
+    }
+
+    /// Run `cfswarm ARGS` with SIGHUP ignored (as `nohup` or `trap '' HUP` leave it): a
+    /// closed terminal then shows only through the terminal itself (reads, writes, poll).
+    pub fn spawn_ignoring_hangup(args: &[&str], rows: u16, cols: u16) -> Self {
+        let mut cmd = CommandBuilder::new("/bin/sh");
+        cmd.args(["-c", "trap '' HUP; exec \"$0\" \"$@\""]);
+        cmd.arg(env!("CARGO_BIN_EXE_cfswarm"));
+        cmd.args(args);
+        cmd.cwd(std::env::current_dir().expect("cwd"));
+        Self::spawn_command(cmd, rows, cols)
+    }
+
+    fn spawn_command(mut cmd: CommandBuilder, rows: u16, cols: u16) -> Self {
         let pair = native_pty_system()
             .openpty(PtySize {
                 rows,
@@ -36,10 +54,7 @@ impl Pty {
                 pixel_height: 0,
             })
             .expect("openpty");
-        let mut cmd = CommandBuilder::new(env!("CARGO_BIN_EXE_cfswarm"));
-        cmd.args(args);
         cmd.env("TERM", "xterm-256color");
-        cmd.cwd(cwd);
         let child = pair.slave.spawn_command(cmd).expect("spawn");
         drop(pair.slave);
         let mut reader = pair.master.try_clone_reader().expect("reader");
