@@ -302,6 +302,7 @@ enum Step {
     Resize,
     Set(Box<dyn FnOnce(&mut Snapshot)>),
     Close,
+    HangUp,
 }
 
 struct Script {
@@ -335,6 +336,7 @@ impl EventSource for Script {
                 self.tx = None;
                 Ok(None)
             }
+            Some(Step::HangUp) => Err(cfswarm::ui::TerminalLost::io("a hang-up on its input")),
             None => {
                 self.idle_polls += 1;
                 if self.idle_polls > 200 {
@@ -408,6 +410,22 @@ fn loop_leaves_on_a_second_ctrl_c_while_flying() {
 fn loop_leaves_when_the_mission_closes_the_snapshots() {
     let (result, sent, _) = run_script(sample(), vec![Step::Key(ch('t')), Step::Close]);
     assert!(result.is_ok(), "{result:?}");
+    assert_eq!(sent, vec![Output::Live(Action::TakeOff)]);
+}
+
+/// A hung-up terminal ends the loop with [`cfswarm::ui::TerminalLost`] (the console lands for it as
+/// for SIGHUP), not with an unnamed error, and nothing more is read or sent.
+#[test]
+fn loop_ends_with_terminal_lost_on_a_hang_up() {
+    let (result, sent, _) = run_script(
+        sample(),
+        vec![Step::Key(ch('t')), Step::HangUp, Step::Key(ch('l'))],
+    );
+    let err = result.expect_err("the loop ends on the hang-up");
+    assert!(
+        err.downcast_ref::<cfswarm::ui::TerminalLost>().is_some(),
+        "a TerminalLost: {err:#}"
+    );
     assert_eq!(sent, vec![Output::Live(Action::TakeOff)]);
 }
 

@@ -277,3 +277,29 @@ where
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_dead_terminal_is_told_apart_from_other_errors() {
+        let ours = TerminalLost::io("a hang-up on its input");
+        assert_eq!(
+            TerminalLost::from_io(&ours, "reading it failed").map(|l| l.how),
+            Some("a hang-up on its input"),
+            "our own hang-up keeps its description"
+        );
+        #[cfg(unix)]
+        {
+            let eio = io::Error::from_raw_os_error(libc::EIO);
+            assert_eq!(
+                TerminalLost::from_io(&eio, "writing to it failed").map(|l| l.how),
+                Some("writing to it failed"),
+                "EIO is what a hung-up tty gives"
+            );
+        }
+        let other = io::Error::new(io::ErrorKind::InvalidData, "bad bytes");
+        assert!(TerminalLost::from_io(&other, "reading it failed").is_none());
+    }
+}
