@@ -166,7 +166,7 @@ impl Planner {
         match &mut self.backend {
             Backend::Distributed(net) => net.reset(),
             Backend::Corridors(net) => net.reset(),
-            Backend::Central(_) => {}
+            Backend::Central(c) => c.reset(),
         }
     }
 

@@ -83,7 +83,19 @@ pub(crate) struct CentralSolver {
     /// u_max·L(k), k = 0..=N.
     reach_m: Vec<f64>,
     built: Option<Built>,
+    /// Calls left in which blocked pairs are not turned, because a recent call's turned rows
+    /// were infeasible (see [`TURN_PAUSE_CALLS`]).
+    turn_paused_calls: u32,
 }
+
+/// After a call whose turned rows (see `linearise_pair`) were infeasible, the next this many
+/// calls linearise plainly from the start. In a crowd (rings of 25–50 crossing the centre)
+/// the turned rows of many blocked pairs exclude each other call after call, and proving that
+/// costs a full interior-point solve (20–27 iterations, the most expensive QP of the call)
+/// before the plain rows are tried; the call that failed used the plain rows anyway, so its
+/// successors start where it ended. Turning resumes after the pause, so a head-on pair that
+/// the plain rows leave stuck is still turned within a second.
+const TURN_PAUSE_CALLS: u32 = 10;
 
 /// Per-call data the loop needs next to the solver.
 struct Call<'a> {
@@ -121,7 +133,13 @@ impl CentralSolver {
             agents,
             reach_m,
             built: None,
+            turn_paused_calls: 0,
         }
+    }
+
+    /// Forgets what earlier calls learnt (a new mission).
+    pub(crate) fn reset(&mut self) {
+        self.turn_paused_calls = 0;
     }
 
     /// Solves from the start states `s0` towards the reference states `refs`. `nominal` is
@@ -224,6 +242,8 @@ impl CentralSolver {
         let mut braking_short_m: Option<f64> = None;
         let mut relaxation_m: f64 = 0.0;
         let mut last_iteration_s = 0.0;
+        let turn_allowed = self.turn_paused_calls == 0;
+        self.turn_paused_calls = self.turn_paused_calls.saturating_sub(1);
         loop {
             if run.linearisations >= self.config.max_linearisations {
                 run.status = PlanStatus::IterationCap;
@@ -234,7 +254,9 @@ impl CentralSolver {
                 break;
             }
             let t_iter = clock.now_s();
-            if run.linearisations > 0 && t_iter + last_iteration_s > deadline_s {
+            // Out of time stops the loop only once there is a plan to return.
+            let have_plan = !run.trajectories.is_empty();
+            if have_plan && t_iter + last_iteration_s > deadline_s {
                 run.status = PlanStatus::IterationCap;
                 run.reason = Some(format!(
                     "stopped after {} linearisations to stay within the time budget",
@@ -245,7 +267,7 @@ impl CentralSolver {
             // Blocked pairs are turned in the first linearisation of a call only: that is
             // the push round the other agent; re-linearising plainly around the result then
             // converges instead of chasing a turned row every iteration.
-            let turn = run.linearisations == 0;
+            let turn = run.linearisations == 0 && turn_allowed;
             let rows_set = self.set_rows(&mut call, &nominal, &rows_on, turn)?;
             let t_solve = clock.now_s();
             let res = self.qp()?.solve()?;
@@ -253,6 +275,7 @@ impl CentralSolver {
             run.linearisations += 1;
             if res.status == QpStatus::Infeasible && turn {
                 // Turned rows of several blocked pairs can exclude each other; try plain rows.
+                self.turn_paused_calls = TURN_PAUSE_CALLS;
                 last_iteration_s = clock.now_s() - t_iter;
                 continue;
             }
