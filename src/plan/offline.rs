@@ -109,6 +109,11 @@ pub struct OfflineReport {
     pub iterations_max: u32,
     /// Wall time per planner call, ms.
     pub call_ms: Stats,
+    /// CPU time of the calling thread per call, ms: the whole solve for the centralised
+    /// planner; for the decentralised ones only what runs on the caller (each agent's own
+    /// work is `agent_compute_ms`). Unlike wall time it does not grow with the number of
+    /// other jobs sharing the cores.
+    pub call_cpu_ms: Stats,
     /// Distributed: each agent's compute time per call, ms.
     pub agent_compute_ms: Option<Stats>,
     /// Calls that took longer than `mpc.time_budget_ms` (offline runs do not enforce it).
@@ -180,6 +185,7 @@ pub fn run_offline(
         iterations_total: 0,
         iterations_max: 0,
         call_ms: Stats::default(),
+        call_cpu_ms: Stats::default(),
         agent_compute_ms: None,
         calls_over_budget: 0,
         min_separation: None,
@@ -187,6 +193,7 @@ pub fn run_offline(
         agents: Vec::new(),
     };
     let mut call_ms = Vec::new();
+    let mut call_cpu_ms = Vec::new();
     let mut agent_ms = Vec::new();
     let mut record = |out: &PlanOutcome, report: &mut OfflineReport| {
         report.calls += 1;
@@ -209,6 +216,7 @@ pub fn run_offline(
         report.iterations_total += u64::from(out.iterations);
         report.iterations_max = report.iterations_max.max(out.iterations);
         call_ms.push(out.timings.total_ms);
+        call_cpu_ms.push(out.timings.cpu_ms);
         agent_ms.extend(out.timings.per_agent.iter().map(|t| t.compute_ms));
         if out.timings.total_ms > budget_ms {
             report.calls_over_budget += 1;
@@ -248,6 +256,7 @@ pub fn run_offline(
         }
     }
     report.call_ms = Stats::of(&call_ms);
+    report.call_cpu_ms = Stats::of(&call_cpu_ms);
     report.agent_compute_ms = (!agent_ms.is_empty()).then(|| Stats::of(&agent_ms));
     report.min_separation = min_separation(&positions);
     report.agents = scenario
@@ -335,6 +344,12 @@ impl fmt::Display for OfflineReport {
             f,
             "  call time: median {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} over the budget)",
             s.median, s.p99, s.max, self.calls_over_budget
+        )?;
+        let c = &self.call_cpu_ms;
+        writeln!(
+            f,
+            "  call CPU time (planning thread): median {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            c.median, c.p99, c.max
         )?;
         if let Some(a) = &self.agent_compute_ms {
             writeln!(

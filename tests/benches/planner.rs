@@ -364,7 +364,7 @@ fn scale() {
          residual = flown cost against the centralised one)"
     );
     println!(
-        "{:<10} {:<12} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>9}  statuses",
+        "{:<10} {:<12} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>9}  statuses",
         "case",
         "solver",
         "calls",
@@ -373,6 +373,8 @@ fn scale() {
         "final",
         "call med",
         "call p99",
+        "cpu med",
+        "cpu p99",
         "agt med",
         "agt p99",
         "resid%",
@@ -421,7 +423,7 @@ fn scale() {
             let resid = central_cost.map_or(f64::NAN, |c| 100.0 * (r.objective - c) / c);
             let agent = r.agent_compute_ms.unwrap_or_default();
             println!(
-                "{:<10} {:<12} {:>5} {:>8.1} {:>8.4} {:>8.3} {:>8.2} {:>8.2} {:>8.2} {:>7.2} {:>8.2} {:>9}  {:?}{}",
+                "{:<10} {:<12} {:>5} {:>8.1} {:>8.4} {:>8.3} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>7.2} {:>8.2} {:>9}  {:?}{}",
                 spec,
                 solver.to_string(),
                 r.calls,
@@ -430,6 +432,8 @@ fn scale() {
                 worst,
                 r.call_ms.median,
                 r.call_ms.p99,
+                r.call_cpu_ms.median,
+                r.call_cpu_ms.p99,
                 agent.median,
                 agent.p99,
                 resid,
