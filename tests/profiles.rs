@@ -242,3 +242,38 @@ fn every_bad_fixture_is_reported_by_check_with_file_line_key_and_reason() {
     );
     assert!(checked >= 100, "only {checked} rules checked");
 }
+
+/// `sim-25` spreads its 25 drones over virtual radios as a lab would (at most four a radio),
+/// every radio's budget fits at the profile's telemetry rate, and its first formation is the
+/// ring swap: every target is the opposite point, neighbours start at least 2Δ apart.
+#[test]
+fn sim_25_spreads_its_swarm_over_radios_that_fit() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/sim-25.toml");
+    let p = profile::load_file(&path).expect("sim-25 loads");
+    assert_eq!(p.drones.len(), 25);
+    let budgets = cfswarm::link::budget::budgets(&p);
+    assert!(budgets.len() >= 7, "{} radios", budgets.len());
+    for b in &budgets {
+        assert!(b.drones.len() <= 4, "{:?}", b.drones);
+        assert!(b.fits(), "{}", b.describe(p.flight.telemetry_period_ms));
+    }
+    let delta = p.flight.safety_radius_m;
+    let swap = &p.formations[0];
+    for (i, d) in p.drones.iter().enumerate() {
+        let (s, t) = (d.start_m, swap.targets_m[i]);
+        assert!(
+            (s[0] + t[0]).abs() < 1e-3 && (s[1] + t[1]).abs() < 1e-3,
+            "{}",
+            d.name
+        );
+        for e in &p.drones[i + 1..] {
+            let gap = (s[0] - e.start_m[0]).hypot(s[1] - e.start_m[1]);
+            assert!(
+                gap >= 2.0 * delta - 2e-3,
+                "{}–{}: {gap:.3} m",
+                d.name,
+                e.name
+            );
+        }
+    }
+}
