@@ -6,12 +6,14 @@
 //! (unsolicited ones to the client that spoke last), a Crazyflie on the same port keeps
 //! working, and a cut drone closes its socket so its client notices.
 
+mod link_support;
+
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use cfswarm::link;
 use cfswarm::link::server::SimServer;
 use cfswarm::link::udp::UdpConnection;
-use cfswarm::link::{self, LinkEnv};
 use cfswarm::profile::LinkUri;
 use cfswarm::sim::VirtualParams;
 use crazyflie_lib::crazyflie_link::{ConnectionStatus, ConnectionTrait, Packet};
@@ -137,7 +139,7 @@ async fn the_server_answers_probes_ignores_garbage_and_keeps_its_client() {
 
     // A Crazyflie connects and streams a log block.
     let uri = LinkUri::parse(&format!("udp://{addr}")).expect("uri");
-    let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), Duration::from_secs(5))
+    let (cf, _probe) = link::connect(&uri, &link_support::link_env(), Duration::from_secs(5))
         .await
         .expect("connect");
     let mut block = cf.log.create_block().await.expect("block");
@@ -252,6 +254,74 @@ async fn replies_go_to_the_client_whose_request_caused_them() {
         [vec![0xF0, b'B', b'B', b'B', b'B']],
         "B gets only its own"
     );
+}
+
+/// A burst deeper than the drone's host buffer (1024 replies, drained at 2000 packets/s: half
+/// a second) is still draining when B starts: B gets none of A's replies, only its own once
+/// A's are out — the route switches where B's marker sits in the queue, however deep (a
+/// switch by timeout, 200 ms before, handed B the rest of A's queue).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_new_client_gets_none_of_a_deep_queue_meant_for_an_earlier_one() {
+    let server = SimServer::start(
+        "127.0.0.1",
+        0,
+        vec![VirtualParams::new("deep", [0.0; 3], 0.0)],
+    )
+    .await
+    .expect("serve");
+    let addr = server.drones[0].1;
+    let (a, _) = local_socket().await;
+    let (b, _) = local_socket().await;
+    for i in 0u32..3000 {
+        let mut d = vec![0xFC];
+        d.extend(i.to_le_bytes());
+        a.send_to(&d, addr).await.expect("a");
+        if i % 500 == 499 {
+            sleep(Duration::from_millis(5)).await;
+        }
+    }
+    // B asks as a client does: again every 200 ms until answered (the server's socket
+    // buffer may drop a datagram while A's burst fills it), then listens on.
+    let t_b = tokio::time::Instant::now();
+    let mut buf = [0u8; 64];
+    let mut got_b = Vec::new();
+    let mut first_b = None;
+    while t_b.elapsed() < Duration::from_secs(3) {
+        if first_b.is_none() {
+            b.send_to(&[0xFC, b'B', b'B', b'B', b'B'], addr)
+                .await
+                .expect("b");
+        }
+        while let Ok(Ok((n, _))) = timeout(Duration::from_millis(200), b.recv_from(&mut buf)).await
+        {
+            if buf[0] & 0xF3 == 0xF0 {
+                first_b.get_or_insert(t_b.elapsed());
+                got_b.push(buf[..n].to_vec());
+            }
+        }
+    }
+    let mut got_a = Vec::new();
+    while let Ok(Ok((n, _))) = timeout(Duration::from_millis(100), a.recv_from(&mut buf)).await {
+        if buf[0] & 0xF3 == 0xF0 && n == 5 {
+            got_a.push(u32::from_le_bytes([buf[1], buf[2], buf[3], buf[4]]));
+        }
+    }
+    println!(
+        "A got {} of 3000 echoes; B's answer after {first_b:?}",
+        got_a.len()
+    );
+    assert!(!got_b.is_empty(), "B is answered");
+    assert!(
+        got_b.iter().all(|d| d == &[0xF0, b'B', b'B', b'B', b'B']),
+        "B gets only its own: {} echoes of A's among {}",
+        got_b.iter().filter(|d| d[1] != b'B').count(),
+        got_b.len()
+    );
+    assert!(
+        first_b.is_some_and(|t| t > Duration::from_millis(250)),
+        "the queue was deep: B waited behind it ({first_b:?})"
+    );
+    assert!(got_a.windows(2).all(|w| w[0] < w[1]), "A's in order");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -8,7 +8,7 @@ mod link_support;
 
 use std::time::Duration;
 
-use cfswarm::link::{self, LinkEnv, LinkError};
+use cfswarm::link::{self, LinkError};
 use cfswarm::profile::LinkUri;
 use crazyflie_lib::Crazyflie;
 use crazyflie_lib::subsystems::log::{LogData, LogPeriod};
@@ -20,7 +20,7 @@ const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 async fn connect(uri: &str) -> (Crazyflie, f64) {
     let uri = LinkUri::parse(uri).expect("a udp URI");
     let t0 = Instant::now();
-    let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), CONNECT_TIMEOUT)
+    let (cf, _probe) = link::connect(&uri, &link_support::link_env(), CONNECT_TIMEOUT)
         .await
         .unwrap_or_else(|e| panic!("connect {uri}: {e}"));
     (cf, t0.elapsed().as_secs_f64())
@@ -290,7 +290,7 @@ async fn the_link_ends_with_a_reason_when_the_server_dies() {
     // Connecting to the port again fails fast with the link's reason, not the timeout.
     let t0 = Instant::now();
     let uri = LinkUri::parse(&uri).expect("uri");
-    let err = link::connect(&uri, &LinkEnv::default(), CONNECT_TIMEOUT)
+    let err = link::connect(&uri, &link_support::link_env(), CONNECT_TIMEOUT)
         .await
         .err()
         .expect("nothing is listening");

@@ -11,8 +11,8 @@ mod link_support;
 
 use std::time::Duration;
 
+use cfswarm::link;
 use cfswarm::link::sim::connect_handle;
-use cfswarm::link::{self, LinkEnv};
 use cfswarm::profile::LinkUri;
 use cfswarm::sim::{VirtualParams, spawn};
 use crazyflie_lib::Crazyflie;
@@ -182,7 +182,6 @@ async fn a_hundred_thousand_random_packets_leave_the_drone_answering() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "known failure since the connect-retry layer merged: after the datagram storm a parameter write gets a stray answer (error code 0); the server survives, the client check fails (see the issue 10 note)"]
 async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
     let server = SimProcess::start(1, None, TEST_PORTS);
     let port = server.port(0);
@@ -193,7 +192,7 @@ async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
     socket.connect(("127.0.0.1", port)).await.expect("connect");
     let mut r = Rng(0x0D47_A6A3);
     // Sizes of the served TOCs (from a first connect) aim the param/log shapes.
-    let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), Duration::from_secs(20))
+    let (cf, _probe) = link::connect(&uri, &link_support::link_env(), Duration::from_secs(20))
         .await
         .expect("connect before");
     let (params, logs) = toc_sizes(&cf).await;
@@ -230,7 +229,7 @@ async fn ten_thousand_random_datagrams_at_cfswarm_sim_leave_it_answering() {
         "cfswarm sim died:\n{}",
         server.stderr_after_exit()
     );
-    let (cf, _probe) = link::connect(&uri, &LinkEnv::default(), Duration::from_secs(20))
+    let (cf, _probe) = link::connect(&uri, &link_support::link_env(), Duration::from_secs(20))
         .await
         .expect("connect after the fuzz");
     still_answers(&cf).await;

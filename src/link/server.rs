@@ -10,8 +10,14 @@
 //! earlier client (or is telemetry it asked for) and goes there, everything after goes to
 //! the new one. So a new client never receives replies meant for an earlier one (cflib's
 //! link tests open one socket per test), and unsolicited packets (log data, console) go to
-//! whoever spoke last. A marker that does not come back within [`MARKER_TIMEOUT`] (lost, or
-//! delayed by `crtpsrv.echoDelay`) switches the route anyway.
+//! whoever spoke last. A marker is bookkeeping, not a datagram: the drone's link faults never
+//! lose it, `crtpsrv.echoDelay` does not delay it and full queues do not drop it
+//! (`sim::is_route_marker`), because a marker that went missing would switch the route by a
+//! timeout instead, in the middle of the replies still queued for the earlier client — after
+//! a burst of requests (10⁴ fuzz datagrams) the drone's host buffer holds up to ~0.5 s of
+//! them at the paced rate, and a 200 ms timeout handed the rest, a parameter write's echo
+//! among them, to the next client. [`MARKER_TIMEOUT`] is only a safety net, longer than the
+//! deepest backlog.
 //!
 //! Datagrams the firmware never sees:
 //! - a lone `0xFF` is cflib's scan probe: the firmware ignores null packets, so the server
@@ -53,8 +59,10 @@ use super::udp::MAX_PACKET_BYTES;
 use crate::sim::codec::{packet_from_wire, packet_to_wire};
 use crate::sim::{ROUTE_MARKER_TAG, VirtualHandle, VirtualParams, spawn};
 
-/// How long a route marker may take to come back before the route switches anyway.
-pub const MARKER_TIMEOUT: Duration = Duration::from_millis(200);
+/// How long a route marker may take to come back before the route switches anyway: a safety
+/// net (markers are not lost), beyond the deepest downlink backlog (the drone's host buffer of
+/// 1024 packets at [`DOWNLINK_MAX_PPS`]: 0.5 s) plus a latency fault.
+pub const MARKER_TIMEOUT: Duration = Duration::from_secs(2);
 /// Socket buffer size asked for, each direction.
 pub const SOCKET_BUFFER_BYTES: usize = 1 << 20;
 /// Downlink pacing: sustained packets/s and burst, per drone.

@@ -186,7 +186,9 @@ impl VirtualCrazyflie {
     }
 
     pub(super) fn send(&mut self, port: u8, channel: u8, data: Vec<u8>) {
-        if self.downlink.len() >= DOWNLINK_QUEUE {
+        // The echo of a `cfswarm sim` route marker is never dropped (`is_route_marker`).
+        let marker = port == 15 && channel == 0 && data.starts_with(super::ROUTE_MARKER_TAG);
+        if self.downlink.len() >= DOWNLINK_QUEUE && !marker {
             self.dropped_downlink += 1;
             return;
         }

@@ -48,7 +48,9 @@ pub use config::{BatteryConfig, FaultConfig, NoiseConfig, RadioConfig, SimConfig
 pub use firmware::VirtualCrazyflie;
 pub use radio::{RadioCounters, VirtualRadio};
 pub use runner::{LinkStats, SimControl, VirtualHandle, spawn, spawn_on_radio};
-pub use server::{DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION, ROUTE_MARKER_TAG};
+pub use server::{
+    DEVICE_TYPE, FIRMWARE_VERSION, PROTOCOL_VERSION, ROUTE_MARKER_TAG, is_route_marker,
+};
 pub use supervisor::SupervisorState;
 pub use transport::{Transport, TransportStats};
 

@@ -22,7 +22,7 @@ use super::config::FaultConfig;
 use super::firmware::VirtualCrazyflie;
 use super::radio::{RadioCounters, RadioLink, RadioPeer, VirtualRadio};
 use super::transport::{Transport, TransportStats};
-use super::{TruthState, VirtualParams};
+use super::{TruthState, VirtualParams, is_route_marker};
 
 /// Host-side buffer of Crazyflie → host packets before they count as overflow.
 const DOWNLINK_BUFFER: usize = 1024;
@@ -116,6 +116,7 @@ fn spawn_link(params: VirtualParams, radio: Option<VirtualRadio>) -> VirtualHand
         truth_tx,
         stats: stats.clone(),
         overflow: 0,
+        held: Default::default(),
     };
     tokio::spawn(task.run());
     VirtualHandle {
@@ -255,6 +256,8 @@ struct Task {
     truth_tx: watch::Sender<TruthState>,
     stats: Arc<Mutex<LinkStats>>,
     overflow: u64,
+    /// Route markers waiting for room in the host buffer ([`Task::send_to_host`]).
+    held: std::collections::VecDeque<Packet>,
 }
 
 impl Task {
@@ -322,10 +325,9 @@ impl Task {
         }
         self.cf.advance_to(now);
         self.forward_downlink(now);
+        self.flush_held();
         while let Some(pk) = self.transport.pop_downlink(now) {
-            if self.down_tx.try_send(pk).is_err() {
-                self.overflow += 1;
-            }
+            self.send_to_host(pk);
         }
         let cut = self.transport.is_cut(now);
         let acked = self.transport.radio_ack(now);
@@ -373,6 +375,43 @@ impl Task {
         let mut truth = self.cf.truth();
         truth.link_up = !cut;
         self.truth_tx.send_replace(truth);
+    }
+
+    /// Hand a Crazyflie → host packet to the host buffer. A full buffer drops it (counted as
+    /// overflow) unless it is a `cfswarm sim` route marker: that one waits in `held` and goes
+    /// first once there is room, and until then everything after it is dropped, so the
+    /// marker keeps its place among the replies (`link::server` switches the reply route
+    /// exactly there).
+    fn send_to_host(&mut self, pk: Packet) {
+        use mpsc::error::TrySendError;
+        self.flush_held();
+        let pk = if self.held.is_empty() {
+            match self.down_tx.try_send(pk) {
+                Ok(()) | Err(TrySendError::Closed(_)) => return,
+                Err(TrySendError::Full(pk)) => pk,
+            }
+        } else {
+            pk
+        };
+        if is_route_marker(&pk) {
+            self.held.push_back(pk);
+        } else {
+            self.overflow += 1;
+        }
+    }
+
+    /// Send the held route markers, in order, as far as the host buffer has room.
+    fn flush_held(&mut self) {
+        while let Some(pk) = self.held.pop_front() {
+            match self.down_tx.try_send(pk) {
+                Ok(()) => {}
+                Err(mpsc::error::TrySendError::Full(pk)) => {
+                    self.held.push_front(pk);
+                    return;
+                }
+                Err(mpsc::error::TrySendError::Closed(_)) => self.held.clear(),
+            }
+        }
     }
 
     fn forward_downlink(&mut self, at_ns: u64) {

@@ -25,6 +25,14 @@ const SOURCE_BANNER: &[u8] = b"Bitcraze Crazyflie";
 /// Payload prefix of the echo packets `cfswarm sim` uses as reply-route markers.
 pub const ROUTE_MARKER_TAG: &[u8; 8] = b"cfswarm\x01";
 
+/// Whether `pk` is a route marker of `cfswarm sim` (or its echo): link echo (port 15,
+/// channel 0) starting with [`ROUTE_MARKER_TAG`]. Markers are the server's bookkeeping, not
+/// datagrams: the simulated link never loses them and queues never drop them, so the route
+/// switches exactly where the marker sits among the replies (`link::server`).
+pub fn is_route_marker(pk: &Packet) -> bool {
+    pk.get_port() == 15 && pk.get_channel() == 0 && pk.get_data().starts_with(ROUTE_MARKER_TAG)
+}
+
 impl VirtualCrazyflie {
     pub(super) fn dispatch(&mut self, packet: &Packet) {
         match codec::decode(packet) {

@@ -11,6 +11,7 @@ use crazyflie_lib::crazyflie_link::Packet;
 
 use super::config::FaultConfig;
 use super::rng::SimRng;
+use super::server::is_route_marker;
 
 /// Packet counters of one link (monotonic).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -107,7 +108,8 @@ impl Transport {
         } else {
             self.faults.downlink_loss
         };
-        if self.is_cut(now_ns) || self.rng.chance(loss) {
+        // A route marker of `cfswarm sim` is not a datagram: never lost (`is_route_marker`).
+        if self.is_cut(now_ns) || (!is_route_marker(&pk) && self.rng.chance(loss)) {
             if uplink {
                 self.stats.uplink_lost += 1;
             } else {
@@ -191,6 +193,30 @@ mod tests {
             let sent = i as u64;
             assert!(ms >= sent + 20 && ms <= sent + 31 + 10, "{ms} vs {sent}");
         }
+    }
+
+    #[test]
+    fn route_markers_are_never_lost() {
+        let faults = FaultConfig {
+            uplink_loss: 1.0,
+            downlink_loss: 1.0,
+            ..FaultConfig::default()
+        };
+        let mut t = Transport::new(faults, 3, "cf");
+        let mut data = crate::sim::ROUTE_MARKER_TAG.to_vec();
+        data.extend(7u32.to_le_bytes());
+        let marker = Packet::new(15, 0, data);
+        t.push_uplink(0, pk(1));
+        t.push_uplink(0, marker.clone());
+        t.push_downlink(0, marker);
+        t.push_downlink(0, pk(2));
+        let up = t.pop_uplink(0).map(|(_, p)| p).expect("marker up");
+        assert!(crate::sim::is_route_marker(&up));
+        assert!(t.pop_uplink(0).is_none());
+        let down = t.pop_downlink(0).expect("marker down");
+        assert!(crate::sim::is_route_marker(&down));
+        assert!(t.pop_downlink(0).is_none());
+        assert_eq!((t.stats.uplink_lost, t.stats.downlink_lost), (1, 1));
     }
 
     #[test]

@@ -41,6 +41,19 @@ pub fn free_ports(count: u16, range: RangeInclusive<u16>) -> Option<u16> {
     None
 }
 
+/// The TOC cache the tests' `cfswarm` processes use instead of the user's
+/// (`CFSWARM_TOC_CACHE`, set by [`run_bounded`] and [`Running::spawn`]): under the target
+/// dir, the same path as `common::toc_cache_dir`.
+pub fn toc_cache_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("toc-cache")
+}
+
+/// A link environment for in-process connects: no virtual fleet, the tests' TOC cache.
+pub fn link_env() -> cfswarm::link::LinkEnv {
+    cfswarm::link::LinkEnv::default()
+        .with_toc_cache(cfswarm::link::DiskTocCache::at(toc_cache_dir()))
+}
+
 /// A localhost UDP port with nothing listening on it (bound by the OS, then released).
 pub fn closed_port() -> u16 {
     let s = UdpSocket::bind("127.0.0.1:0").expect("bind an ephemeral port");
@@ -216,6 +229,7 @@ impl Drop for KillOnDrop {
 pub fn run_bounded(cmd: &mut Command, limit: Duration) -> Finished {
     let t0 = Instant::now();
     let child = cmd
+        .env(cfswarm::link::toc_cache::ENV, toc_cache_dir())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -284,6 +298,7 @@ impl Running {
     /// Spawn `cmd` with piped stdout and stderr.
     pub fn spawn(cmd: &mut Command) -> Self {
         let mut child = cmd
+            .env(cfswarm::link::toc_cache::ENV, toc_cache_dir())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
