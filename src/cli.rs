@@ -445,6 +445,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|| profile.record.dir.clone()),
         print: !args.json,
         exits: Some(crate::mission::exits::ExitWatch::install()),
+        toc_cache: crate::link::DiskTocCache::from_env(),
     };
     let runtime = if args.fast {
         tokio::runtime::Builder::new_current_thread()

@@ -21,6 +21,7 @@ fn run(integral: bool, mode: LadderMode, tag: &str) -> (LadderReport, std::path:
         record_dir: dir.clone(),
         print: false,
         exits: None,
+        toc_cache: common::toc_cache(),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

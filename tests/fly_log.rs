@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 use cfswarm::record;
 
 fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_cfswarm"));
+    cmd.env(cfswarm::link::toc_cache::ENV, common::toc_cache_dir());
+    cmd
 }
 
 fn only_mcap(dir: &Path) -> PathBuf {

@@ -39,6 +39,7 @@ fn stop_all_stops_every_motor_within_100_ms_on_lossy_links() {
     profile.formations.clear();
     let names: Vec<String> = profile.drones.iter().map(|d| d.name.clone()).collect();
     let mut opts = MissionOptions::from_profile(&profile);
+    opts.toc_cache = common::toc_cache();
     opts.record = false;
     opts.virtual_time = true;
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -125,6 +126,7 @@ fn the_emergency_stop_watchdog_cuts_the_motors_when_the_console_dies() {
         profile.flight.emergency_stop_watchdog = watchdog;
         let names: Vec<String> = profile.drones.iter().map(|d| d.name.clone()).collect();
         let mut opts = MissionOptions::from_profile(&profile);
+        opts.toc_cache = common::toc_cache();
         opts.record = false;
         opts.virtual_time = true;
         let rt = tokio::runtime::Builder::new_current_thread()

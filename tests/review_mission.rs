@@ -19,6 +19,7 @@ fn a_flown_recording_replays_its_phases_links_and_header() {
     let out = Command::new(env!("CARGO_BIN_EXE_cfswarm"))
         .args(["fly", "--fast", "--log-dir"])
         .arg(&dir)
+        .env(cfswarm::link::toc_cache::ENV, "off")
         .stdin(Stdio::null())
         .output()
         .expect("running cfswarm fly --fast");

@@ -157,8 +157,10 @@ async fn loss_and_latency_are_measurable_on_the_raw_link() {
     assert!((mean - 40.0).abs() < 5.0);
 }
 
+/// A cold connect over a slow link fetches the real firmware's TOCs one item per round trip:
+/// far longer than the 10 s connect bound, which is a bound on a stall (no new answer), so
+/// the connect completes.
 #[tokio::test(start_paused = true)]
-#[ignore = "known failure since the real firmware's TOCs landed: 861 TOC items one by one at 50 ms round trip take longer than the 10 s connect timeout (see the issue 10 note)"]
 async fn latency_slows_crazyflie_lib_requests() {
     let mut p = VirtualParams::new("slow", [0.0; 3], 0.0);
     p.faults.latency_ms = 25.0;
@@ -168,12 +170,19 @@ async fn latency_slows_crazyflie_lib_requests() {
     let t1 = Instant::now();
     let _: f32 = cf.param.get("posCtlPid.zKp").await.expect("read");
     let rtt = t1.elapsed();
-    println!("25 ms each way: connect took {connect_time:?}, one param read {rtt:?}");
-    assert!(rtt >= Duration::from_millis(50) && rtt <= Duration::from_millis(53));
-    assert!(
-        connect_time > Duration::from_secs(4),
-        "TOC items are fetched one by one"
+    let (params, logs) = (cf.param.names().len() as u32, cf.log.names().len() as u32);
+    println!(
+        "25 ms each way: connect took {connect_time:?} for {params} + {logs} TOC items, one \
+         param read {rtt:?}"
     );
+    assert!(rtt >= Duration::from_millis(50) && rtt <= Duration::from_millis(53));
+    assert!(params > 300 && logs > 500, "the real firmware's TOCs");
+    // The lib fetches the two TOCs side by side, each one item per round trip.
+    assert!(
+        connect_time >= Duration::from_millis(50) * params.max(logs),
+        "TOC items are fetched one by one: {connect_time:?}"
+    );
+    assert!(connect_time > cfswarm::link::sim::CONNECT_TIMEOUT);
 }
 
 async fn wait_disconnect_time(cf: &Crazyflie, since: Instant) -> (String, Duration) {

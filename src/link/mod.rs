@@ -33,11 +33,16 @@ pub use toc_cache::DiskTocCache;
 pub enum LinkError {
     #[error("{uri}: cannot open link: {reason}")]
     Open { uri: String, reason: String },
-    #[error("{uri}: no answer within {after_s:.1} s (stuck at: {stage})")]
+    #[error(
+        "{uri}: no answer within {after_s:.1} s (stuck at: {stage}; {total_s:.1} s after the start)"
+    )]
     Timeout {
         uri: String,
         stage: ConnectStage,
+        /// The stall that ended the connect: this long without a new answer.
         after_s: f64,
+        /// Since the connect began.
+        total_s: f64,
     },
     #[error("{uri}: link closed while connecting: {reason}")]
     Closed { uri: String, reason: String },
@@ -136,19 +141,27 @@ pub async fn connect(
     Ok((cf, probe))
 }
 
-/// Run crazyflie-lib's connect sequence on an opened link, bounded by `timeout`, failing
-/// fast if the link ends first.
+/// Run crazyflie-lib's connect sequence on an opened link until it completes, failing when
+/// `stall` passes without a new answer from the drone ([`until_stalled`]) or at once if the
+/// link ends.
+///
+/// A stall bound, not a total one: a cold connect fetches every TOC item one request at a
+/// time (crazyflie-lib fetches the log and parameter TOCs side by side: the real firmware's
+/// 523 log variables are 523 round trips, 27 s at a 50 ms round trip), so the time a healthy
+/// connect takes grows with the link's round trip and the firmware's TOC size, while a drone that stops answering is given up after
+/// `stall` wherever it was. The progress shows in `probe.stage` (TOC items received of
+/// advertised); a TOC cache hit ([`toc_cache`]) skips the item fetch.
 pub async fn connect_link(
     uri: &LinkUri,
     conn: Connection,
     probe: &LinkProbe,
-    timeout: Duration,
+    stall: Duration,
     toc_cache: &DiskTocCache,
 ) -> Result<Crazyflie, LinkError> {
     let text = uri.to_string();
     let connecting = Crazyflie::connect_from_link(conn, toc_cache.clone());
     let result = tokio::select! {
-        r = tokio::time::timeout(timeout, connecting) => r,
+        r = until_stalled(connecting, &probe.counters, stall) => r,
         reason = probe.wait_closed() => {
             return Err(LinkError::Closed { uri: text, reason });
         }
@@ -165,10 +178,85 @@ pub async fn connect_link(
             uri: text,
             reason: e.to_string(),
         }),
-        Err(_) => Err(LinkError::Timeout {
+        Err(total) => Err(LinkError::Timeout {
             uri: text,
             stage: probe.stage.borrow().clone(),
-            after_s: timeout.as_secs_f64(),
+            after_s: stall.as_secs_f64(),
+            total_s: total.as_secs_f64(),
         }),
+    }
+}
+
+/// Run `work` to its end unless `stall` passes without a new answer on the link
+/// (`counters.answers`); then `Err` with the time since the start.
+pub async fn until_stalled<F: std::future::Future>(
+    work: F,
+    counters: &LinkCounters,
+    stall: Duration,
+) -> Result<F::Output, Duration> {
+    // How late a new answer may push the deadline on (its resolution).
+    let check = (stall / 20).clamp(Duration::from_millis(10), Duration::from_millis(250));
+    let start = tokio::time::Instant::now();
+    let mut seen = counters.answers();
+    let mut deadline = start + stall;
+    tokio::pin!(work);
+    loop {
+        let wake = deadline.min(tokio::time::Instant::now() + check);
+        tokio::select! {
+            r = &mut work => return Ok(r),
+            _ = tokio::time::sleep_until(wake) => {
+                let now = tokio::time::Instant::now();
+                let answers = counters.answers();
+                if answers != seen {
+                    seen = answers;
+                    deadline = now + stall;
+                } else if now >= deadline {
+                    return Err(now - start);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::Ordering::Relaxed;
+
+    /// Work that sees an answer every 100 ms for `answers` times, then goes silent or ends.
+    async fn answering(counters: Arc<LinkCounters>, answers: u32, then_end: bool) -> u32 {
+        for _ in 0..answers {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            counters.answers.fetch_add(1, Relaxed);
+        }
+        if !then_end {
+            std::future::pending::<()>().await;
+        }
+        answers
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_connect_that_keeps_answering_outlasts_the_stall_bound_and_a_silent_one_fails() {
+        let stall = Duration::from_secs(1);
+        let c = Arc::new(LinkCounters::default());
+        // 5 s of answers, five times the bound: completes.
+        let t0 = tokio::time::Instant::now();
+        let r = until_stalled(answering(c.clone(), 50, true), &c, stall).await;
+        assert_eq!(r, Ok(50));
+        assert!(t0.elapsed() >= Duration::from_secs(5));
+        // Answers for 2 s, then silence: fails one bound after the last answer.
+        let c = Arc::new(LinkCounters::default());
+        let t0 = tokio::time::Instant::now();
+        let r = until_stalled(answering(c.clone(), 20, false), &c, stall).await;
+        let took = r.expect_err("stalls");
+        assert_eq!(took, t0.elapsed());
+        assert!(
+            took >= Duration::from_secs(3) && took <= Duration::from_millis(3050),
+            "{took:?}"
+        );
+        // Silent from the start: fails at the bound.
+        let c = Arc::new(LinkCounters::default());
+        let r = until_stalled(answering(c.clone(), 0, false), &c, stall).await;
+        assert_eq!(r, Err(stall));
     }
 }

@@ -69,9 +69,17 @@ pub struct LinkCounters {
     pub packets_down: AtomicU64,
     pub bytes_up: AtomicU64,
     pub bytes_down: AtomicU64,
+    /// Answers to requests (platform, parameter, memory, log TOC and control: everything but
+    /// log data, console and echoes): what shows a connect is making progress.
+    pub answers: AtomicU64,
 }
 
 impl LinkCounters {
+    /// Answers to requests so far (see [`Self::answers`]).
+    pub fn answers(&self) -> u64 {
+        self.answers.load(Relaxed)
+    }
+
     /// (packets up, packets down) so far.
     pub fn packets(&self) -> (u64, u64) {
         (
@@ -212,6 +220,17 @@ impl ObservedConnection {
     }
 }
 
+/// Whether a packet from the drone answers a request (CRTP ports in the firmware's `crtp.h`:
+/// 13 platform, 2 parameters, 4 memory, 5 log channels 0 TOC and 1 control), rather than a
+/// stream (log data on 5/2, console on 0) that an earlier client's log blocks may still feed.
+fn is_answer(p: &Packet) -> bool {
+    match p.get_port() {
+        13 | 2 | 4 => true,
+        5 => p.get_channel() < 2,
+        _ => false,
+    }
+}
+
 #[async_trait]
 impl ConnectionTrait for ObservedConnection {
     async fn wait_close(&self) -> String {
@@ -273,6 +292,9 @@ impl ConnectionTrait for ObservedConnection {
         self.counters
             .bytes_down
             .fetch_add(1 + p.get_data().len() as u64, Relaxed);
+        if is_answer(&p) {
+            self.counters.answers.fetch_add(1, Relaxed);
+        }
         self.observe_downlink(&p);
         Ok(p)
     }

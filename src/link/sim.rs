@@ -22,6 +22,7 @@ use crazyflie_lib::{Crazyflie, NoTocCache};
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
+use super::ObservedConnection;
 use crate::config::ConfigProblem;
 use crate::sim::{VirtualHandle, VirtualParams, VirtualRadio, spawn_on_radio};
 
@@ -30,7 +31,8 @@ use crate::sim::{VirtualHandle, VirtualParams, VirtualRadio, spawn_on_radio};
 pub const ACK_TIMEOUT: Duration = Duration::from_millis(1000);
 /// How often the link checks the acknowledgements.
 const WATCH_PERIOD: Duration = Duration::from_millis(50);
-/// Bound on crazyflie-lib's connect sequence, which otherwise waits forever.
+/// Bound on a stall of crazyflie-lib's connect sequence, which otherwise waits forever: the
+/// connect fails once this passes without a new answer (`link::until_stalled`).
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Why a virtual Crazyflie could not be connected.
@@ -44,7 +46,7 @@ pub enum SimLinkError {
         #[source]
         source: crazyflie_lib::Error,
     },
-    #[error("virtual Crazyflie `{name}`: no complete answer within {after_s:.1} s")]
+    #[error("virtual Crazyflie `{name}`: no answer within {after_s:.1} s while connecting")]
     Timeout { name: String, after_s: f64 },
 }
 
@@ -267,13 +269,17 @@ pub async fn connect(params: VirtualParams) -> Result<(Crazyflie, VirtualHandle)
     Ok((cf, handle))
 }
 
-/// Connect crazyflie-lib to an already running virtual Crazyflie.
+/// Connect crazyflie-lib to an already running virtual Crazyflie (no TOC cache, no resends),
+/// failing after [`CONNECT_TIMEOUT`] without a new answer.
 pub async fn connect_handle(handle: &VirtualHandle) -> Result<Crazyflie, SimLinkError> {
     let name = handle.name().to_string();
-    let conn = Connection::new(Box::new(SimConnection::new(handle.clone())));
-    match tokio::time::timeout(
-        CONNECT_TIMEOUT,
+    let raw = Connection::new(Box::new(SimConnection::new(handle.clone())));
+    let (observed, probe) = ObservedConnection::new(raw);
+    let conn = Connection::new(Box::new(observed));
+    match super::until_stalled(
         Crazyflie::connect_from_link(conn, NoTocCache),
+        &probe.counters,
+        CONNECT_TIMEOUT,
     )
     .await
     {

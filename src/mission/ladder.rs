@@ -50,6 +50,8 @@ pub struct LadderOptions {
     pub print: bool,
     /// The process's exit events (`None`: not watched).
     pub exits: Option<Arc<super::exits::ExitWatch>>,
+    /// Where TOCs are cached (the user's cache in every real run; tests point it elsewhere).
+    pub toc_cache: crate::link::DiskTocCache,
 }
 
 /// One step's metrics plus how well the model predicted it.
@@ -95,7 +97,8 @@ pub async fn run(profile: &Profile, opts: &LadderOptions) -> Vec<LadderReport> {
         LinkEnv::default()
     } else {
         LinkEnv::with_sim(sim.opener())
-    };
+    }
+    .with_toc_cache(opts.toc_cache.clone());
     let mut out: Vec<LadderReport> = Vec::new();
     for mode in modes {
         if opts.exits.as_ref().is_some_and(|x| x.reason().is_some()) {

@@ -16,7 +16,7 @@ use tokio::sync::{mpsc, watch};
 use tokio::time::MissedTickBehavior;
 
 use crate::control::ThrustMap;
-use crate::link::LinkEnv;
+use crate::link::{DiskTocCache, LinkEnv};
 use crate::plan::{PlanModel, SolverKind};
 use crate::profile::{FlightMode, Profile};
 use crate::record::{
@@ -64,6 +64,9 @@ pub struct MissionOptions {
     pub run_kind: String,
     /// A fault to inject (test-only, [`super::inject`]); `None` in every real flight.
     pub inject: Option<InjectedFault>,
+    /// Where TOCs are cached (the user's cache, [`DiskTocCache::from_env`]; tests point it
+    /// elsewhere).
+    pub toc_cache: DiskTocCache,
 }
 
 impl MissionOptions {
@@ -77,6 +80,7 @@ impl MissionOptions {
             record_dir: profile.record.dir.clone(),
             run_kind: "fly".into(),
             inject: None,
+            toc_cache: DiskTocCache::from_env(),
         }
     }
 }
@@ -183,7 +187,8 @@ pub async fn run(
         LinkEnv::default()
     } else {
         LinkEnv::with_sim(sim.opener())
-    };
+    }
+    .with_toc_cache(opts.toc_cache.clone());
     let mut run = RunInfo::new(profile.name.clone(), clock.start_unix_ns());
     run.profile_file = profile
         .path

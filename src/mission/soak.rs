@@ -9,11 +9,14 @@
 //! Links: `sim://` drones on one virtual radio that loses 20 % of the attempts each way,
 //! with 30 ms host latency and 10 ms jitter ([`SIM_FAULTS`]), on tokio's paused clock; or,
 //! with `udp`, drones served over UDP on this machine (as `cfswarm sim`), 5 % of the
-//! datagrams lost each way ([`UDP_FAULTS`]), in real time. Units: metres, seconds.
+//! datagrams lost each way ([`UDP_FAULTS`]), in real time. Every connect is cold (no TOC
+//! cache): each drone fetches the firmware's full TOCs through the lossy link, and a seed's
+//! result does not depend on what the user's cache holds. Units: metres, seconds.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::link::DiskTocCache;
 use crate::profile::{self, Profile};
 use crate::sim::{FaultConfig, TruthState, VirtualParams};
 
@@ -265,6 +268,7 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     opts.virtual_time = true;
     opts.record = false;
     opts.run_kind = "soak".into();
+    opts.toc_cache = DiskTocCache::disabled();
     let (fleet_tx, fleet_rx) = tokio::sync::oneshot::channel();
     let t0 = tokio::time::Instant::now();
     let flight = tokio::spawn(headless::fly_with(p, opts, verbose(), Some(fleet_tx)));
@@ -325,6 +329,7 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
     opts.virtual_time = false;
     opts.record = false;
     opts.run_kind = "soak".into();
+    opts.toc_cache = DiskTocCache::disabled();
     let handles: Vec<_> = servers.iter().map(|s| s.drones[0].0.clone()).collect();
     let min = Arc::new(Mutex::new(f64::INFINITY));
     let sampler = spawn_sampler(

@@ -31,6 +31,18 @@ pub fn load(name: &str) -> Profile {
     profile::load_file(&profile_path(name)).expect("profile loads")
 }
 
+/// The TOC cache every test uses instead of the user's (`CFSWARM_TOC_CACHE`): under the
+/// target dir, shared by the tests (entries are keyed by the TOC's CRC and written
+/// atomically). The same path as `link_support::toc_cache_dir`.
+pub fn toc_cache_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("toc-cache")
+}
+
+/// [`toc_cache_dir`] as a cache.
+pub fn toc_cache() -> cfswarm::link::DiskTocCache {
+    cfswarm::link::DiskTocCache::at(toc_cache_dir())
+}
+
 /// A fresh temporary directory under the target dir (kept for inspection after a failure).
 pub fn temp_dir(tag: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!(
@@ -74,8 +86,9 @@ pub fn fly_real_time(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome
 fn fly_sampled(
     rt: &tokio::runtime::Runtime,
     profile: Profile,
-    opts: MissionOptions,
+    mut opts: MissionOptions,
 ) -> (HeadlessOutcome, TruthLog) {
+    opts.toc_cache = toc_cache();
     rt.block_on(async move {
         let truth = Arc::new(Mutex::new(TruthLog {
             min_separation_m: f64::INFINITY,

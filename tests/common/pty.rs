@@ -39,6 +39,7 @@ impl Pty {
         let mut cmd = CommandBuilder::new(env!("CARGO_BIN_EXE_cfswarm"));
         cmd.args(args);
         cmd.env("TERM", "xterm-256color");
+        cmd.env(cfswarm::link::toc_cache::ENV, super::toc_cache_dir());
         cmd.cwd(cwd);
         let child = pair.slave.spawn_command(cmd).expect("spawn");
         drop(pair.slave);
