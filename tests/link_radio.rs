@@ -254,3 +254,54 @@ fn connect_survives_heavy_radio_loss_and_the_toc_cache_skips_the_download() {
     });
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `cfswarm check` (the binary) states each radio's budget before anything flies: the
+/// shipped `sim-10` fits; the same ten drones at 100 Hz are over budget, by how much, and
+/// at which telemetry period the console will fly instead.
+#[test]
+fn cfswarm_check_states_the_radio_budget_and_the_fitted_rate() {
+    let check = |path: &std::path::Path| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+            .arg("check")
+            .arg(path)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("cfswarm check runs");
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let shipped = common::profile_path("profiles/sim-10.toml");
+    let text = check(&shipped);
+    println!("{text}");
+    assert!(
+        text.contains("virtual radio 0: 10 drones")
+            && text.contains("1000 transactions/s, 100/s each")
+            && text.contains("at 20 ms")
+            && text.contains(": fits (limit 80 %)"),
+        "{text}"
+    );
+    let source = std::fs::read_to_string(&shipped).expect("profile");
+    let fast: String = source
+        .lines()
+        .map(|l| {
+            if l.starts_with("telemetry_period_ms") {
+                "telemetry_period_ms = 10".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let path = common::temp_dir("check-budget").join("sim-10-100hz.toml");
+    std::fs::write(&path, fast).expect("write");
+    let text = check(&path);
+    println!("{text}");
+    assert!(
+        text.contains("radio WARNING")
+            && text.contains("each asks 111/s")
+            && text.contains("OVER BUDGET by 39 %")
+            && text.contains("telemetry_period_ms 10 → 20 (50 Hz) fits")
+            && text.contains("the console will fly telemetry at 20 ms instead of 10 ms"),
+        "{text}"
+    );
+}

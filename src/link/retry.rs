@@ -9,14 +9,19 @@
 //!
 //! Which requests (CRTP ports and channels as in the firmware's `crtp.h`, crazyflie-lib's
 //! subsystems): platform version queries (13/1); parameter TOC (2/0), read (2/1) and write
-//! (2/2: writing a value twice leaves it written); log TOC (5/0) and the log control commands
+//! (2/2: writing a value twice leaves it written); memory (4/0–2); log TOC (5/0) and the log control commands
 //! reset, start, stop, create, append and delete (5/1). A create or delete that was resent can
 //! find its first copy done: the firmware then answers `EEXIST` (17) / `ENOENT` (2) (`log.c`),
 //! which is the success the lost first reply carried, and is passed on as success. An append
-//! resent after its reply was lost appends its variables a second time, at the end of the
-//! block: crazyflie-lib decodes a sample by its own variable list from the start and ignores
-//! what follows, so that costs only bytes; if they no longer fit, the firmware answers `E2BIG`
-//! (7) to the copy, which is passed on as the first copy's success. Setpoints,
+//! (v2, what crazyflie-lib sends) is not resent as it was: if only its reply was lost, the
+//! copy would append its variables a second time and a later append to the block would no
+//! longer fit (`E2BIG`, seen in the UDP soak). It is resent as delete + create of the whole
+//! block with every variable the client asked it to hold (tracked from the create and append
+//! requests), which leaves the same block whether or not the first copy arrived; the create's
+//! reply answers the append (an `EEXIST` there means the delete was lost: rebuilt again).
+//! A v1 append resent after its reply was lost appends twice; if the copy no longer fits,
+//! its `E2BIG` (7) is passed on as the first copy's success. Memory info, reads and writes
+//! (port 4) are resent too (trajectory uploads, the lib's memory scan at connect). Setpoints,
 //! console and log data are streams and pass untouched; so does everything on a link that
 //! loses nothing (the radio's own ARQ already hides its losses: a resend there only happens
 //! when a reply is later than [`RESEND_AFTER`], and its duplicate is dropped).
@@ -46,6 +51,7 @@ const LOG_CONTROL_CREATE_V2: u8 = 6;
 const LOG_CONTROL_CREATE: u8 = 0;
 const ERRNO_ENOENT: u8 = 2;
 const ERRNO_EEXIST: u8 = 17;
+const LOG_CONTROL_RESET: u8 = 5;
 
 /// How much of a request's data its reply starts with, if the request may be resent.
 fn reply_prefix(pk: &Packet) -> Option<usize> {
@@ -57,6 +63,10 @@ fn reply_prefix(pk: &Packet) -> Option<usize> {
         // Parameters: TOC commands echo [cmd, index…]; reads and writes echo the id.
         (2, 0) if n >= 1 => Some(n.min(3)),
         (2, 1) | (2, 2) if n >= 2 => Some(2),
+        // Memory (`mem.c`): info commands echo [cmd] / [cmd, id]; reads and writes echo
+        // [id, address (4 bytes)] (reading twice reads the same; writing twice writes the same).
+        (4, 0) if n >= 1 => Some(n.min(2)),
+        (4, 1) | (4, 2) if n >= 5 => Some(5),
         // Log: TOC as parameters; control commands echo [cmd, block id] (reset: [cmd]).
         (5, 0) if n >= 1 => Some(n.min(3)),
         (5, 1) if n >= 1 => match data[0] {
@@ -80,16 +90,76 @@ struct Pending {
     prefix: usize,
     sent_at: Instant,
     resends: u32,
+    /// An append resent as delete + create of its whole block ([`rebuild_packets`]): the
+    /// create's reply answers it too.
+    rebuilt: bool,
 }
 
 impl Pending {
     fn answered_by(&self, pk: &Packet) -> bool {
-        self.packet.get_port() == pk.get_port()
+        (self.packet.get_port() == pk.get_port()
             && self.packet.get_channel() == pk.get_channel()
             && pk
                 .get_data()
-                .starts_with(&self.packet.get_data()[..self.prefix])
+                .starts_with(&self.packet.get_data()[..self.prefix]))
+            || (self.rebuilt && is_create_reply(pk, self.packet.get_data()[1]))
     }
+}
+
+/// Whether `pk` answers a log block create (v2) of `block`.
+fn is_create_reply(pk: &Packet, block: u8) -> bool {
+    pk.get_port() == 5
+        && pk.get_channel() == 1
+        && pk.get_data().len() >= 3
+        && pk.get_data()[..2] == [LOG_CONTROL_CREATE_V2, block]
+}
+
+/// Whether `pk` is a log block append (v2) request, `[7, block, (type, id u16)…]`.
+fn is_append_v2(pk: &Packet) -> bool {
+    pk.get_port() == 5
+        && pk.get_channel() == 1
+        && pk.get_data().len() >= 2
+        && pk.get_data()[0] == LOG_CONTROL_APPEND_V2
+}
+
+/// The variables the client has asked each log block to hold (`[type, id lo, id hi]` each,
+/// from its create and append requests, `log.c`'s v2 commands): what a rebuilt block holds.
+fn track_blocks(blocks: &mut std::collections::BTreeMap<u8, Vec<u8>>, pk: &Packet) {
+    if pk.get_port() != 5 || pk.get_channel() != 1 {
+        return;
+    }
+    match pk.get_data().as_slice() {
+        [LOG_CONTROL_RESET, ..] => blocks.clear(),
+        [LOG_CONTROL_CREATE_V2, block, vars @ ..] => {
+            blocks.insert(*block, vars.to_vec());
+        }
+        [LOG_CONTROL_APPEND_V2, block, vars @ ..] => {
+            blocks.entry(*block).or_default().extend_from_slice(vars);
+        }
+        [LOG_CONTROL_DELETE, block, ..] => {
+            blocks.remove(block);
+        }
+        _ => {}
+    }
+}
+
+/// An append resent as it was would append its variables a second time when only its reply
+/// was lost, and a later append to the block would then no longer fit (E2BIG). Resent, it
+/// becomes delete + create of the block with every variable asked for so far: the same
+/// block whether or not the first copy arrived (a delete of a missing block answers ENOENT,
+/// harmless). `None` when the block is unknown (then it is resent as it was).
+fn rebuild_packets(
+    blocks: &std::collections::BTreeMap<u8, Vec<u8>>,
+    append: &Packet,
+) -> Option<[Packet; 2]> {
+    let block = append.get_data()[1];
+    let vars = blocks.get(&block)?;
+    let mut create = vec![LOG_CONTROL_CREATE_V2, block];
+    create.extend_from_slice(vars);
+    Some([
+        Packet::new(5, 1, vec![LOG_CONTROL_DELETE, block]),
+        Packet::new(5, 1, create),
+    ])
 }
 
 #[derive(Debug, Default)]
@@ -97,6 +167,8 @@ struct State {
     pending: VecDeque<Pending>,
     /// Replies a resend may still cause: (request, how many, forget after).
     extra: Vec<(Pending, u32, Instant)>,
+    /// Each log block's variables as the client asked for them ([`track_blocks`]).
+    blocks: std::collections::BTreeMap<u8, Vec<u8>>,
     resent_total: u64,
     duplicates_dropped: u64,
 }
@@ -165,12 +237,42 @@ async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>
             s.pending.retain(|p| p.resends < MAX_RESENDS);
             s.extra.retain(|(_, n, until)| *n > 0 && *until > now);
             let mut due = Vec::new();
-            for p in s.pending.iter_mut() {
+            let mut rebuilds = Vec::new();
+            let State {
+                pending, blocks, ..
+            } = &mut *s;
+            for p in pending.iter_mut() {
                 if now.duration_since(p.sent_at) >= RESEND_AFTER {
                     p.sent_at = now;
                     p.resends += 1;
-                    due.push(p.packet.clone());
+                    match is_append_v2(&p.packet)
+                        .then(|| rebuild_packets(blocks, &p.packet))
+                        .flatten()
+                    {
+                        Some([delete, create]) => {
+                            p.rebuilt = true;
+                            rebuilds.push(p.packet.get_data()[1]);
+                            due.push(delete);
+                            due.push(create);
+                        }
+                        None => due.push(p.packet.clone()),
+                    }
                 }
+            }
+            // The delete's reply of each rebuild is not the client's: drop it.
+            for block in rebuilds {
+                let delete = Packet::new(5, 1, vec![LOG_CONTROL_DELETE, block]);
+                s.extra.push((
+                    Pending {
+                        packet: delete,
+                        prefix: 2,
+                        sent_at: now,
+                        resends: 0,
+                        rebuilt: false,
+                    },
+                    1,
+                    now + EXTRA_TTL,
+                ));
             }
             s.resent_total += due.len() as u64;
             due
@@ -186,6 +288,21 @@ async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>
 /// What to do with a packet from the drone.
 fn on_downlink(s: &mut State, mut pk: Packet, now: Instant) -> Option<Packet> {
     if let Some(i) = s.pending.iter().position(|p| p.answered_by(&pk)) {
+        if s.pending[i].rebuilt && is_create_reply(&pk, s.pending[i].packet.get_data()[1]) {
+            // The rebuild's create: success answers the append; EEXIST means its delete was
+            // lost (the block is as it was): the next resend rebuilds again.
+            let err = pk.get_data()[2];
+            if err == ERRNO_EEXIST {
+                s.duplicates_dropped += 1;
+                return None;
+            }
+            let p = s.pending.remove(i).expect("index from position");
+            let mut d = vec![LOG_CONTROL_APPEND_V2, p.packet.get_data()[1], err];
+            d.extend_from_slice(&pk.get_data()[3..]);
+            let n = p.resends;
+            s.extra.push((p, n, now + EXTRA_TTL));
+            return Some(Packet::new(5, 1, d));
+        }
         let p = s.pending.remove(i).expect("index from position");
         if p.resends > 0 {
             pk = as_first_reply(&p, pk);
@@ -210,7 +327,9 @@ fn on_downlink(s: &mut State, mut pk: Packet, now: Instant) -> Option<Packet> {
 /// success the lost first reply carried.
 fn as_first_reply(req: &Pending, pk: Packet) -> Packet {
     let (rq, data) = (req.packet.get_data(), pk.get_data());
-    if req.packet.get_port() != 5 || req.packet.get_channel() != 1 || data.len() < 3 {
+    // A rebuilt append never reached the firmware twice: its own answer stands.
+    if req.rebuilt || req.packet.get_port() != 5 || req.packet.get_channel() != 1 || data.len() < 3
+    {
         return pk;
     }
     let done_already = matches!(
@@ -246,11 +365,13 @@ impl ConnectionTrait for RetryConnection {
         if let Some(prefix) = reply_prefix(&packet) {
             let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
             // A request the lib repeats itself replaces the one already waiting.
+            track_blocks(&mut s.blocks, &packet);
             let req = Pending {
                 packet: packet.clone(),
                 prefix,
                 sent_at: Instant::now(),
                 resends: 0,
+                rebuilt: false,
             };
             s.pending.retain(|p| {
                 !(p.packet.get_port() == req.packet.get_port()
@@ -286,6 +407,7 @@ mod tests {
             packet,
             sent_at: Instant::now(),
             resends: 0,
+            rebuilt: false,
         }
     }
 
@@ -338,5 +460,41 @@ mod tests {
         s.pending.push_back(req(5, 1, &[6, 4, 1, 2]));
         let got = on_downlink(&mut s, Packet::new(5, 1, vec![6, 4, 17]), now).unwrap();
         assert_eq!(got.get_data(), &[6, 4, 17]);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_resent_append_rebuilds_its_block_once_and_memory_is_retried() {
+        assert_eq!(reply_prefix(&Packet::new(4, 0, vec![2, 1])), Some(2));
+        assert_eq!(
+            reply_prefix(&Packet::new(4, 1, vec![0, 0, 0, 0, 0, 20])),
+            Some(5)
+        );
+        let now = Instant::now();
+        let mut s = State::default();
+        let create = Packet::new(5, 1, vec![6, 3]);
+        let a1 = Packet::new(5, 1, vec![7, 3, 7, 10, 0]);
+        let a2 = Packet::new(5, 1, vec![7, 3, 7, 11, 0]);
+        for p in [&create, &a1, &a2] {
+            track_blocks(&mut s.blocks, p);
+        }
+        // The block as asked: both variables once, whatever reached the firmware.
+        let [delete, rebuilt] = rebuild_packets(&s.blocks, &a2).expect("known block");
+        assert_eq!(delete.get_data(), &[2, 3]);
+        assert_eq!(rebuilt.get_data(), &[6, 3, 7, 10, 0, 7, 11, 0]);
+        let mut append = req(5, 1, a2.get_data());
+        append.resends = 1;
+        append.rebuilt = true;
+        s.pending.push_back(append);
+        // EEXIST: the delete was lost, the append still waits.
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![6, 3, 17]), now).is_none());
+        let got = on_downlink(&mut s, Packet::new(5, 1, vec![6, 3, 0]), now).expect("answer");
+        assert_eq!(got.get_data(), &[7, 3, 0], "the create answers the append");
+        // The first copy's late answer is not passed on a second time.
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![7, 3, 0]), now).is_none());
+        track_blocks(&mut s.blocks, &Packet::new(5, 1, vec![5]));
+        assert!(
+            rebuild_packets(&s.blocks, &a2).is_none(),
+            "reset forgets the blocks"
+        );
     }
 }
