@@ -524,6 +524,7 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
         record_dir: crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir),
         print: !args.json,
         exits: Some(crate::mission::exits::ExitWatch::install()),
+        toc_cache: crate::link::DiskTocCache::from_env(),
     };
     let runtime = if args.fast {
         tokio::runtime::Builder::new_current_thread()

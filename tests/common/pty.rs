@@ -55,6 +55,7 @@ impl Pty {
             })
             .expect("openpty");
         cmd.env("TERM", "xterm-256color");
+        cmd.env(cfswarm::link::toc_cache::ENV, super::toc_cache_dir());
         let child = pair.slave.spawn_command(cmd).expect("spawn");
         drop(pair.slave);
         let mut reader = pair.master.try_clone_reader().expect("reader");
