@@ -296,6 +296,7 @@ targets = { cf1 = [1.0, 0.0], cf2 = [0.0, 0.0] }
         stdout.contains("on the shelf (enabled = false, not flown): cf2"),
         "{stdout}"
     );
+}
 
 /// `sim-25` spreads its 25 drones over virtual radios as a lab would (at most four a radio),
 /// every radio's budget fits at the profile's telemetry rate, and its first formation is the
