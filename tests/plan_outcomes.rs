@@ -38,6 +38,7 @@ fn request(m: &PlanModel, starts: &[[f64; 2]], targets: &[[f64; 2]], delta_m: f6
             })
             .collect(),
         delta_m,
+        obstacles: Vec::new(),
     }
 }
 

@@ -123,6 +123,7 @@ fn check_against_kkt(model: PlanModel, formulation: Formulation, horizon: usize)
             },
         ],
         delta_m: 0.35,
+        obstacles: Vec::new(),
     };
     let out = planner.plan(&req).expect("well-formed request");
     assert_eq!(out.status, PlanStatus::Solved, "{:?}", out.reason);

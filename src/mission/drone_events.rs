@@ -132,13 +132,14 @@ impl Mission {
                     v,
                     slot.plan_cmd.unwrap_or([0.0; 2]),
                     last_heard_s,
+                    slot.last_setpoint_s.max(last_heard_s),
                     until,
                 );
                 self.lost.retain(|l| l.drone != i);
                 self.lost.push(lost);
                 let fs = &self.profile.failsafe;
                 let text = format!(
-                    "link lost in flight ({reason}); {} at ({:.2}, {:.2}, {:.2}) m; an obstacle of up to {:.2} m until {:.1} s",
+                    "link lost in flight ({reason}); {} at ({:.2}, {:.2}, {:.2}) m; the others plan around it: an obstacle growing to {:.2} m, down by {:.1} s and kept where it may lie",
                     if until.is_some() {
                         "the firmware's landing goes on"
                     } else {

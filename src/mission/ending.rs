@@ -45,6 +45,19 @@ impl Mission {
                     );
                     self.planner.inject_panic();
                 }
+                FaultKind::PlannerLate => {
+                    self.event(
+                        EventLevel::Warning,
+                        EventKind::Info,
+                        None,
+                        format!(
+                            "injected fault: the planner's next {} solves take {:.0} ms longer",
+                            super::inject::LATE_SOLVES,
+                            super::inject::LATE_EXTRA_MS
+                        ),
+                    );
+                    self.planner.inject_late(super::inject::LATE_SOLVES);
+                }
                 FaultKind::RecorderError => {
                     self.event(
                         EventLevel::Warning,

@@ -14,7 +14,7 @@ use crate::record::EventKind;
 use crate::record::types::SetpointCommand;
 
 use super::control::{self, hold_velocity};
-use super::core::failsafe::{self, Freshness, LostDrone, Obstacle, PlanPath};
+use super::core::failsafe::{self, Freshness, LinkedDrone, Obstacle, PlanPath};
 use super::core::{DroneFlight, FlightChange, FlightRules, Fresh};
 use super::runner::{CONTROL_PERIOD_S, Mission};
 use super::snapshot::EventLevel;
@@ -34,51 +34,44 @@ impl Mission {
         FlightRules::new(&self.profile.flight, &self.profile.failsafe)
     }
 
-    /// Where the others must not go: drones lost in flight until known down, airborne
-    /// drones whose telemetry is stale, each at its last known position growing with its
-    /// drift, and drones landing (no longer planned) where they descend.
+    /// Where the others must not go (the rule: [`failsafe::linked_obstacle`]): drones lost
+    /// in flight (to the end of the flight), airborne drones whose telemetry is stale, each
+    /// at its last known position growing with its drift, and drones landing (no longer
+    /// planned) where they descend.
     pub(super) fn obstacles(&self, now_s: f64) -> Vec<Obstacle> {
-        let mut out: Vec<Obstacle> = self
-            .lost
-            .iter()
-            .filter(|l| l.in_the_air(now_s))
-            .map(|l| Obstacle::of(*l))
-            .collect();
+        let mut out: Vec<Obstacle> = self.lost.iter().map(|l| Obstacle::of(*l)).collect();
         for (i, s) in self.slots.iter().enumerate() {
-            if !s.flight.airborne() || s.link.is_none() {
+            if s.link.is_none() {
                 continue;
             }
             let Some(st) = s.state else { continue };
-            let fresh = s.fresh_state(now_s).is_some();
-            let landing = matches!(
-                s.flight,
-                DroneFlight::Landing { .. } | DroneFlight::FirmwareLanding { .. }
-            );
-            // Unseen (stale) drones drift from where they were last seen; landing drones
-            // are no planner agents any more: the others keep clear of where they descend.
-            if fresh && !landing {
-                continue;
-            }
-            let (heard_s, command) = if fresh {
-                (now_s, [0.0; 2])
-            } else {
-                (s.state_t_s, s.plan_cmd.unwrap_or([0.0; 2]))
+            let seen = LinkedDrone {
+                drone: i,
+                airborne: s.flight.airborne(),
+                fresh: s.fresh_state(now_s).is_some(),
+                landing: matches!(
+                    s.flight,
+                    DroneFlight::Landing { .. } | DroneFlight::FirmwareLanding { .. }
+                ),
+                position_m: st.position_m,
+                velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
+                heard_s: s.state_t_s,
+                command_mps: s.plan_cmd.unwrap_or([0.0; 2]),
+                last_setpoint_s: s.last_setpoint_s,
             };
-            out.push(Obstacle::of(LostDrone::new(
-                i,
-                st.position_m,
-                [st.velocity_mps[0], st.velocity_mps[1]],
-                command,
-                heard_s,
-                None,
-            )));
+            if let Some(o) = failsafe::linked_obstacle(&seen, now_s) {
+                out.push(Obstacle::of(o));
+            }
         }
         out
     }
 
-    /// Pause the planned flight while any planned drone's plan crosses an obstacle: every
-    /// planned drone holds where it is (holding together keeps the plan's separation),
-    /// until no plan does.
+    /// The blind moment after a drone turns into an obstacle: the plans being flown were
+    /// asked for before it was known and may cross where it may be. Every planned drone holds
+    /// where it is (holding together keeps the plan's separation) while any such plan
+    /// conflicts, except those near the obstacle, which fly away from it
+    /// ([`failsafe::evade_velocity`], on-board; off-board they hold); the planner's next plan
+    /// keeps clear of it (the obstacle rows) and is flown.
     fn update_obstacle_hold(&mut self, now_s: f64) {
         let obstacles = self.obstacles(now_s);
         let clearance_m = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
@@ -102,6 +95,7 @@ impl Mission {
                     };
                     obstacles
                         .iter()
+                        .filter(|o| failsafe::plan_predates(s.plan_t0_s, period_s, o, fs))
                         .find(|o| failsafe::plan_conflicts(&path, now_s, o, clearance_m, fs))
                         .map(|o| (i, o.drone))
                 })
@@ -127,7 +121,7 @@ impl Mission {
                 EventKind::Failsafe,
                 None,
                 format!(
-                    "holding: a plan crosses where {} may be (lost, unseen or landing: kept as an obstacle)",
+                    "holding: a plan made before {} was unseen crosses where it may be (those near it move away); replanning around it",
                     names.join(", ")
                 ),
             );
@@ -145,6 +139,13 @@ impl Mission {
         let rules = self.flight_rules();
         let fs = self.profile.failsafe.clone();
         self.update_obstacle_hold(now_s);
+        let blind_obstacles = if self.obstacle_hold {
+            self.obstacles(now_s)
+        } else {
+            Vec::new()
+        };
+        let clearance_m = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let evade_mps = self.planner.config().u_max_mps;
         for i in 0..self.slots.len() {
             let phase = self.slots[i].flight;
             if !phase.airborne() {
@@ -179,7 +180,7 @@ impl Mission {
                         EventKind::Failsafe,
                         Some(i),
                         format!(
-                            "telemetry stale (no estimate for {:.1} s): holding on the firmware",
+                            "telemetry stale (no estimate for {:.1} s): holding on the firmware; the others plan around it",
                             age_s.min(1e3)
                         ),
                     ),
@@ -301,12 +302,28 @@ impl Mission {
                     control::send_offboard(&cf, lqr, &map, &st, &reference, CONTROL_PERIOD_S).await;
                 cmd
             } else {
-                if !setpoint_due {
+                // The blind moment of a new obstacle (see `update_obstacle_hold`): a drone near
+                // it flies away from it, at every control tick.
+                let evade = state
+                    .filter(|_| self.obstacle_hold && phase == DroneFlight::Flying)
+                    .and_then(|st| {
+                        failsafe::evade_velocity(
+                            [st.position_m[0], st.position_m[1]],
+                            &blind_obstacles,
+                            now_s,
+                            clearance_m,
+                            evade_mps,
+                            &fs,
+                        )
+                    });
+                if !setpoint_due && evade.is_none() {
                     continue;
                 }
                 let (v, yaw) = match state {
                     Some(st) => (
-                        planned.unwrap_or_else(|| hold_velocity(slot.hold_m, st.position_m)),
+                        planned
+                            .or(evade)
+                            .unwrap_or_else(|| hold_velocity(slot.hold_m, st.position_m)),
                         st.attitude_rad[2],
                     ),
                     // No fresh estimate: ask the firmware to hold still at the height.

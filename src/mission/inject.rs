@@ -6,7 +6,10 @@
 //! Kinds (SECONDS counts from the first take-off, on the run clock, so virtual in `--fast`):
 //! - `planner-panic`: the planner's next solve panics on its own thread (`cfswarm-planner`);
 //! - `recorder-error`: the MCAP writer thread fails as on a write error; later records are
-//!   dropped, the file still gets its summary and index when the flight ends.
+//!   dropped, the file still gets its summary and index when the flight ends;
+//! - `planner-late`: the planner's next [`LATE_SOLVES`] solves take [`LATE_EXTRA_MS`] longer
+//!   (slept on its thread in real time, charged to the virtual clock in `--fast`), so their
+//!   results miss their deadline: the drones fly the fallback (hold) for those periods.
 
 /// The environment variable.
 pub const ENV_VAR: &str = "CFSWARM_INJECT_FAULT";
@@ -16,7 +19,13 @@ pub const ENV_VAR: &str = "CFSWARM_INJECT_FAULT";
 pub enum FaultKind {
     PlannerPanic,
     RecorderError,
+    PlannerLate,
 }
+
+/// `planner-late`: how many solves are slowed …
+pub const LATE_SOLVES: u32 = 10;
+/// … and by how much each, ms (more than a period of 100 ms).
+pub const LATE_EXTRA_MS: f64 = 150.0;
 
 /// A fault to inject `after_takeoff_s` seconds after the first take-off.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,13 +39,14 @@ impl InjectedFault {
     pub fn parse(text: &str) -> Result<Self, String> {
         let bad = |why: &str| {
             format!(
-                "{ENV_VAR}={text:?}: {why} (expected planner-panic@SECONDS or recorder-error@SECONDS)"
+                "{ENV_VAR}={text:?}: {why} (expected planner-panic@SECONDS, planner-late@SECONDS or recorder-error@SECONDS)"
             )
         };
         let (kind, at) = text.split_once('@').ok_or_else(|| bad("no `@`"))?;
         let kind = match kind.trim() {
             "planner-panic" => FaultKind::PlannerPanic,
             "recorder-error" => FaultKind::RecorderError,
+            "planner-late" => FaultKind::PlannerLate,
             _ => return Err(bad("unknown fault")),
         };
         let at = at.trim();
@@ -76,6 +86,10 @@ mod tests {
         assert_eq!(
             InjectedFault::parse("recorder-error@2.5").map(|f| f.kind),
             Ok(FaultKind::RecorderError)
+        );
+        assert_eq!(
+            InjectedFault::parse("planner-late@3").map(|f| f.kind),
+            Ok(FaultKind::PlannerLate)
         );
         for bad in [
             "planner-panic",

@@ -1,6 +1,7 @@
 //! The planner tick of the mission (every `mpc.period_s`): gathers the flying drones' fresh
-//! estimates and targets, runs [`super::planning::PlannerLink::tick`], and takes in its
-//! result — the velocity references, the plans flown or the fallback, the planner's status
+//! estimates and targets and the obstacles (drones lost, unseen or landing, as the failsafe
+//! core decides: `core::failsafe`), runs [`super::planning::PlannerLink::tick`], and takes in
+//! its result — the velocity references, the plans flown or the fallback, the planner's status
 //! events and the `/planner` record. Moved out of the runner as it was.
 
 use crate::record::{EventKind, Record, foxglove::Time, scene};
@@ -42,7 +43,16 @@ impl Mission {
         // Plan with a buffer above Δ: the drones track their plans with a few centimetres of
         // error, and Δ is the distance they must keep, not the one they plan to.
         let delta_plan = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
-        let result = self.planner.tick(&inputs, delta_plan);
+        // The obstacles as they may be from the next plan's p(0) over its horizon.
+        let t0_s = now_s + self.planner.plan_start_s();
+        let (period_s, horizon) = (self.planner.period_s(), self.planner.horizon());
+        let fs = &self.profile.failsafe;
+        let obstacles: Vec<_> = self
+            .obstacles(now_s)
+            .iter()
+            .map(|o| o.plan_obstacle(t0_s, period_s, horizon, fs))
+            .collect();
+        let result = self.planner.tick(&inputs, delta_plan, obstacles);
         for (i, cmd) in &result.commands {
             self.slots[*i].plan_cmd = Some(*cmd);
         }
@@ -112,6 +122,24 @@ impl Mission {
                 );
             }
             self.last_plan_recovering = recovering;
+            // A plan that comes within Δ of an obstacle's reach: its rows asked only what the
+            // agents could reach (pushed out of a grown obstacle as fast as they can).
+            let short = usable
+                && o.obstacle_clearance_m
+                    .is_some_and(|c| c < self.profile.flight.safety_radius_m);
+            if short && !self.last_plan_obstacle_short {
+                self.event(
+                    EventLevel::Warning,
+                    EventKind::Failsafe,
+                    None,
+                    format!(
+                        "plans come {:.2} m from an obstacle's reach (Δ {:.2} m): moving out as fast as they can",
+                        o.obstacle_clearance_m.unwrap_or(0.0),
+                        self.profile.flight.safety_radius_m
+                    ),
+                );
+            }
+            self.last_plan_obstacle_short = short;
             self.last_plan_status = if usable {
                 o.status.to_string()
             } else {

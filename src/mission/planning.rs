@@ -23,11 +23,12 @@
 //! Units: m, m/s, ms for timings; world frame.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Duration;
 
 use crate::plan::{
-    AgentRequest, MpcConfig, PlanError, PlanModel, PlanOutcome, PlanRequest, Planner, SolverKind,
+    AgentRequest, MpcConfig, PlanError, PlanModel, PlanObstacle, PlanOutcome, PlanRequest, Planner,
+    SolverKind,
 };
 
 use super::worker::Worker;
@@ -85,6 +86,9 @@ pub struct PlannerLink {
     busy_until: Option<tokio::time::Instant>,
     /// Test-only fault injection: the next solve panics.
     panic_next: Arc<AtomicBool>,
+    /// Test-only fault injection: this many next solves are slowed
+    /// ([`super::inject::LATE_EXTRA_MS`]).
+    late_solves: Arc<AtomicU32>,
     /// The command each agent flies during the coming period.
     applied: Vec<[f64; 2]>,
     solve_ms: Vec<f64>,
@@ -106,6 +110,7 @@ impl PlannerLink {
             pending: None,
             busy_until: None,
             panic_next: Arc::new(AtomicBool::new(false)),
+            late_solves: Arc::new(AtomicU32::new(0)),
             applied: Vec::new(),
             solve_ms: Vec::new(),
             calls: 0,
@@ -145,6 +150,13 @@ impl PlannerLink {
         self.panic_next.store(true, Ordering::SeqCst);
     }
 
+    /// Test-only fault injection: slow the planner's next `solves` solves down by
+    /// [`super::inject::LATE_EXTRA_MS`] each (slept in real time; in virtual time charged to
+    /// the clock as compute), as an overloaded solver would be.
+    pub fn inject_late(&self, solves: u32) {
+        self.late_solves.store(solves, Ordering::SeqCst);
+    }
+
     pub fn is_running(&self) -> bool {
         self.worker.is_some()
     }
@@ -152,6 +164,21 @@ impl PlannerLink {
     /// Period T, s.
     pub fn period_s(&self) -> f64 {
         self.config.period_s
+    }
+
+    /// How far after the request its plan's p(0) lies, s: one period with delay
+    /// compensation (the plan starts from the state one period ahead), else none.
+    pub fn plan_start_s(&self) -> f64 {
+        if self.config.delay_compensation {
+            self.config.period_s
+        } else {
+            0.0
+        }
+    }
+
+    /// Horizon N, steps.
+    pub fn horizon(&self) -> usize {
+        self.config.horizon
     }
 
     /// Solve-time percentiles so far (p50, p99), ms.
@@ -165,9 +192,16 @@ impl PlannerLink {
         (at(0.5), at(0.99))
     }
 
-    /// One planner tick with the current `inputs` (one per active agent). Returns the
-    /// commands for the coming period and submits the next request.
-    pub fn tick(&mut self, inputs: &[AgentInput], delta_m: f64) -> TickResult {
+    /// One planner tick with the current `inputs` (one per active agent) and the fixed
+    /// `obstacles` the agents keep Δ + radius from (radii from the next request's p(0),
+    /// [`Self::plan_start_s`]). Returns the commands for the coming period and submits the
+    /// next request.
+    pub fn tick(
+        &mut self,
+        inputs: &[AgentInput],
+        delta_m: f64,
+        obstacles: Vec<PlanObstacle>,
+    ) -> TickResult {
         let drones: Vec<usize> = inputs.iter().map(|a| a.drone).collect();
         let mut error = None;
         if drones != self.agents || self.worker.is_none() {
@@ -177,11 +211,33 @@ impl PlannerLink {
                 Ok(planner) => {
                     let mut planner = planner;
                     let panic_next = self.panic_next.clone();
+                    let late_solves = self.late_solves.clone();
+                    let virtual_time = self.virtual_time;
+                    let budget_ms = self.config.time_budget_ms;
                     self.worker = Some(Worker::spawn("cfswarm-planner", move |req| {
                         if panic_next.swap(false, Ordering::SeqCst) {
                             panic!("injected fault: planner panic ({})", super::inject::ENV_VAR);
                         }
-                        planner.plan(&req)
+                        let mut out = planner.plan(&req);
+                        let late = late_solves
+                            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
+                            .is_ok();
+                        if late && let Ok(o) = &mut out {
+                            let extra_ms = super::inject::LATE_EXTRA_MS;
+                            if !virtual_time {
+                                std::thread::sleep(Duration::from_secs_f64(extra_ms * 1e-3));
+                            }
+                            o.timings.total_ms += extra_ms;
+                            o.timings.cpu_ms += extra_ms;
+                            if o.timings.total_ms > budget_ms {
+                                o.status = crate::plan::PlanStatus::TimeBudgetExceeded;
+                                o.reason = Some(format!(
+                                    "took {:.1} ms of a {budget_ms:.1} ms budget (injected)",
+                                    o.timings.total_ms
+                                ));
+                            }
+                        }
+                        out
                     }));
                     self.agents = drones.clone();
                     self.applied = vec![[0.0; 2]; drones.len()];
@@ -269,6 +325,7 @@ impl PlannerLink {
                 })
                 .collect(),
             delta_m,
+            obstacles,
         };
         let mut planner_died = false;
         if let Some(w) = self.worker.as_mut() {

@@ -146,13 +146,17 @@ pub(super) struct Mission {
     pub last_plan_holding: bool,
     /// The last plan was a recovery plan (status `recovering`).
     pub last_plan_recovering: bool,
+    /// The last plan came within Δ of an obstacle's reach.
+    pub last_plan_obstacle_short: bool,
     pub last_plan_ms: f64,
     pub last_iterations: usize,
     pub last_residuals: (Option<f64>, Option<f64>),
     pub ever_airborne: Vec<bool>,
-    /// Drones lost in flight that may still be in the air (obstacles for the others).
+    /// Drones lost in flight: obstacles for the others to the end of the flight (in the air,
+    /// then where they may lie on the floor; `core::failsafe`).
     pub lost: Vec<LostDrone>,
-    /// The planned drones hold: a plan crosses where a lost or unseen drone may be.
+    /// The planned drones hold: a plan made before a lost or unseen drone was known crosses
+    /// where it may be (until the planner's next plan, which plans around it).
     pub obstacle_hold: bool,
     /// Why the flight is ending early (first fatal fault or exit event).
     pub fatal: Option<String>,
@@ -278,6 +282,7 @@ pub async fn run(
         last_plan_status: "stopped".into(),
         last_plan_holding: false,
         last_plan_recovering: false,
+        last_plan_obstacle_short: false,
         last_plan_ms: 0.0,
         last_iterations: 0,
         last_residuals: (None, None),
@@ -365,7 +370,6 @@ pub async fn run(
         }
         m.check_faults(now_s);
         m.update_phase();
-        m.lost.retain(|l| l.in_the_air(now_s));
         if k.is_multiple_of(planner_every) {
             m.planner_tick(now_s);
         }

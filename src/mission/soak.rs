@@ -39,6 +39,7 @@ pub const SIM_FAULTS: FaultConfig = FaultConfig {
     jitter_ms: 10.0,
     cut_at_s: None,
     battery_sag_ohm: 0.0,
+    log_stop_at_s: None,
 };
 
 /// The UDP links' faults in the soak.
@@ -49,6 +50,7 @@ pub const UDP_FAULTS: FaultConfig = FaultConfig {
     jitter_ms: 0.0,
     cut_at_s: None,
     battery_sag_ohm: 0.0,
+    log_stop_at_s: None,
 };
 
 /// Which link the soak flies through.

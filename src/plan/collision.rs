@@ -226,9 +226,116 @@ pub(crate) fn may_meet(
     d <= delta_m + 2.0 * reach_m + margin_m
 }
 
+/// The share of an agent's reach u_max·L(k) an obstacle row may ask for beyond the agent's
+/// free response. The reach is the box corner's, √2 times what an agent can surely move
+/// along any one direction (≈ 0.71 of it); an obstacle does not move out of the way, so its
+/// row may ask most of that, 0.6, leaving room for a pair's row (the centralised recovery asks
+/// 0.35 of each agent). 0.35 here let a neighbour inside a lost drone's grown reach keep
+/// braking towards where it was last seen (sim-3 link cut: 0.27 m from it, Δ = 0.33 m).
+pub(crate) const OBSTACLE_REACH_SHARE: f64 = 0.6;
+
+/// The rows keeping one agent clear of an obstacle, (k, ηᵀp(k) ≥ l, how much less than
+/// Δ + r(k) the row asks, m) for the steps k = 1..N at which it can come within Δ + r(k)
+/// at all (‖f(k) − c‖ ≤ Δ + r(k) + u_max·L(k)).
+///
+/// The separation ‖p(k) − c‖ ≥ Δ + r(k) is (6.5) with the other end fixed at c; it is
+/// linearised as between agents, (6.6)/(6.20) via [`linearise_pair`] with p_j(k) = c (side
+/// kept through a crossing, turned round an obstacle in the way to the target), so every η is
+/// a unit vector and ηᵀ(p − c) ≥ Δ + r implies ‖p − c‖ ≥ Δ + r (the module's
+/// conservativeness). A row never asks more than the agent can give:
+/// l ≤ ηᵀf(k) + [`OBSTACLE_REACH_SHARE`]·u_max·L(k), f the free response (an obstacle that
+/// grows over an agent, or one that appears next to it, pushes it out as fast as that share
+/// allows instead of making the problem infeasible); the amount asked less is returned.
+///
+/// `nominal` and `free` are positions k = 0..=N (nominal: what to linearise around),
+/// `reach_m` u_max·L(k) for k = 0..=N, `id` a number of the obstacle for degenerate
+/// directions.
+pub(crate) fn obstacle_rows(
+    nominal: &[[f64; 2]],
+    free: &[[f64; 2]],
+    target_m: [f64; 2],
+    obstacle: &super::planner::PlanObstacle,
+    delta_m: f64,
+    reach_m: &[f64],
+    agent: usize,
+    id: usize,
+) -> Vec<(usize, HalfPlane, f64)> {
+    let n_h = nominal.len().saturating_sub(1);
+    let c = obstacle.centre_m;
+    let radius = |k: usize| obstacle.radius_m.get(k).copied().unwrap_or(0.0);
+    let need = |k: usize| delta_m + radius(k);
+    let steps: Vec<usize> = (1..=n_h)
+        .filter(|&k| {
+            let f = free[k];
+            (f[0] - c[0]).hypot(f[1] - c[1]) <= need(k) + reach_m[k] + 1e-9
+        })
+        .collect();
+    if steps.is_empty() {
+        return Vec::new();
+    }
+    let widest = (1..=n_h).map(need).fold(0.0, f64::max);
+    let fixed = vec![c; n_h];
+    let geometry = PairGeometry {
+        delta_m: widest,
+        goal_m: [target_m[0] - c[0], target_m[1] - c[1]],
+        start_m: [nominal[0][0] - c[0], nominal[0][1] - c[1]],
+        turn_blocked: true,
+        reach_m: &reach_m[1..],
+    };
+    let rows = linearise_pair(&nominal[1..=n_h], &fixed, &geometry, agent, id);
+    steps
+        .into_iter()
+        .map(|k| {
+            let eta = rows[k - 1].eta;
+            let full = need(k) + eta[0] * c[0] + eta[1] * c[1];
+            let reachable =
+                eta[0] * free[k][0] + eta[1] * free[k][1] + OBSTACLE_REACH_SHARE * reach_m[k];
+            let l = full.min(reachable);
+            (k, HalfPlane { eta, l }, full - l)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn obstacle_rows_keep_delta_plus_radius_and_ask_only_what_is_reachable() {
+        let o = super::super::planner::PlanObstacle {
+            centre_m: [0.0, 0.0],
+            radius_m: (0..=10).map(|k| 0.1 + 0.03 * k as f64).collect(),
+        };
+        // Heading straight through the obstacle towards (1, 0): every reachable step has a
+        // row; the rows' η are unit, keep one side through the crossing, and met rows keep
+        // Δ + r(k) from the centre.
+        let nominal: Vec<[f64; 2]> = (0..=10).map(|k| [-1.0 + 0.2 * k as f64, 0.0]).collect();
+        let free = vec![[-1.0, 0.0]; 11];
+        let reach: Vec<f64> = (0..=10).map(|k| 0.1 * k as f64).collect();
+        let rows = obstacle_rows(&nominal, &free, [1.0, 0.0], &o, 0.33, &reach, 0, 7);
+        assert!(!rows.is_empty());
+        for (k, h, less) in &rows {
+            assert!((h.eta[0].hypot(h.eta[1]) - 1.0).abs() < 1e-12);
+            assert!(*less >= 0.0);
+            let full = 0.33 + o.radius_m[*k];
+            assert!(
+                (h.l + less - full).abs() < 1e-12,
+                "l is measured from c = 0"
+            );
+            // A point meeting the unrelaxed row keeps Δ + r from the centre.
+            let p = [h.eta[0] * full, h.eta[1] * full];
+            assert!(p[0].hypot(p[1]) >= full - 1e-12);
+            assert!(h.eta[1] * rows[0].1.eta[1] >= 0.0, "one side: {:?}", h.eta);
+            // Never more than the free response plus the reach share.
+            let f = free[*k];
+            assert!(
+                h.l <= h.eta[0] * f[0] + h.eta[1] * f[1] + OBSTACLE_REACH_SHARE * reach[*k] + 1e-12
+            );
+        }
+        // Far away (beyond Δ + r + reach at every step): no rows.
+        let far = vec![[3.0, 3.0]; 11];
+        assert!(obstacle_rows(&far, &far, [3.0, 3.0], &o, 0.33, &reach, 0, 7).is_empty());
+    }
 
     #[test]
     fn linearisation_is_the_tangent_half_plane() {

@@ -6,14 +6,16 @@
 //! is computed with the adjoint recursion λ_k = v_k + A_dᵀλ_{k+1}, ∂/∂u(m) = B_dᵀλ_{m+1}.
 //!
 //! Rows (all nonnegative cone): input bounds ±u ≤ u_max, arena bounds on the predicted
-//! positions, and separation rows ηᵀ(p_i(k) − p_j(k)) ≥ l written in the inputs.
+//! positions, separation rows ηᵀ(p_i(k) − p_j(k)) ≥ l and obstacle rows ηᵀp_i(k) ≥ l written
+//! in the inputs.
 
 use nalgebra::{DMatrix, DVector};
 
 use super::PlanError;
 use super::csc::{PatternBuilder, Slot};
 use super::horizon::{
-    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, SepRow, Trajectory, stage_weight,
+    AgentData, HalfPlane, HorizonQp, HorizonShape, ObstacleRow, SETUP_ETA, SepRow, Trajectory,
+    stage_weight,
 };
 use super::model::{PlanCost, PlanModel};
 use super::qp::{Qp, QpSolve};
@@ -40,6 +42,10 @@ pub(crate) struct CondensedQp {
     sep_rows: Vec<Option<HalfPlane>>,
     first_arena_row: usize,
     first_sep_row: usize,
+    /// Obstacle rows' slots: (m, input entry, slot on u_i).
+    obs_slots: Vec<Vec<(usize, usize, Slot)>>,
+    obs_rows: Vec<Option<HalfPlane>>,
+    first_obs_row: usize,
     dirty_agents: Vec<bool>,
     dirty_p: bool,
     dirty_sep: bool,
@@ -104,7 +110,8 @@ impl CondensedQp {
             0
         };
         let first_sep_row = n_inputs + n_arena;
-        let m = first_sep_row + shape.rows.len();
+        let first_obs_row = first_sep_row + shape.rows.len();
+        let m = first_obs_row + shape.obstacle_rows.len();
         let mut ab = PatternBuilder::new(m, n);
         let mut b = vec![0.0; m];
         for col in 0..n {
@@ -151,6 +158,22 @@ impl CondensedQp {
             b[row] = 1.0;
             sep_slots.push(slots);
         }
+        let mut obs_slots = Vec::with_capacity(shape.obstacle_rows.len());
+        for (index, &ObstacleRow { i, k }) in shape.obstacle_rows.iter().enumerate() {
+            let row = first_obs_row + index;
+            let mut slots = Vec::new();
+            for mm in 0..k {
+                let g = &a_pow_b[k - 1 - mm];
+                for c in 0..nu {
+                    if g[(pos[0], c)] != 0.0 || g[(pos[1], c)] != 0.0 {
+                        let e = SETUP_ETA[0] * g[(pos[0], c)] + SETUP_ETA[1] * g[(pos[1], c)];
+                        slots.push((mm, c, ab.push(row, i * nb + mm * nu + c, -e)));
+                    }
+                }
+            }
+            b[row] = 1.0;
+            obs_slots.push(slots);
+        }
         let bad = || PlanError::Setup("condensed QP pattern out of range".into());
         let p = pb.build().ok_or_else(bad)?;
         let a = ab.build().ok_or_else(bad)?;
@@ -162,6 +185,9 @@ impl CondensedQp {
             agents: vec![AgentData::new(model, n_h); m_ag],
             free: vec![vec![zero; n_h + 1]; m_ag],
             sep_rows: vec![None; shape.rows.len()],
+            obs_rows: vec![None; shape.obstacle_rows.len()],
+            obs_slots,
+            first_obs_row,
             dirty_agents: vec![true; m_ag],
             shape,
             qp,
@@ -254,6 +280,13 @@ impl HorizonQp for CondensedQp {
         }
     }
 
+    fn set_obstacle(&mut self, index: usize, row: Option<HalfPlane>) {
+        if self.obs_rows[index] != row {
+            self.obs_rows[index] = row;
+            self.dirty_sep = true;
+        }
+    }
+
     fn solve(&mut self) -> Result<QpSolve, PlanError> {
         let n_h = self.shape.horizon;
         let nb = n_h * self.model.nu();
@@ -299,6 +332,22 @@ impl HorizonQp for CondensedQp {
                     a.set(sj, e);
                 }
                 self.qp.b_mut()[self.first_sep_row + index] = b;
+            }
+            for (index, &ObstacleRow { i, k }) in self.shape.obstacle_rows.iter().enumerate() {
+                // ηᵀ(f_i(k) + Γu) ≥ l  ⇔  −ηᵀΓu ≤ ηᵀf_i(k) − l.
+                let (eta, b) = match self.obs_rows[index] {
+                    Some(h) => {
+                        let f = [self.free[i][k][pos[0]], self.free[i][k][pos[1]]];
+                        (h.eta, -h.l + h.eta[0] * f[0] + h.eta[1] * f[1])
+                    }
+                    None => ([0.0; 2], 1.0),
+                };
+                for &(mm, c, si) in &self.obs_slots[index] {
+                    let g = &self.a_pow_b[k - 1 - mm];
+                    let e = eta[0] * g[(pos[0], c)] + eta[1] * g[(pos[1], c)];
+                    self.qp.a_mut().set(si, -e);
+                }
+                self.qp.b_mut()[self.first_obs_row + index] = b;
             }
             self.dirty_sep = false;
         }

@@ -32,6 +32,14 @@ pub(crate) struct SepRow {
     pub k: usize,
 }
 
+/// Where one obstacle row applies: agent `i` at step `k` (1..N), ηᵀp_i(k) ≥ l (a fixed
+/// obstacle, see [`super::PlanObstacle`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) struct ObstacleRow {
+    pub i: usize,
+    pub k: usize,
+}
+
 /// The fixed shape of a horizon QP: changing any of it means building a new one.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct HorizonShape {
@@ -39,6 +47,8 @@ pub(crate) struct HorizonShape {
     pub horizon: usize,
     /// Separation rows (active or not): agents i < j at step k = 1..N.
     pub rows: Vec<SepRow>,
+    /// Obstacle rows (active or not), after the separation rows.
+    pub obstacle_rows: Vec<ObstacleRow>,
     pub arena: Option<ArenaBounds>,
     pub u_max: f64,
     /// Time limit of one solve, s.
@@ -65,6 +75,8 @@ pub(crate) trait HorizonQp: Send {
     /// Separation row `index` (into the shape's rows); `None` makes the row inactive (zero
     /// coefficients, trivially satisfied).
     fn set_separation(&mut self, index: usize, row: Option<HalfPlane>);
+    /// Obstacle row `index` (into the shape's obstacle rows): ηᵀp_i(k) ≥ l, or inactive.
+    fn set_obstacle(&mut self, index: usize, row: Option<HalfPlane>);
     /// Solves with the current data.
     fn solve(&mut self) -> Result<QpSolve, PlanError>;
     /// The trajectory of `agent` from the last solve.

@@ -55,7 +55,7 @@ pub use outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Residual, Separation,
     Timings,
 };
-pub use planner::{AgentRequest, Clock, PlanRequest, Planner, WallClock};
+pub use planner::{AgentRequest, Clock, PlanObstacle, PlanRequest, Planner, WallClock};
 pub use scenario::Scenario;
 
 /// Bad input or broken plumbing. Solver outcomes (infeasible, late, …) are not errors: they

@@ -288,6 +288,7 @@ fn request(scenario: &Scenario, states: &[DVector<f64>], applied: &[[f64; 2]]) -
             })
             .collect(),
         delta_m: scenario.delta_m,
+        obstacles: Vec::new(),
     }
 }
 

@@ -193,6 +193,10 @@ pub struct PlanOutcome {
     pub relaxation_m: Option<f64>,
     /// Whether the plan starts from the delay-compensated state (one period ahead).
     pub delay_compensated: bool,
+    /// With obstacles in the request: the closest the plan comes to an obstacle's edge,
+    /// ‖p_i(k) − c‖ − r(k) minimised over agents, steps k = 1..N and obstacles, m (≥ Δ when
+    /// every obstacle row holds; less when a row asked only what the agent can reach).
+    pub obstacle_clearance_m: Option<f64>,
     /// Always present; [`PlanOutcome::commands`] uses it when the plan is not usable.
     pub fallback: Fallback,
 }

@@ -65,6 +65,20 @@ pub struct AgentRequest {
     pub applied_input: [f64; 2],
 }
 
+/// A place no agent may come near: a circle that may grow over the horizon — e.g. a drone
+/// that cannot be planned (link lost, telemetry stale) at its last known position, grown by
+/// how far it may have drifted since. Every planner keeps each plan position p_i(k) at least
+/// Δ + `radius_m[k]` from `centre_m`, with rows of the same kind as between agents (the
+/// separation (6.5) linearised as (6.6)/(6.20) with the other end fixed), each asking at most
+/// what the agent can reach (see `collision::obstacle_rows`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanObstacle {
+    /// Centre, m, world frame.
+    pub centre_m: [f64; 2],
+    /// Radius at plan step k = 0..=N (one entry per step, N = `mpc.horizon`), m, ≥ 0.
+    pub radius_m: Vec<f64>,
+}
+
 /// Everything one planning call needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanRequest {
@@ -72,6 +86,8 @@ pub struct PlanRequest {
     pub agents: Vec<AgentRequest>,
     /// Minimum separation Δ, m.
     pub delta_m: f64,
+    /// Fixed obstacles every agent keeps Δ + their radius from (usually none).
+    pub obstacles: Vec<PlanObstacle>,
 }
 
 /// The last usable plan and how many calls ago it was made.
@@ -212,6 +228,7 @@ impl Planner {
             min_separation: None,
             relaxation_m: None,
             delay_compensated: self.config.delay_compensation,
+            obstacle_clearance_m: None,
             fallback,
         };
         let trajectories = match &mut self.backend {
@@ -220,6 +237,7 @@ impl Planner {
                     &s0,
                     &refs,
                     req.delta_m,
+                    &req.obstacles,
                     nominal,
                     self.clock.as_ref(),
                     deadline_s,
@@ -235,7 +253,7 @@ impl Planner {
                 run.trajectories
             }
             Backend::Corridors(net) => {
-                let run = net.solve(&s0, &refs, req.delta_m)?;
+                let run = net.solve(&s0, &refs, req.delta_m, &req.obstacles)?;
                 outcome.status = run.status;
                 outcome.reason = run.reason;
                 outcome.objective = run.objective;
@@ -250,7 +268,13 @@ impl Planner {
                 run.trajectories
             }
             Backend::Distributed(net) => {
-                let run = net.solve(&s0, &refs, req.delta_m, self.config.neighbour_range_m)?;
+                let run = net.solve(
+                    &s0,
+                    &refs,
+                    req.delta_m,
+                    &req.obstacles,
+                    self.config.neighbour_range_m,
+                )?;
                 outcome.status = run.status;
                 outcome.reason = run.reason;
                 outcome.objective = run.objective;
@@ -268,6 +292,7 @@ impl Planner {
         };
         let plan_positions = positions(&self.model, &trajectories);
         outcome.min_separation = min_separation(&plan_positions);
+        outcome.obstacle_clearance_m = obstacle_clearance(&plan_positions, &req.obstacles);
         outcome.agents = trajectories
             .iter()
             .zip(&plan_positions)
@@ -335,6 +360,21 @@ impl Planner {
             let numbers = a.state.iter().chain(&a.target_m).chain(&a.applied_input);
             if numbers.clone().any(|v| !v.is_finite()) {
                 return bad(format!("agent {i}: non-finite state, target or input"));
+            }
+        }
+        for (n, o) in req.obstacles.iter().enumerate() {
+            if o.radius_m.len() != self.config.horizon + 1 {
+                return bad(format!(
+                    "obstacle {n}: {} radii, expected one per step k = 0..={}",
+                    o.radius_m.len(),
+                    self.config.horizon
+                ));
+            }
+            let bad_radius = o.radius_m.iter().any(|r| !(r.is_finite() && *r >= 0.0));
+            if bad_radius || o.centre_m.iter().any(|v| !v.is_finite()) {
+                return bad(format!(
+                    "obstacle {n}: non-finite centre or a negative radius"
+                ));
             }
         }
         Ok(())
@@ -413,6 +453,23 @@ impl Planner {
                 .collect(),
         )
     }
+}
+
+/// The closest any plan comes to an obstacle's edge, min over agents, k = 1..N and
+/// obstacles of ‖p_i(k) − c‖ − r(k), m (a plan keeping Δ from every obstacle has ≥ Δ); None
+/// without obstacles or plans.
+fn obstacle_clearance(positions: &[Vec<[f64; 2]>], obstacles: &[PlanObstacle]) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    for o in obstacles {
+        for p in positions {
+            for (k, q) in p.iter().enumerate().skip(1) {
+                let r = o.radius_m.get(k).copied().unwrap_or(0.0);
+                let d = (q[0] - o.centre_m[0]).hypot(q[1] - o.centre_m[1]) - r;
+                best = Some(best.map_or(d, |b: f64| b.min(d)));
+            }
+        }
+    }
+    best
 }
 
 fn max_over(per_agent: &[AgentTimings], f: impl Fn(&AgentTimings) -> f64) -> f64 {

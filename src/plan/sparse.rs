@@ -4,14 +4,16 @@
 //! not a variable (the seed's extra s(0) = s_0 rows are eliminated).
 //!
 //! Rows: dynamics (zero cone), then input bounds ±u ≤ u_max, arena bounds ±p ≤ ±limit, and
-//! separation rows −ηᵀp_i(k) + ηᵀp_j(k) ≤ −l (nonnegative cone), in that order.
+//! separation rows −ηᵀp_i(k) + ηᵀp_j(k) ≤ −l, then obstacle rows −ηᵀp_i(k) ≤ −l
+//! (nonnegative cone), in that order.
 
 use nalgebra::DVector;
 
 use super::PlanError;
 use super::csc::{PatternBuilder, Slot};
 use super::horizon::{
-    AgentData, HalfPlane, HorizonQp, HorizonShape, SETUP_ETA, SepRow, Trajectory, stage_weight,
+    AgentData, HalfPlane, HorizonQp, HorizonShape, ObstacleRow, SETUP_ETA, SepRow, Trajectory,
+    stage_weight,
 };
 use super::model::{PlanCost, PlanModel};
 use super::qp::{Qp, QpSolve};
@@ -28,6 +30,10 @@ pub(crate) struct SparseQp {
     sep_slots: Vec<[Slot; 4]>,
     sep_rows: Vec<Option<HalfPlane>>,
     first_sep_row: usize,
+    /// A slots of obstacle rows: (η_x, η_y on i).
+    obs_slots: Vec<[Slot; 2]>,
+    obs_rows: Vec<Option<HalfPlane>>,
+    first_obs_row: usize,
     dirty_p: bool,
     dirty_a: bool,
 }
@@ -100,7 +106,8 @@ impl SparseQp {
             0
         };
         let first_sep_row = n_eq + n_inputs + n_arena;
-        let m = first_sep_row + shape.rows.len();
+        let first_obs_row = first_sep_row + shape.rows.len();
+        let m = first_obs_row + shape.obstacle_rows.len();
         let mut ab = PatternBuilder::new(m, n);
         let mut b = vec![0.0; m];
         let (a_d, b_d) = (model.a_d(), model.b_d());
@@ -161,11 +168,22 @@ impl SparseQp {
             b[row] = 1.0;
             row += 1;
         }
+        let mut obs_slots = Vec::with_capacity(shape.obstacle_rows.len());
+        for &ObstacleRow { i, k } in &shape.obstacle_rows {
+            let e = SETUP_ETA;
+            obs_slots.push([
+                ab.push(row, s_col(i, k, pos[0]), -e[0]),
+                ab.push(row, s_col(i, k, pos[1]), -e[1]),
+            ]);
+            b[row] = 1.0;
+            row += 1;
+        }
         let bad = || PlanError::Setup("sparse QP pattern out of range".into());
         let p = pb.build().ok_or_else(bad)?;
         let a = ab.build().ok_or_else(bad)?;
         let qp = Qp::new(p, vec![0.0; n], a, b, n_eq, shape.time_limit_s)?;
         let sep_rows = vec![None; shape.rows.len()];
+        let obs_rows = vec![None; shape.obstacle_rows.len()];
         let mut out = Self {
             model: model.clone(),
             cost: cost.clone(),
@@ -176,6 +194,9 @@ impl SparseQp {
             sep_slots,
             sep_rows,
             first_sep_row,
+            obs_slots,
+            obs_rows,
+            first_obs_row,
             dirty_p: false,
             dirty_a: true,
         };
@@ -245,6 +266,13 @@ impl HorizonQp for SparseQp {
         }
     }
 
+    fn set_obstacle(&mut self, index: usize, row: Option<HalfPlane>) {
+        if self.obs_rows[index] != row {
+            self.obs_rows[index] = row;
+            self.dirty_a = true;
+        }
+    }
+
     fn solve(&mut self) -> Result<QpSolve, PlanError> {
         let n_h = self.shape.horizon;
         if self.dirty_p {
@@ -272,6 +300,16 @@ impl HorizonQp for SparseQp {
                 a.set(slots[2], eta[0]);
                 a.set(slots[3], eta[1]);
                 self.qp.b_mut()[self.first_sep_row + index] = b;
+            }
+            for (index, slots) in self.obs_slots.iter().enumerate() {
+                let (eta, b) = match self.obs_rows[index] {
+                    Some(h) => (h.eta, -h.l),
+                    None => ([0.0; 2], 1.0),
+                };
+                let a = self.qp.a_mut();
+                a.set(slots[0], -eta[0]);
+                a.set(slots[1], -eta[1]);
+                self.qp.b_mut()[self.first_obs_row + index] = b;
             }
             self.dirty_a = false;
         }

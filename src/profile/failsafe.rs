@@ -21,8 +21,10 @@ pub struct FailsafeConfig {
     /// A threshold counts once the voltage stays below it this long (noise, short sags), s.
     pub battery_debounce_s: f64,
     /// A state estimate older than this is stale: the drone is held by the firmware and the
-    /// others plan around it as an obstacle, s (20 periods of 100 Hz telemetry: a cut link
-    /// must not be planned as a moving agent for long).
+    /// others plan around it as an obstacle, s (10 periods of 100 Hz telemetry: until then a
+    /// cut drone is planned as a moving agent at its frozen estimate, and a neighbour in a
+    /// close pass flies on towards where it was last seen; 0.2 s let one come within 0.315 m
+    /// of it in the sim-3 crossing, Δ = 0.33 m, `tests/fly_failsafe.rs`).
     pub stale_telemetry_s: f64,
     /// Stale this long in flight: handed to the firmware's own landing, s.
     pub stale_land_s: f64,
@@ -49,7 +51,7 @@ impl Default for FailsafeConfig {
             battery_warning_v: 3.8,
             battery_critical_v: 3.7,
             battery_debounce_s: 1.0,
-            stale_telemetry_s: 0.2,
+            stale_telemetry_s: 0.1,
             stale_land_s: 2.0,
             geofence_slack_m: 0.3,
             landed_z_m: 0.06,

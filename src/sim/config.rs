@@ -336,6 +336,9 @@ pub struct FaultConfig {
     pub cut_at_s: Option<f64>,
     /// Internal resistance of a worn battery, Ω: `pm.vbat` sags by current × this under load.
     pub battery_sag_ohm: f64,
+    /// The firmware's log blocks stop sending this long after the drone boots, s (a stuck
+    /// log task): the telemetry goes stale while the link, the commands and the acks go on.
+    pub log_stop_at_s: Option<f64>,
 }
 
 impl Default for FaultConfig {
@@ -347,6 +350,7 @@ impl Default for FaultConfig {
             jitter_ms: 0.0,
             cut_at_s: None,
             battery_sag_ohm: 0.0,
+            log_stop_at_s: None,
         }
     }
 }
@@ -382,6 +386,9 @@ impl FaultConfig {
         );
         if let Some(t) = self.cut_at_s {
             check_range(problems, &p("cut_at_s"), t, 0.0, 1e6, "s");
+        }
+        if let Some(t) = self.log_stop_at_s {
+            check_range(problems, &p("log_stop_at_s"), t, 0.0, 1e6, "s");
         }
         check_range(
             problems,

@@ -326,7 +326,15 @@ impl VirtualCrazyflie {
         self.tick_ms += 1;
         self.refresh_telemetry();
         let mut out = Vec::new();
-        self.log.tick(k, &self.tm, &mut out);
+        // Fault `log_stop_at_s`: the log task stops (k counts milliseconds since boot).
+        let logging = self
+            .cfg
+            .faults
+            .log_stop_at_s
+            .is_none_or(|t| (k as f64) * 1e-3 < t);
+        if logging {
+            self.log.tick(k, &self.tm, &mut out);
+        }
         for (ch, data) in out {
             self.send(5, ch, data);
         }

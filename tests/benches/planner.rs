@@ -110,6 +110,7 @@ impl Flight {
                 })
                 .collect(),
             delta_m: self.scenario.delta_m,
+            obstacles: Vec::new(),
         };
         let t = Instant::now();
         let out = self.planner.plan(&req).expect("request fits");

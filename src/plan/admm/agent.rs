@@ -16,10 +16,10 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::mpsc::{Receiver, Sender};
 use std::time::Instant;
 
-use super::super::collision::{PairGeometry, linearise_pair};
+use super::super::collision::{PairGeometry, linearise_pair, obstacle_rows};
 use super::super::config::MpcConfig;
 use super::super::cputime::thread_cpu_s;
-use super::super::horizon::{self, HorizonQp, HorizonShape};
+use super::super::horizon::{self, HorizonQp, HorizonShape, ObstacleRow};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
 use super::mailbox::{Control, Mailbox, Phase};
@@ -48,8 +48,11 @@ struct PeerState {
 pub(crate) struct Agent {
     id: usize,
     model: PlanModel,
+    cost: PlanCost,
     config: MpcConfig,
     prediction: Box<dyn HorizonQp>,
+    /// The obstacle rows the prediction QP's pattern holds.
+    obstacle_pattern: Vec<ObstacleRow>,
     coordination: HashMap<usize, CoordinationQp>,
     /// u_max·L(k), k = 1..N.
     reach_m: Vec<f64>,
@@ -77,21 +80,15 @@ impl Agent {
         inbox: Receiver<Envelope>,
         outbox: Vec<Sender<Envelope>>,
     ) -> Result<Self, PlanError> {
-        let shape = HorizonShape {
-            agents: 1,
-            horizon: config.horizon,
-            rows: Vec::new(),
-            arena: config.arena,
-            u_max: config.u_max_mps,
-            time_limit_s: config.time_budget_ms * 1e-3,
-        };
-        let prediction = horizon::build(config.formulation, model, cost, shape)?;
+        let prediction = Self::prediction_qp(model, cost, config, Vec::new())?;
         let n_h = config.horizon;
         Ok(Self {
             id,
             model: model.clone(),
+            cost: cost.clone(),
             config: config.clone(),
             prediction,
+            obstacle_pattern: Vec::new(),
             coordination: HashMap::new(),
             reach_m: model.reach_per_unit_input(n_h)[1..]
                 .iter()
@@ -103,6 +100,70 @@ impl Agent {
             warm: false,
             mail: Mailbox::new(id, inbox, outbox),
         })
+    }
+
+    /// The prediction QP (one agent) with room for `obstacle_rows`.
+    fn prediction_qp(
+        model: &PlanModel,
+        cost: &PlanCost,
+        config: &MpcConfig,
+        obstacle_rows: Vec<ObstacleRow>,
+    ) -> Result<Box<dyn HorizonQp>, PlanError> {
+        let shape = HorizonShape {
+            agents: 1,
+            horizon: config.horizon,
+            rows: Vec::new(),
+            obstacle_rows,
+            arena: config.arena,
+            u_max: config.u_max_mps,
+            time_limit_s: config.time_budget_ms * 1e-3,
+        };
+        horizon::build(config.formulation, model, cost, shape)
+    }
+
+    /// The call's fixed obstacles as rows of the agent's own prediction QP (7.6): a local
+    /// constraint on p_i like the arena, linearised once per call around the agent's free
+    /// response (`collision::obstacle_rows`); rebuilds the QP when the rows' pattern changes.
+    fn set_obstacles(&mut self, setup: &CallSetup) -> Result<(), StopReason> {
+        let n_h = self.config.horizon;
+        let mut s = setup.s0.clone();
+        let mut free = vec![self.model.position(&s)];
+        for _ in 0..n_h {
+            s = self.model.a_d() * &s;
+            free.push(self.model.position(&s));
+        }
+        let reach: Vec<f64> = std::iter::once(0.0)
+            .chain(self.reach_m.iter().copied())
+            .collect();
+        let mut rows = Vec::new();
+        for (n, o) in setup.obstacles.iter().enumerate() {
+            let around = obstacle_rows(
+                &free,
+                &free,
+                setup.target_m,
+                o,
+                setup.delta_m,
+                &reach,
+                self.id,
+                usize::MAX / 2 + n,
+            );
+            rows.extend(
+                around
+                    .into_iter()
+                    .map(|(k, h, _)| (ObstacleRow { i: 0, k }, h)),
+            );
+        }
+        let pattern: Vec<ObstacleRow> = rows.iter().map(|r| r.0).collect();
+        if pattern != self.obstacle_pattern {
+            self.prediction =
+                Self::prediction_qp(&self.model, &self.cost, &self.config, pattern.clone())
+                    .map_err(|_| StopReason::PredictionFailed { infeasible: false })?;
+            self.obstacle_pattern = pattern;
+        }
+        for (n, (_, h)) in rows.into_iter().enumerate() {
+            self.prediction.set_obstacle(n, Some(h));
+        }
+        Ok(())
     }
 
     /// The agent's thread body: serve calls until shut down.
@@ -179,6 +240,7 @@ impl Agent {
     ) -> Result<StopReason, StopReason> {
         let n_h = self.config.horizon;
         let rho = self.config.rho;
+        self.set_obstacles(setup)?;
         self.prediction.set_initial(0, &setup.s0);
         self.prediction.set_reference(0, &setup.reference);
 

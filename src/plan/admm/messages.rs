@@ -31,6 +31,8 @@ pub(crate) struct CallSetup {
     /// Neighbour ids, ascending.
     pub neighbours: Vec<usize>,
     pub delta_m: f64,
+    /// Fixed obstacles every agent keeps Δ + their radius from.
+    pub obstacles: Vec<crate::plan::PlanObstacle>,
     pub budget_s: f64,
     /// Forget the previous call (no warm start).
     pub cold: bool,

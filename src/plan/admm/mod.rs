@@ -117,6 +117,7 @@ impl AdmmNetwork {
         s0: &[DVector<f64>],
         refs: &[DVector<f64>],
         delta_m: f64,
+        obstacles: &[super::PlanObstacle],
         range_m: f64,
     ) -> Result<DistributedRun, PlanError> {
         self.call += 1;
@@ -159,6 +160,7 @@ impl AdmmNetwork {
                 target_m: self.model.position(&refs[i]),
                 neighbours,
                 delta_m,
+                obstacles: obstacles.to_vec(),
                 budget_s,
                 cold: self.cold_next,
             };

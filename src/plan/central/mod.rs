@@ -23,15 +23,18 @@ use std::collections::{BTreeSet, HashMap};
 
 use nalgebra::DVector;
 
+mod obstacles;
 mod rows;
 
 use super::PlanError;
 use super::collision::may_meet;
 use super::config::MpcConfig;
-use super::horizon::{HorizonQp, SepRow, Trajectory, positions, total_cost};
+use super::horizon::{
+    HalfPlane, HorizonQp, ObstacleRow, SepRow, Trajectory, positions, total_cost,
+};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::PlanStatus;
-use super::planner::Clock;
+use super::planner::{Clock, PlanObstacle};
 use super::qp::QpStatus;
 
 /// Rows for (pair, step) whose nominal distance is below Δ + this, m (any other (pair, step)
@@ -70,6 +73,8 @@ pub(crate) struct CentralRun {
 
 struct Built {
     rows: Vec<SepRow>,
+    /// The obstacle rows the pattern holds (the call's, see `obstacles`).
+    obstacle_rows: Vec<ObstacleRow>,
     index: HashMap<SepRow, usize>,
     qp: Box<dyn HorizonQp>,
 }
@@ -99,6 +104,9 @@ struct Call<'a> {
     /// Recovery rows: each row asks only for the separation the pair can reach (see
     /// [`CentralSolver::solve`]).
     recover: bool,
+    /// Obstacle rows of this call, linearised once around its first nominal (any unit η keeps
+    /// the separation, so they need not follow the re-linearisations).
+    obstacles: Vec<(ObstacleRow, HalfPlane)>,
     solve_s: f64,
 }
 
@@ -132,6 +140,7 @@ impl CentralSolver {
         s0: &[DVector<f64>],
         refs: &[DVector<f64>],
         delta_m: f64,
+        obstacles: &[PlanObstacle],
         nominal: Option<Vec<Vec<[f64; 2]>>>,
         clock: &dyn Clock,
         deadline_s: f64,
@@ -168,6 +177,7 @@ impl CentralSolver {
             let (a, b) = (free[r.i][r.k], free[r.j][r.k]);
             (a[0] - b[0]).hypot(a[1] - b[1]) + 2.0 * self.reach_m[r.k] < delta_m
         });
+        let obstacle_rows = self.obstacle_rows(&free, nominal.as_deref(), refs, delta_m, obstacles);
         let mut call = Call {
             s0,
             start: free.iter().map(|f| f[0]).collect(),
@@ -176,6 +186,7 @@ impl CentralSolver {
             reachable,
             free,
             recover,
+            obstacles: obstacle_rows,
             solve_s: 0.0,
         };
         let mut run = CentralRun {
@@ -190,8 +201,19 @@ impl CentralSolver {
             relaxation_m: None,
         };
         let no_rows = BTreeSet::new();
-        if self.built.is_none() {
-            self.rebuild(&call, &no_rows)?;
+        let pattern_fits = self.built.as_ref().is_some_and(|b| {
+            b.obstacle_rows.len() == call.obstacles.len()
+                && b.obstacle_rows
+                    .iter()
+                    .zip(&call.obstacles)
+                    .all(|(a, o)| *a == o.0)
+        });
+        if !pattern_fits {
+            let kept: BTreeSet<SepRow> = self
+                .built
+                .as_ref()
+                .map_or(no_rows.clone(), |b| b.rows.iter().copied().collect());
+            self.rebuild(&call, &kept)?;
         }
 
         // Without a nominal (or when no pair can meet): solve without separation rows.

@@ -46,6 +46,9 @@ impl CentralSolver {
             b.qp.set_initial(i, &call.s0[i]);
             b.qp.set_reference(i, &call.refs[i]);
         }
+        for (n, (_, h)) in call.obstacles.iter().enumerate() {
+            b.qp.set_obstacle(n, Some(*h));
+        }
         Ok(b)
     }
 
@@ -60,6 +63,7 @@ impl CentralSolver {
             agents: self.agents,
             horizon: self.config.horizon,
             rows: rows.clone(),
+            obstacle_rows: call.obstacles.iter().map(|o| o.0).collect(),
             arena: self.config.arena,
             u_max: self.config.u_max_mps,
             time_limit_s: self.config.time_budget_ms * 1e-3,
@@ -69,8 +73,17 @@ impl CentralSolver {
             qp.set_initial(i, &call.s0[i]);
             qp.set_reference(i, &call.refs[i]);
         }
+        for (n, (_, h)) in call.obstacles.iter().enumerate() {
+            qp.set_obstacle(n, Some(*h));
+        }
         let index = rows.iter().enumerate().map(|(n, r)| (*r, n)).collect();
-        self.built = Some(Built { rows, index, qp });
+        let obstacle_rows = call.obstacles.iter().map(|o| o.0).collect();
+        self.built = Some(Built {
+            rows,
+            obstacle_rows,
+            index,
+            qp,
+        });
         Ok(())
     }
 

@@ -5,11 +5,12 @@
 use nalgebra::DVector;
 
 use super::super::PlanError;
-use super::super::collision::pair_direction;
+use super::super::collision::{obstacle_rows, pair_direction};
 use super::super::config::MpcConfig;
 use super::super::cputime::thread_cpu_s;
 use super::super::horizon::{HalfPlane, Trajectory};
 use super::super::model::{PlanCost, PlanModel};
+use super::super::planner::PlanObstacle;
 use super::super::qp::QpStatus;
 use super::messages::CorridorMessage;
 use super::qp::CorridorQp;
@@ -142,12 +143,14 @@ impl CorridorAgent {
     }
 
     /// Phase 2: plan against the intents in `inbox` (messages of this period; the agent's
-    /// own and stale ones are ignored), Δ = `delta_m`.
+    /// own and stale ones are ignored) and the fixed `obstacles` (whole Δ + radius: an
+    /// obstacle keeps no half), Δ = `delta_m`.
     pub(crate) fn plan(
         &mut self,
         period: u64,
         inbox: &[CorridorMessage],
         delta_m: f64,
+        obstacles: &[PlanObstacle],
     ) -> Result<AgentResult, PlanError> {
         let cpu0 = thread_cpu_s();
         let n_h = self.config.horizon;
@@ -181,6 +184,24 @@ impl CorridorAgent {
                 if h.eta[0] * f[0] + h.eta[1] * f[1] - self.reach_m[k] < h.l + 1e-6 {
                     rows.push(p);
                 }
+            }
+        }
+        // Fixed obstacles: rows linearised around the agent's own intent, each asking at most
+        // what it can reach (`collision::obstacle_rows`), all of them in the QP.
+        for (n, o) in obstacles.iter().enumerate() {
+            let around = obstacle_rows(
+                &own,
+                &free,
+                target,
+                o,
+                delta_m,
+                &self.reach_m,
+                self.id,
+                usize::MAX / 2 + n,
+            );
+            for (k, h, _) in around {
+                all.push(Plane { k, h });
+                rows.push(Plane { k, h });
             }
         }
         // Right-hand rule: an agent whose way to its target is blocked by a neighbour aims

@@ -41,6 +41,7 @@ use super::config::MpcConfig;
 use super::horizon::{Trajectory, total_cost};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus};
+use super::planner::PlanObstacle;
 use agent::{AgentResult, AgentStatus, CorridorAgent};
 pub use messages::CorridorMessage;
 
@@ -91,6 +92,7 @@ impl CorridorNetwork {
         s0: &[DVector<f64>],
         refs: &[DVector<f64>],
         delta_m: f64,
+        obstacles: &[PlanObstacle],
     ) -> Result<CorridorRun, PlanError> {
         self.period += 1;
         let period = self.period;
@@ -107,7 +109,7 @@ impl CorridorNetwork {
         let results: Vec<Result<AgentResult, PlanError>> = if self.workers <= 1 {
             self.agents
                 .iter_mut()
-                .map(|a| a.plan(period, inbox_ref, delta_m))
+                .map(|a| a.plan(period, inbox_ref, delta_m, obstacles))
                 .collect()
         } else {
             // Interleave agents over the workers so that the crowded ones (in the middle of
@@ -125,7 +127,7 @@ impl CorridorNetwork {
                         s.spawn(move || {
                             group
                                 .into_iter()
-                                .map(|(i, a)| (i, a.plan(period, inbox_ref, delta_m)))
+                                .map(|(i, a)| (i, a.plan(period, inbox_ref, delta_m, obstacles)))
                                 .collect::<Vec<_>>()
                         })
                     })
