@@ -1,14 +1,14 @@
 //! Outcomes as data: infeasible starts, late calls and bad requests give a status and a
 //! fallback for every agent, never a panic (the centralised planner recovers from a start
-//! closer than Δ); delay compensation and arena bounds do what they
+//! closer than Δ); delay compensation, arena bounds and fixed obstacles do what they
 //! say.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use cfswarm::plan::{
-    AgentRequest, ArenaBounds, Clock, FallbackKind, MpcConfig, PlanModel, PlanRequest, PlanStatus,
-    Planner, SolverKind,
+    AgentRequest, ArenaBounds, Clock, FallbackKind, MpcConfig, PlanModel, PlanObstacle,
+    PlanRequest, PlanStatus, Planner, SolverKind,
 };
 use nalgebra::DVector;
 
@@ -285,4 +285,73 @@ fn the_planner_can_move_to_its_own_thread() {
         .expect("request");
     assert!(out.is_usable(), "{:?}", out.status);
     assert_eq!(out.timings.per_agent.len(), 2);
+}
+
+#[test]
+fn every_planner_flies_round_a_fixed_obstacle_and_reaches_the_target() {
+    let m = model();
+    let delta = 0.35;
+    for solver in [
+        SolverKind::Centralised,
+        SolverKind::Distributed,
+        SolverKind::Corridors,
+    ] {
+        let config = MpcConfig {
+            delay_compensation: false,
+            ..config(solver)
+        };
+        let n_h = config.horizon;
+        let obstacle = PlanObstacle {
+            centre_m: [0.0, 0.0],
+            radius_m: vec![0.2; n_h + 1],
+        };
+        let mut planner = Planner::new(&config, m.clone(), 2).expect("planner");
+        // Agent 0 straight through the obstacle's centre, agent 1 crossing it the other way.
+        let mut req = request(
+            &m,
+            &[[-1.2, 0.0], [1.2, 0.6]],
+            &[[1.2, 0.0], [-1.2, 0.6]],
+            delta,
+        );
+        req.obstacles = vec![obstacle.clone()];
+        let mut closest = f64::INFINITY;
+        for call in 0..150 {
+            let out = planner.plan(&req).expect("request");
+            assert!(
+                out.is_usable(),
+                "{solver} call {call}: {:?} {:?}",
+                out.status,
+                out.reason
+            );
+            let planned = out.obstacle_clearance_m.expect("obstacles in the request");
+            assert!(
+                planned >= delta - 1e-3,
+                "{solver} call {call}: plan {planned:.3} m"
+            );
+            for (a, u) in req.agents.iter_mut().zip(out.commands()) {
+                let s = DVector::from_column_slice(&a.state);
+                let next = m.propagate(&s, &DVector::from_column_slice(&u));
+                let p = m.position(&next);
+                closest = closest.min(p[0].hypot(p[1]) - 0.2);
+                a.state = next.iter().copied().collect();
+            }
+        }
+        let end = m.position(&DVector::from_column_slice(&req.agents[0].state));
+        println!("{solver}: closest {closest:.3} m to the obstacle's edge, ends at {end:?}");
+        assert!(closest >= delta - 1e-3, "{solver}: flown {closest:.3} m");
+        assert!(
+            (end[0] - 1.2).hypot(end[1]) < 0.05,
+            "{solver}: round it to the target: {end:?}"
+        );
+    }
+    // A malformed obstacle is a bad request.
+    let mut planner =
+        Planner::new(&config(SolverKind::Centralised), m.clone(), 1).expect("planner");
+    let mut req = request(&m, &[[0.0, 1.0]], &[[1.0, 1.0]], delta);
+    req.obstacles = vec![PlanObstacle {
+        centre_m: [0.0, 0.0],
+        radius_m: vec![0.1; 3],
+    }];
+    let err = planner.plan(&req).expect_err("wrong radius count");
+    assert!(err.to_string().contains("obstacle 0"), "{err}");
 }
