@@ -35,13 +35,14 @@ impl Mission {
     }
 
     /// Where the others must not go (the rule: [`failsafe::linked_obstacle`]): drones lost
-    /// in flight (to the end of the flight), airborne drones whose telemetry is stale, each
+    /// in flight or whose landing was never confirmed (to the end of the flight, where they
+    /// may lie), airborne drones whose telemetry is stale, each
     /// at its last known position growing with its drift, and drones landing (no longer
     /// planned) where they descend.
     pub(super) fn obstacles(&self, now_s: f64) -> Vec<Obstacle> {
         let mut out: Vec<Obstacle> = self.lost.iter().map(|l| Obstacle::of(*l)).collect();
         for (i, s) in self.slots.iter().enumerate() {
-            if s.link.is_none() {
+            if s.link.is_none() || self.lost.iter().any(|l| l.drone == i) {
                 continue;
             }
             let Some(st) = s.state else { continue };
@@ -263,6 +264,26 @@ impl Mission {
                     continue;
                 }
                 Some(FlightChange::Unconfirmed) => {
+                    // Nobody sees where it came down: it stays an obstacle where it may lie
+                    // (its reach while it was unseen), as a lost drone does.
+                    let s = &self.slots[i];
+                    if let Some(st) = s.state {
+                        let seen = LinkedDrone {
+                            drone: i,
+                            airborne: true,
+                            fresh: false,
+                            landing: false,
+                            position_m: st.position_m,
+                            velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
+                            heard_s: s.state_t_s,
+                            command_mps: s.plan_cmd.unwrap_or([0.0; 2]),
+                            last_setpoint_s: s.last_setpoint_s,
+                        };
+                        if let Some(o) = failsafe::linked_obstacle(&seen, now_s) {
+                            self.lost.retain(|l| l.drone != i);
+                            self.lost.push(o);
+                        }
+                    }
                     self.event(
                         EventLevel::Error,
                         EventKind::Failsafe,

@@ -250,6 +250,7 @@ pub(crate) const OBSTACLE_REACH_SHARE: f64 = 0.6;
 /// `nominal` and `free` are positions k = 0..=N (nominal: what to linearise around),
 /// `reach_m` u_max·L(k) for k = 0..=N, `id` a number of the obstacle for degenerate
 /// directions.
+#[allow(clippy::too_many_arguments)] // one agent's geometry against one obstacle, all plain data
 pub(crate) fn obstacle_rows(
     nominal: &[[f64; 2]],
     free: &[[f64; 2]],

@@ -135,6 +135,7 @@ impl CentralSolver {
     /// Solves from the start states `s0` towards the reference states `refs`. `nominal` is
     /// positions `[agent][k]`, k = 0..=N, to linearise around first. Stops re-linearising
     /// when another QP would end after `deadline_s` (on `clock`).
+    #[allow(clippy::too_many_arguments)] // the call's data, as the other solvers take it
     pub(crate) fn solve(
         &mut self,
         s0: &[DVector<f64>],
