@@ -550,7 +550,8 @@ mod tests {
                 .iter()
                 .all(|r| (r - late.radius_m[0]).abs() < 1e-12)
         );
-        assert!((late.radius_m[0] - l.drift_m(l.down_at_s, &c)).abs() < 1e-12);
+        let most = l.speed_mps * l.drift_for_s(&c) + c.lost_level_out_m;
+        assert!((late.radius_m[0] - most).abs() < 1e-12);
     }
 
     #[test]
