@@ -101,3 +101,96 @@ fn an_unknown_or_unfitting_parameter_fails_that_drone_and_the_others_fly() {
         .expect("cf1's outcome");
     assert_eq!(cf1.1, "landed", "{:?}", out.report.outcomes);
 }
+
+/// `[firmware_logging]` (and a drone's own `firmware_logging`): the variables are logged by
+/// the virtual firmware through crazyflie-lib's log blocks, land in `/<drone>/log` with the
+/// drone's values, and the review screen's fleet panel shows them; a name the log TOC lacks
+/// fails that drone with the near names.
+#[test]
+fn extra_log_variables_are_recorded_and_shown_in_review() {
+    let mut p = sim3_with(
+        "[firmware_logging]\nperiod_ms = 50\nvariables = [\"pm.vbat\", \"stateEstimate.z\"]\n",
+    );
+    let cf1 = p.drone_index("cf1").unwrap();
+    p.drones[cf1].log_variables.push("motor.m1".into());
+    let cf3 = p.drone_index("cf3").unwrap();
+    p.drones[cf3].log_variables.push("pm.vbatt".into());
+    let dir = common::temp_dir("log-vars");
+    let mut opts = MissionOptions::from_profile(&p);
+    opts.record = true;
+    opts.record_dir = dir.clone();
+    let (out, _truth) = common::fly_virtual(p, opts);
+    let failed = &out.report.failed;
+    let r3 = &failed
+        .iter()
+        .find(|(n, _)| n == "cf3")
+        .unwrap_or_else(|| panic!("cf3 should have failed: {failed:?}"))
+        .1;
+    assert!(
+        r3.contains("log variable `pm.vbatt` is not in this drone's TOC")
+            && r3.contains("`pm.vbat`"),
+        "{r3}"
+    );
+    let rec = out.report.recording.as_ref().unwrap().as_ref().unwrap();
+    let log = record::open(&rec.path).expect("the log opens");
+    for (drone, names) in [
+        ("cf1", vec!["motor.m1", "pm.vbat", "stateEstimate.z"]),
+        ("cf2", vec!["pm.vbat", "stateEstimate.z"]),
+    ] {
+        let samples: Vec<_> = log
+            .messages()
+            .iter()
+            .filter_map(|m| match &m.record {
+                record::Record::Vars { drone: d, msg } if d == drone => Some(msg.clone()),
+                _ => None,
+            })
+            .collect();
+        // A 50 ms period over a flight of several seconds.
+        assert!(samples.len() > 40, "{drone}: {} samples", samples.len());
+        let mut seen: Vec<&str> = samples
+            .iter()
+            .flat_map(|s| s.variables.iter().map(|v| v.name.as_str()))
+            .collect();
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen, names, "{drone}");
+        let value = |name: &str| {
+            samples
+                .iter()
+                .flat_map(|s| s.variables.iter())
+                .filter(|v| v.name == name)
+                .map(|v| v.value)
+                .collect::<Vec<f64>>()
+        };
+        assert!(
+            value("pm.vbat").iter().all(|v| (3.0..=4.3).contains(v)),
+            "{drone} vbat"
+        );
+        let z_max = value("stateEstimate.z")
+            .into_iter()
+            .fold(f64::MIN, f64::max);
+        assert!(z_max > 0.4, "{drone} flew: z max {z_max}");
+        if drone == "cf1" {
+            assert!(
+                value("motor.m1").iter().any(|m| *m > 10_000.0),
+                "motors ran"
+            );
+        }
+    }
+    // The review screen shows the values in the fleet panel mid-flight.
+    let player = cfswarm::ui::review::Player::new(log);
+    let mid = (player.playback().start_s() + player.playback().end_s()) / 2.0;
+    let snap = player.snapshot_at(mid);
+    let cf1_view = snap.drones.iter().find(|d| d.name == "cf1").unwrap();
+    assert!(
+        cf1_view.note.contains("pm.vbat 4.") || cf1_view.note.contains("pm.vbat 3."),
+        "{}",
+        cf1_view.note
+    );
+    assert!(
+        cf1_view.note.contains("motor.m1 ") && cf1_view.note.contains("stateEstimate.z 0."),
+        "{}",
+        cf1_view.note
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

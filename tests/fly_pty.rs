@@ -81,6 +81,9 @@ fn fly_takeoff_formation_quit_lands_and_restores_the_terminal() {
 #[test]
 fn the_default_command_flies_the_embedded_swarm_by_itself() {
     let dir = common::temp_dir("fly-pty-auto");
+    // Like a checkout (which keeps `logs/`): the recording goes there, not to the user's
+    // data directory (`tests/ui_conventions.rs` covers that case).
+    std::fs::create_dir_all(dir.join("logs")).unwrap();
     let mut pty = Pty::spawn_in(&dir, &[], 40, 140);
     pty.wait_for("READY");
     pty.wait_for_within("FLYING", Duration::from_secs(30));
@@ -91,7 +94,7 @@ fn the_default_command_flies_the_embedded_swarm_by_itself() {
         pty.screen()
     );
     assert!(!pty.parser.screen().alternate_screen(), "terminal restored");
-    // It recorded into ./logs of its working directory, as documented.
+    // It recorded into ./logs of its working directory (a checkout's), as documented.
     let logs = dir.join("logs");
     let file = std::fs::read_dir(&logs)
         .expect("a logs directory")

@@ -104,8 +104,30 @@ pub fn demand(profile: &Profile, telemetry_period_ms: f64) -> Demand {
     };
     Demand {
         uplink_pps: setpoints + PING_HZ,
-        downlink_pps: 1000.0 / telemetry_period_ms + 1000.0 / STATUS_PERIOD_MS + PING_HZ,
+        downlink_pps: 1000.0 / telemetry_period_ms
+            + 1000.0 / STATUS_PERIOD_MS
+            + PING_HZ
+            + extra_log_pps(profile),
     }
+}
+
+/// Packets per second of the profile's extra log variables (`[firmware_logging]`) for the
+/// drone that logs the most: one packet per block per period, blocks of at most 26 data
+/// bytes (`mission::bringup::LOG_BLOCK_DATA_BYTES`), counting every variable as 4 bytes
+/// (the widest log type; the TOC's real types are known only at connect).
+pub fn extra_log_pps(profile: &Profile) -> f64 {
+    let most = profile
+        .drones
+        .iter()
+        .map(|d| d.log_variables.len())
+        .max()
+        .unwrap_or(0);
+    if most == 0 {
+        return 0.0;
+    }
+    let per_block = crate::mission::bringup::LOG_BLOCK_DATA_BYTES / 4;
+    let blocks = most.div_ceil(per_block);
+    blocks as f64 * 1000.0 / effective_period_ms(f64::from(profile.firmware_logging.period_ms))
 }
 
 /// One radio's budget.

@@ -45,6 +45,9 @@ pub enum DroneEvent {
     Warning(usize, String),
     /// Something done at bring-up worth an event line (parameters set and read back).
     Info(usize, String),
+    /// A sample of the profile's extra log variables: the drone's timestamp (ms since
+    /// boot) and (name, value) in firmware units.
+    Vars(usize, u32, Vec<(String, f64)>),
 }
 
 /// A drone whose link is up.
@@ -185,6 +188,31 @@ async fn bring_up_inner(
         tokio::spawn(forward_state(index, state_stream, events.clone())),
         tokio::spawn(forward_status(index, status_stream, events.clone())),
     ];
+    if !drone.log_variables.is_empty() {
+        let blocks = plan_blocks(&cf, &drone.log_variables)?;
+        let n = blocks.len();
+        for vars in blocks {
+            let names: Vec<&str> = vars.iter().map(String::as_str).collect();
+            let stream = start_block(&cf, &names, u64::from(drone.log_period_ms))
+                .await
+                .map_err(|e| {
+                    format!(
+                        "cannot start the profile's log block ({}): {e}",
+                        vars.join(", ")
+                    )
+                })?;
+            tasks.push(tokio::spawn(forward_vars(index, stream, events.clone())));
+        }
+        let _ = events.send(DroneEvent::Info(
+            index,
+            format!(
+                "logging {} extra variable(s) every {} ms in {n} block(s): {}",
+                drone.log_variables.len(),
+                drone.log_period_ms,
+                drone.log_variables.join(", ")
+            ),
+        ));
+    }
     let tx = events.clone();
     let console_cf = cf.clone();
     tasks.push(tokio::spawn(async move {
@@ -223,6 +251,56 @@ async fn bring_up_inner(
     }));
 
     Ok(DroneLink { cf, probe, tasks })
+}
+
+/// Bytes of variable data one log block can carry: a CRTP packet's 30-byte payload less the
+/// block id (1) and the 24-bit timestamp (3) (firmware `log.c`, `LOG_MAX_LEN`-bounded blocks).
+pub const LOG_BLOCK_DATA_BYTES: usize = 26;
+
+/// The profile's extra variables grouped into log blocks that fit
+/// [`LOG_BLOCK_DATA_BYTES`], in order. A name the drone's log TOC lacks is an error with
+/// the near names.
+pub fn plan_blocks(cf: &Crazyflie, names: &[String]) -> Result<Vec<Vec<String>>, String> {
+    let toc = cf.log.names();
+    let mut blocks: Vec<Vec<String>> = Vec::new();
+    let mut used = LOG_BLOCK_DATA_BYTES;
+    for n in names {
+        let Ok(t) = cf.log.get_type(n) else {
+            return Err(format!(
+                "log variable `{n}` is not in this drone's TOC{}",
+                near_names(&toc, n)
+            ));
+        };
+        let size = t.byte_length();
+        if used + size > LOG_BLOCK_DATA_BYTES {
+            blocks.push(Vec::new());
+            used = 0;
+        }
+        used += size;
+        blocks.last_mut().expect("pushed above").push(n.clone());
+    }
+    Ok(blocks)
+}
+
+/// Forward one block of the profile's extra variables as [`DroneEvent::Vars`].
+async fn forward_vars(index: usize, stream: LogStream, tx: mpsc::UnboundedSender<DroneEvent>) {
+    loop {
+        match next_sample(&stream).await {
+            Ok(Some(s)) => {
+                let mut vars: Vec<(String, f64)> = s
+                    .data
+                    .iter()
+                    .map(|(k, v)| (k.clone(), v.to_f64_lossy()))
+                    .collect();
+                vars.sort_by(|a, b| a.0.cmp(&b.0));
+                if tx.send(DroneEvent::Vars(index, s.timestamp, vars)).is_err() {
+                    return;
+                }
+            }
+            Ok(None) => return,
+            Err(_) => continue, // a malformed packet: counted by the state stream's screen
+        }
+    }
 }
 
 /// Write the profile's firmware parameters and read each back (the firmware stores a value

@@ -202,6 +202,27 @@ impl Mission {
             DroneEvent::Info(i, text) => {
                 self.event(EventLevel::Info, EventKind::Info, Some(i), text);
             }
+            DroneEvent::Vars(i, cf_time_ms, vars) => {
+                let t = self.t_ns();
+                let drone = self.slots[i].cfg.name.clone();
+                self.logbook.log(
+                    t,
+                    Record::Vars {
+                        drone,
+                        msg: crate::record::types::LogVariables {
+                            timestamp: Time::from_ns(t),
+                            cf_time_ms,
+                            variables: vars
+                                .into_iter()
+                                .map(|(name, value)| crate::record::types::LogVariable {
+                                    name,
+                                    value,
+                                })
+                                .collect(),
+                        },
+                    },
+                );
+            }
         }
     }
 

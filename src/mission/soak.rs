@@ -305,6 +305,9 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     )
 }
 
+/// The longest a UDP soak run may take before it counts as failed (real time).
+pub const UDP_RUN_LIMIT: Duration = Duration::from_secs(240);
+
 /// Fly the UDP soak mission of `seed`: drones served on this machine, real time.
 pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
     let wall = Instant::now();
@@ -339,7 +342,29 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
         min.clone(),
     );
     let t0 = tokio::time::Instant::now();
-    let outcome = headless::fly(p, opts, verbose()).await;
+    // A run that never ends is a failed run, not a hung soak: a mission of a few tens of
+    // seconds has this long to finish (a wait without a bound somewhere under real-time
+    // loss was seen; see the README's Known limits).
+    let Ok(outcome) = tokio::time::timeout(UDP_RUN_LIMIT, headless::fly(p, opts, verbose())).await
+    else {
+        sampler.abort();
+        drop(servers);
+        return Ok(SoakRun {
+            seed,
+            drones: n,
+            failures: vec![format!(
+                "the mission did not finish within {} s",
+                UDP_RUN_LIMIT.as_secs()
+            )],
+            min_estimated_m: None,
+            min_true_m: *min.lock().unwrap_or_else(|e| e.into_inner()),
+            targets: (0, 0),
+            radio_ack_rate: None,
+            radio_retries: None,
+            flight_s: t0.elapsed().as_secs_f64(),
+            wall_s: wall.elapsed().as_secs_f64(),
+        });
+    };
     tokio::time::sleep(Duration::from_secs(1)).await;
     sampler.abort();
     drop(servers);

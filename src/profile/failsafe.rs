@@ -183,6 +183,7 @@ mod tests {
         let f = FailsafeConfig {
             battery_warning_v: 3.6,
             battery_critical_v: 3.7,
+            stale_telemetry_s: 0.2,
             stale_land_s: 0.15,
             ..FailsafeConfig::default()
         };

@@ -194,6 +194,7 @@ fn validate(
     raw.mpc.validate("mpc", &mut problems);
     raw.sim.validate("sim", &mut problems);
     raw.failsafe.validate(&mut problems);
+    raw.firmware_logging.validate(&mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -304,6 +305,11 @@ fn validate(
             &format!("{key}.firmware_params"),
             &mut problems,
         );
+        super::check_log_names(
+            &d.firmware_logging,
+            &format!("{key}.firmware_logging"),
+            &mut problems,
+        );
         if !d.enabled {
             shelved.push(d.name.clone());
         } else if let (Some(uri), Some(start)) = (uri, start) {
@@ -314,6 +320,18 @@ fn validate(
                 start_yaw_rad: d.start_yaw_rad,
                 faults: d.faults.clone(),
                 firmware_params: super::params::merge(&shared_params, &own_params),
+                log_variables: raw
+                    .firmware_logging
+                    .variables
+                    .iter()
+                    .chain(&d.firmware_logging)
+                    .fold(Vec::new(), |mut v, n| {
+                        if !v.contains(n) {
+                            v.push(n.clone());
+                        }
+                        v
+                    }),
+                log_period_ms: raw.firmware_logging.period_ms,
             });
         }
     }
@@ -467,6 +485,7 @@ fn validate(
         lqr: raw.lqr,
         sim: raw.sim,
         failsafe: raw.failsafe,
+        firmware_logging: raw.firmware_logging,
     })
 }
 

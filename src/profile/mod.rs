@@ -99,6 +99,75 @@ pub(crate) struct ProfileFile {
     /// Firmware parameters for every drone ([`params`]).
     #[serde(default)]
     pub firmware_params: toml::Table,
+    #[serde(default)]
+    pub firmware_logging: FirmwareLogging,
+}
+
+/// `[firmware_logging]`: extra firmware log variables recorded for every drone (to
+/// `/<drone>/log`), as Crazyswarm2's `firmware_logging` custom topics; a drone's own
+/// `firmware_logging = [...]` adds to them. They take radio airtime like the console's own
+/// telemetry ([`crate::link::budget`] counts them).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FirmwareLogging {
+    /// Log period of the extra variables, ms (10 ms units, as the firmware's log blocks).
+    pub period_ms: u32,
+    /// Full names (`group.name`, e.g. `pm.vbat`), logged by every drone.
+    pub variables: Vec<String>,
+}
+
+impl Default for FirmwareLogging {
+    fn default() -> Self {
+        Self {
+            period_ms: 100,
+            variables: Vec::new(),
+        }
+    }
+}
+
+impl FirmwareLogging {
+    pub(crate) fn validate(&self, problems: &mut Vec<ConfigProblem>) {
+        check_range(
+            problems,
+            "firmware_logging.period_ms",
+            self.period_ms as f64,
+            10.0,
+            10_000.0,
+            "ms",
+        );
+        if !self.period_ms.is_multiple_of(10) {
+            problems.push(ConfigProblem::new(
+                "firmware_logging.period_ms",
+                format!(
+                    "{} ms is not a multiple of 10 ms (log blocks run in 10 ms units)",
+                    self.period_ms
+                ),
+            ));
+        }
+        check_log_names(&self.variables, "firmware_logging.variables", problems);
+    }
+}
+
+/// Every name is `group.name`, once.
+pub(crate) fn check_log_names(names: &[String], key: &str, problems: &mut Vec<ConfigProblem>) {
+    for (i, n) in names.iter().enumerate() {
+        let parts: Vec<&str> = n.split('.').collect();
+        let ok = parts.len() == 2
+            && parts
+                .iter()
+                .all(|p| !p.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'));
+        if !ok {
+            problems.push(ConfigProblem::new(
+                format!("{key}[{i}]"),
+                format!("`{n}` is not a log variable name; expected group.name (e.g. pm.vbat)"),
+            ));
+        } else if names[..i].contains(n) {
+            problems.push(ConfigProblem::new(
+                format!("{key}[{i}]"),
+                format!("`{n}` is listed twice"),
+            ));
+        }
+    }
 }
 
 /// One `[[drone]]` entry as written.
@@ -120,6 +189,9 @@ pub(crate) struct DroneFile {
     /// This drone's own firmware parameters, over the shared `[firmware_params]`.
     #[serde(default)]
     pub firmware_params: toml::Table,
+    /// Extra log variables of this drone, besides `[firmware_logging] variables`.
+    #[serde(default)]
+    pub firmware_logging: Vec<String>,
 }
 
 fn enabled_by_default() -> bool {
@@ -272,6 +344,10 @@ pub struct DroneConfig {
     /// Firmware parameters written (and read back) at connect: the shared ones with this
     /// drone's own on top ([`params`]).
     pub firmware_params: Vec<FirmwareParam>,
+    /// Extra firmware log variables recorded to `/<drone>/log` (shared ones, then its own).
+    pub log_variables: Vec<String>,
+    /// Their log period, ms (`[firmware_logging] period_ms`).
+    pub log_period_ms: u32,
 }
 
 /// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
@@ -307,6 +383,7 @@ pub struct Profile {
     pub lqr: LqrConfig,
     pub sim: SimConfig,
     pub failsafe: FailsafeConfig,
+    pub firmware_logging: FirmwareLogging,
 }
 
 impl Profile {

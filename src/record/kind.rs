@@ -1,7 +1,8 @@
 //! Record kinds: each fixes a topic pattern, an MCAP schema name and a JSON Schema; and the
 //! event categories written on `/events`.
 //!
-//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth}`
+//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth,log}`
+//! (`log`: the profile's extra firmware log variables)
 //! (`truth`: a virtual drone's true state, from the simulator, never from a real drone); fleet-wide
 //! `/planner`, `/separation`, `/scene`, `/tf`, `/events`, `/ladder`. Schemas are generated
 //! from the serde types in [`super::types`] and [`super::foxglove`] (self-contained, titled
@@ -12,8 +13,8 @@ use schemars::generate::{Contract, SchemaSettings};
 
 use super::foxglove::{FrameTransforms, Log, PosesInFrame, SceneUpdate, WellKnown};
 use super::types::{
-    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, PlannerCall, Separation,
-    Setpoint, Target, TruthSample,
+    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
+    Separation, Setpoint, Target, TruthSample,
 };
 
 /// The kind of a record: fixes its topic pattern and schema.
@@ -34,12 +35,14 @@ pub enum Kind {
     Ladder,
     /// A virtual drone's true state (simulator only).
     Truth,
+    /// The profile's extra firmware log variables.
+    Vars,
     Other,
 }
 
 impl Kind {
     /// Every kind with a schema of its own (all but `Other`).
-    pub const TYPED: [Kind; 14] = [
+    pub const TYPED: [Kind; 15] = [
         Kind::State,
         Kind::Setpoint,
         Kind::Target,
@@ -54,9 +57,10 @@ impl Kind {
         Kind::Events,
         Kind::Ladder,
         Kind::Truth,
+        Kind::Vars,
     ];
 
-    /// Index into per-kind counters (0..15).
+    /// Index into per-kind counters (0..16).
     pub fn index(self) -> usize {
         self as usize
     }
@@ -72,6 +76,7 @@ impl Kind {
             Kind::Console => "console",
             Kind::Plan => "plan",
             Kind::Truth => "truth",
+            Kind::Vars => "log",
             _ => return None,
         })
     }
@@ -106,6 +111,7 @@ impl Kind {
             Kind::Events => Log::SCHEMA_NAME,
             Kind::Ladder => "cfswarm.LadderSample",
             Kind::Truth => "cfswarm.TruthState",
+            Kind::Vars => "cfswarm.LogVariables",
             Kind::Other => "",
         }
     }
@@ -127,6 +133,7 @@ impl Kind {
             Kind::Events => schema_of::<Log>(self),
             Kind::Ladder => schema_of::<LadderSample>(self),
             Kind::Truth => schema_of::<TruthSample>(self),
+            Kind::Vars => schema_of::<LogVariables>(self),
             Kind::Other => Vec::new(),
         }
     }

@@ -9,8 +9,8 @@ use serde::de::DeserializeOwned;
 use super::foxglove::{FrameTransforms, Log, LogLevel, PosesInFrame, SceneUpdate, Time};
 pub use super::kind::{EventKind, Kind};
 use super::types::{
-    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, PlannerCall, Separation,
-    Setpoint, Target, TruthSample,
+    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
+    Separation, Setpoint, Target, TruthSample,
 };
 use crate::time::Nanos;
 
@@ -79,6 +79,11 @@ pub enum Record {
         drone: String,
         msg: TruthSample,
     },
+    /// `/<drone>/log`: the profile's extra firmware log variables.
+    Vars {
+        drone: String,
+        msg: LogVariables,
+    },
     /// A message this version does not know how to type (foreign topic, or a payload that
     /// did not decode); kept as JSON so nothing read is thrown away.
     Other {
@@ -128,6 +133,7 @@ impl Record {
             Record::Event(_) => Kind::Events,
             Record::Ladder(_) => Kind::Ladder,
             Record::Truth { .. } => Kind::Truth,
+            Record::Vars { .. } => Kind::Vars,
             Record::Other { .. } => Kind::Other,
         }
     }
@@ -148,7 +154,8 @@ impl Record {
             | Record::Status { drone, .. }
             | Record::Console { drone, .. }
             | Record::Plan { drone, .. }
-            | Record::Truth { drone, .. } => Some(drone),
+            | Record::Truth { drone, .. }
+            | Record::Vars { drone, .. } => Some(drone),
             _ => None,
         }
     }
@@ -191,6 +198,7 @@ impl Record {
             Record::Event(m) => serde_json::to_vec(m),
             Record::Ladder(m) => serde_json::to_vec(m),
             Record::Truth { msg, .. } => serde_json::to_vec(msg),
+            Record::Vars { msg, .. } => serde_json::to_vec(msg),
             Record::Other { json, .. } => serde_json::to_vec(json),
         }
     }
@@ -215,6 +223,7 @@ impl Record {
             Record::Event(m) => v(m),
             Record::Ladder(m) => v(m),
             Record::Truth { msg, .. } => v(msg),
+            Record::Vars { msg, .. } => v(msg),
             Record::Other { json, .. } => json.clone(),
         }
     }
@@ -277,6 +286,10 @@ impl Record {
             Kind::Events => Record::Event(de(data)?),
             Kind::Ladder => Record::Ladder(de(data)?),
             Kind::Truth => Record::Truth {
+                drone: d(),
+                msg: de(data)?,
+            },
+            Kind::Vars => Record::Vars {
                 drone: d(),
                 msg: de(data)?,
             },

@@ -174,7 +174,11 @@ impl FlightStats {
                 }
             }
             Record::Ladder(l) => self.ladder.extend(l.step.clone()),
-            Record::Scene(_) | Record::Tf(_) | Record::Truth { .. } | Record::Other { .. } => {}
+            Record::Scene(_)
+            | Record::Tf(_)
+            | Record::Truth { .. }
+            | Record::Vars { .. }
+            | Record::Other { .. } => {}
         }
     }
 

@@ -42,7 +42,7 @@ pub(super) enum Cmd {
 }
 
 pub(super) struct Shared {
-    pub(super) dropped: [AtomicU64; 15],
+    pub(super) dropped: [AtomicU64; 16],
     pub(super) failed: AtomicBool,
 }
 

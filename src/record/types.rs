@@ -50,6 +50,28 @@ pub struct TruthSample {
     pub supervisor_state: String,
 }
 
+/// `/<drone>/log`: the profile's extra firmware log variables (`[firmware_logging]`), as the
+/// drone reported them, in the firmware's own units (each variable's TOC type, read as a
+/// number). A list of name/value pairs, not nested arrays: Foxglove plots one with
+/// `/cf1/log.variables[:]{name=="pm.vbat"}.value`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LogVariables {
+    pub timestamp: Time,
+    /// The Crazyflie's own log timestamp, ms since its boot.
+    pub cf_time_ms: u32,
+    pub variables: Vec<LogVariable>,
+}
+
+/// One firmware log variable's value.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LogVariable {
+    /// The firmware's full name, `group.name`.
+    pub name: String,
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub value: f64,
+}
+
 /// `/<drone>/setpoint`: what was sent to the drone this tick.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Setpoint {

@@ -78,6 +78,19 @@ pub fn command(c: &SetpointCommand) -> String {
     }
 }
 
+/// A firmware log variable's value for the fleet panel: integers as they are, others to four
+/// significant digits ("3.921", "0.0123"); "—" for a value the log could not carry.
+pub fn log_value(v: f64) -> String {
+    if !v.is_finite() {
+        "—".to_string()
+    } else if v.fract() == 0.0 && v.abs() < 1e9 {
+        format!("{v:.0}")
+    } else {
+        let digits = (3 - v.abs().log10().floor() as i32).clamp(0, 6) as usize;
+        format!("{v:.digits$}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -157,6 +157,16 @@ impl LogIndex {
         if let Some((_, Record::Status { msg, .. })) = d.status.latest(t_ns).and_then(rec) {
             apply_status(&mut v, msg, phase, &mut notes);
         }
+        // The profile's extra log variables, as last logged.
+        if let Some((t, Record::Vars { msg, .. })) = d.vars.latest(t_ns).and_then(rec)
+            && age_s(t) <= STALE_S
+        {
+            notes.extend(
+                msg.variables
+                    .iter()
+                    .map(|v| format!("{} {}", v.name, describe::log_value(v.value))),
+            );
+        }
         v.note = notes.join(", ");
         v
     }

@@ -28,6 +28,8 @@ pub struct DroneIndex {
     pub link: Series,
     pub status: Series,
     pub plan: Series,
+    /// The profile's extra firmware log variables (`/<drone>/log`).
+    pub vars: Series,
 }
 
 /// What the header and thresholds show when the messages do not say (from the attached
@@ -188,6 +190,7 @@ impl LogIndex {
                         tracker.on_status(t, i, msg);
                     }
                     Record::Plan { .. } => d.plan.push(t, k),
+                    Record::Vars { .. } => d.vars.push(t, k),
                     _ => {}
                 }
                 continue;
