@@ -5,7 +5,8 @@
 //! - Writing: the console builds [`Record`]s (plain serde types, builders in [`scene`]) and
 //!   hands them to a [`Recorder`] (one MCAP writer on its own OS thread, bounded queue, drops
 //!   counted, never blocks) — usually through a [`Logbook`], which also feeds the live
-//!   [`FlightStats`].
+//!   [`FlightStats`]. [`Recorder::add_live`] feeds the same encoded messages to a
+//!   [`LiveSink`] (a live Foxglove or Zenoh view) as they are written.
 //! - Reading: [`open`] returns a [`FlightLog`] (typed records in log-time order, per-topic
 //!   access, events, warnings about anything a damaged file lost); [`FlightLog::summary`]
 //!   and [`export_csv`] serve `cfswarm review`.
@@ -29,6 +30,7 @@ mod csv;
 mod drone_stats;
 pub mod foxglove;
 mod kind;
+pub mod live;
 mod log;
 mod logbook;
 mod message;
@@ -45,6 +47,7 @@ mod writer;
 
 pub use config::{Compression, RecordConfig, RecordError};
 pub use csv::{csv_name, export_csv};
+pub use live::{LiveMessage, LiveSink};
 pub use log::{Attachment, EventEntry, FlightLog, Review};
 pub use logbook::Logbook;
 pub use message::{EventKind, Kind, Record, Stamped};

@@ -17,6 +17,7 @@ use mcap::{Attachment, McapResult, WriteOptions, Writer};
 
 use super::config::{Compression, RecordConfig, RecordError};
 use super::foxglove::LogLevel;
+use super::live::{LiveMessage, LiveSink};
 use super::message::{EventKind, Kind, Record, Stamped};
 use super::run::{END_METADATA, RUN_METADATA, RunInfo};
 use super::writer::RecordingReport;
@@ -36,6 +37,8 @@ pub(super) fn parse_drop_total(text: &str) -> Option<u64> {
 
 pub(super) enum Cmd {
     Msg(Stamped),
+    /// Start feeding a live sink (see [`super::live`]).
+    AddLive(Box<dyn LiveSink>),
     /// Fail as on a write error (test-only fault injection).
     InjectFailure,
     Finish,
@@ -116,6 +119,7 @@ pub(super) struct WriterState {
     drops_reported: u64,
     error: Option<RecordError>,
     shared: Arc<Shared>,
+    live: Vec<Box<dyn LiveSink>>,
 }
 
 impl WriterState {
@@ -132,6 +136,7 @@ impl WriterState {
             drops_reported: 0,
             error: None,
             shared,
+            live: Vec::new(),
         }
     }
 
@@ -145,6 +150,7 @@ impl WriterState {
             let wait = flush_every.saturating_sub(last_flush.elapsed());
             match rx.recv_timeout(wait) {
                 Ok(Cmd::Msg(m)) => self.write(&m),
+                Ok(Cmd::AddLive(sink)) => self.live.push(sink),
                 Ok(Cmd::InjectFailure) => {
                     let path = self.path.clone();
                     self.fail(RecordError::Injected { path });
@@ -176,7 +182,7 @@ impl WriterState {
     }
 
     fn write(&mut self, m: &Stamped) {
-        if self.error.is_some() {
+        if self.error.is_some() && self.live.is_empty() {
             self.shared.dropped[m.record.kind().index()].fetch_add(1, Ordering::Relaxed);
             return;
         }
@@ -192,10 +198,23 @@ impl WriterState {
                 });
             }
         };
+        let kind = m.record.kind();
+        let live = LiveMessage {
+            topic: &topic,
+            kind,
+            log_time_ns: m.log_time_ns,
+            json: &data,
+        };
+        for sink in &mut self.live {
+            sink.publish(&live);
+        }
+        if self.error.is_some() {
+            self.shared.dropped[kind.index()].fetch_add(1, Ordering::Relaxed);
+            return;
+        }
         let Some(w) = self.writer.as_mut() else {
             return;
         };
-        let kind = m.record.kind();
         let channel = match self.channels.get_mut(&topic) {
             Some(c) => c,
             None => {
@@ -257,6 +276,9 @@ impl WriterState {
 
     fn finish(mut self) -> Result<RecordingReport, RecordError> {
         self.report_drops();
+        for sink in &mut self.live {
+            sink.finish();
+        }
         let dropped = self.shared.dropped_total();
         let mut chunks = 0;
         if let Some(mut w) = self.writer.take() {

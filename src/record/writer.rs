@@ -22,6 +22,7 @@ use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 use super::config::{RecordConfig, RecordError};
+use super::live::LiveSink;
 use super::message::{Record, Stamped};
 use super::run::{RunInfo, file_safe, utc_compact};
 use super::thread::{Cmd, Shared, WriterState, open_writer};
@@ -183,6 +184,12 @@ impl Recorder {
     /// True once the writer has hit an error; later records are dropped.
     pub fn failed(&self) -> bool {
         self.sink.failed()
+    }
+
+    /// Feed every record from now on to `sink` too (a live view: Foxglove WebSocket, Zenoh;
+    /// see [`super::live`]). Blocks until the command is queued (milliseconds).
+    pub fn add_live(&self, sink: Box<dyn LiveSink>) {
+        let _ = self.sink.tx.send(Cmd::AddLive(sink));
     }
 
     /// Make the writer fail as on a write error (test-only fault injection,
