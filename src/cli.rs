@@ -96,12 +96,49 @@ pub enum Command {
     },
     /// Print the manual page (roff): `cfswarm man > cfswarm.1; man ./cfswarm.1`.
     Man,
+    /// Run the planning agents of some drones of a flight in this process, over Zenoh.
+    ///
+    /// The console (`cfswarm fly PROFILE --agents zenoh`) writes a ticket (the flight's
+    /// namespace, token and endpoint); the agent reads it, refuses a drone another agent
+    /// already plans, exchanges the corridor planner's messages with the other agents, sends
+    /// each drone's plan to the console, and stops when the console goes.
+    Agent(AgentArgs),
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
         #[arg(required = true)]
         profiles: Vec<PathBuf>,
     },
+}
+
+#[derive(Debug, Args)]
+pub struct AgentArgs {
+    #[command(flatten)]
+    pub profile: ProfileArg,
+    /// The drones this agent plans, comma separated (`cf1,cf2,cf3`).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub drones: Vec<String>,
+    /// The agent's name in the flight (default: `agent-<pid>`).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// The console's ticket (default: `<log dir>/<profile>.flight.json`).
+    #[arg(long, value_name = "FILE")]
+    pub ticket: Option<PathBuf>,
+    /// Wait this long for the ticket to appear, s.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait_s: f64,
+    /// Log directory the default ticket is in (default: the profile's [record] dir).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// Extra Zenoh endpoints to connect to (a router), besides the ticket's.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on (default `tcp/127.0.0.1:0`).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Print a progress line every this many periods (0: none).
+    #[arg(long, default_value_t = 100)]
+    pub report_every: u64,
 }
 
 #[derive(Debug, Args)]
@@ -156,6 +193,23 @@ pub struct FlyArgs {
     /// `cfswarm keys --help`).
     #[arg(long, value_name = "FILE")]
     pub keys: Option<PathBuf>,
+    /// Who plans: the console's own planner (`inprocess`, default) or `cfswarm agent`
+    /// processes over Zenoh (`zenoh`: corridors, real time; every record is also published
+    /// live on `cfswarm/<profile>/<flight id>/…`).
+    #[arg(long, value_parser = ["inprocess", "zenoh"])]
+    pub agents: Option<String>,
+    /// Zenoh endpoint the console listens on (default `tcp/127.0.0.1:7447`).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh endpoints to connect to (a router).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// Where the flight's ticket goes (default: `<log dir>/<profile>.flight.json`).
+    #[arg(long, value_name = "FILE")]
+    pub ticket: Option<PathBuf>,
+    /// Wait this long for an agent per drone before flying, s.
+    #[arg(long, default_value_t = 60.0)]
+    pub agents_wait_s: f64,
 }
 
 #[derive(Debug, Args)]
@@ -366,6 +420,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             fly(args)
         }
         Command::Sim(args) => serve_sim(args),
+        Command::Agent(args) => agent(args),
         Command::Ladder(args) => ladder(args),
         Command::Plan(args) => plan(args),
     }
@@ -447,6 +502,31 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
         headless = true;
     }
     opts.virtual_time = args.fast;
+    let mut ticket = None;
+    if args.agents.as_deref() == Some("zenoh") {
+        if args.fast {
+            anyhow::bail!("--agents zenoh flies in real time: the agents keep the wall clock");
+        }
+        let path = args
+            .ticket
+            .clone()
+            .unwrap_or_else(|| crate::net::default_ticket(&opts.record_dir, &profile.name));
+        let net = crate::net::setup::console(
+            &profile,
+            crate::net::Endpoints {
+                listen: args.zenoh_listen.clone(),
+                connect: args.zenoh_connect.clone(),
+                multicast_scouting: false,
+            },
+            path,
+            std::time::Duration::from_secs_f64(args.agents_wait_s.max(0.0)),
+            &mut |line: &str| crate::mission::exits::say(line),
+        )?;
+        opts.solver = crate::plan::SolverKind::Corridors;
+        opts.remote = Some(net.hookup);
+        ticket = Some(net.ticket);
+    }
+    let _ticket = TicketGuard(ticket);
     opts.inject = crate::mission::inject::InjectedFault::from_env().map_err(anyhow::Error::msg)?;
     opts.run_kind = if headless {
         "headless".into()
@@ -487,6 +567,58 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
         runtime.shutdown_timeout(std::time::Duration::from_secs(1));
         code
     }
+}
+
+/// Removes the flight's ticket when the flight ends.
+struct TicketGuard(Option<PathBuf>);
+
+impl Drop for TicketGuard {
+    fn drop(&mut self) {
+        if let Some(p) = &self.0 {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+fn agent(args: AgentArgs) -> anyhow::Result<ExitCode> {
+    let profile = load_profile(args.profile.profile.as_deref())?;
+    for d in &args.drones {
+        if profile.drone_index(d).is_none() {
+            anyhow::bail!(
+                "--drones: {d} is not a drone of {} ({})",
+                profile.name,
+                profile
+                    .drones
+                    .iter()
+                    .map(|d| d.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    let (mpc, model) = crate::net::setup::planning(&profile)?;
+    let log_dir = crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir);
+    let opts = crate::net::agent::AgentOptions {
+        name: args
+            .name
+            .unwrap_or_else(|| format!("agent-{}", std::process::id())),
+        drones: args.drones,
+        ticket: args
+            .ticket
+            .unwrap_or_else(|| crate::net::default_ticket(&log_dir, &profile.name)),
+        ticket_wait: std::time::Duration::from_secs_f64(args.wait_s.max(0.0)),
+        endpoints: crate::net::Endpoints {
+            listen: args.listen,
+            connect: args.connect,
+            multicast_scouting: false,
+        },
+        intent_share: 0.4,
+        report_every: args.report_every,
+    };
+    crate::net::agent::run(&opts, &mpc, &model, &mut |line: &str| {
+        crate::mission::exits::say(line)
+    })?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {

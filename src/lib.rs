@@ -22,6 +22,7 @@
 //! - [`plan`]     centralised MPC (6.26) and decentralised ADMM (Algorithm 1) on clarabel
 //! - [`mission`]  fleet connect + origin, control loops, safety, ladder test, headless runs
 //! - [`record`]   MCAP recording, reading, review summaries
+//! - [`net`]      agents in other processes and live topics over Zenoh (`cfswarm agent`)
 //! - [`ui`]       ratatui screens: fleet, map, separations, review
 //! - [`contain`]  panics of third-party decoders (mcap, crazyflie-lib) as errors
 
@@ -32,6 +33,7 @@ pub mod control;
 pub mod link;
 pub mod mission;
 pub mod model;
+pub mod net;
 pub mod places;
 pub mod plan;
 pub mod profile;

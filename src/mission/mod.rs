@@ -23,6 +23,7 @@ mod plan_tick;
 pub mod planning;
 pub mod predict;
 pub mod radios;
+pub mod remote;
 pub mod runner;
 pub mod separation;
 pub mod simfleet;

@@ -197,6 +197,21 @@ impl Mission {
                 format!("planner: {e}"),
             );
         }
+        for note in &result.notes {
+            self.event(EventLevel::Warning, EventKind::Failsafe, None, note.clone());
+        }
+        for &i in &result.land {
+            self.event(
+                EventLevel::Warning,
+                EventKind::Failsafe,
+                Some(i),
+                format!(
+                    "no plan from its agent for {:.1} s; landing",
+                    super::remote::SILENT_LAND_S
+                ),
+            );
+            self.begin_landing(i, now_s);
+        }
         if result.planner_died {
             self.end_early("the planner thread panicked".into(), now_s);
         }

@@ -71,6 +71,11 @@ pub struct TickResult {
     pub planner_died: bool,
     /// A planning error (bad request), in words.
     pub error: Option<String>,
+    /// Remote agents: drones whose agent has been silent for
+    /// [`super::remote::SILENT_LAND_S`] (held until now): land them.
+    pub land: Vec<usize>,
+    /// Remote agents: what the event log should show (refused plans, an agent gone).
+    pub notes: Vec<String>,
 }
 
 /// The planner, its thread and its bookkeeping.
@@ -97,6 +102,10 @@ pub struct PlannerLink {
     /// Results that came back over the time budget (status `time_budget_exceeded`).
     pub over_budget: u64,
     virtual_time: bool,
+    /// Agents in other processes plan instead ([`crate::plan::remote`]).
+    remote: Option<Arc<dyn crate::plan::remote::RemoteAgents>>,
+    /// Remote agents: since when (virtual-clock instant) each silent drone is silent.
+    silent_since: std::collections::HashMap<usize, tokio::time::Instant>,
 }
 
 impl PlannerLink {
@@ -117,7 +126,26 @@ impl PlannerLink {
             deadline_misses: 0,
             over_budget: 0,
             virtual_time,
+            remote: None,
+            silent_since: Default::default(),
         }
+    }
+
+    /// Plan with agents in other processes (corridors, what they run) when `remote` is set.
+    pub fn with_remote(
+        mut self,
+        remote: Option<Arc<dyn crate::plan::remote::RemoteAgents>>,
+    ) -> Self {
+        if remote.is_some() {
+            self.config.solver = SolverKind::Corridors;
+        }
+        self.remote = remote;
+        self
+    }
+
+    /// Whether remote agents plan.
+    pub fn is_remote(&self) -> bool {
+        self.remote.is_some()
     }
 
     pub fn config(&self) -> &MpcConfig {
@@ -130,6 +158,9 @@ impl PlannerLink {
 
     /// Switch the solver; the next tick builds a new planner.
     pub fn set_solver(&mut self, solver: SolverKind) {
+        if self.remote.is_some() {
+            return; // the agents run corridors
+        }
         if self.config.solver != solver {
             self.config.solver = solver;
             self.stop();
@@ -207,7 +238,13 @@ impl PlannerLink {
         if drones != self.agents || self.worker.is_none() {
             // New agent set: a fresh planner (its shape depends on the number of agents).
             self.stop();
-            match Planner::new(&self.config, self.model.clone(), drones.len()) {
+            let made = Planner::new(&self.config, self.model.clone(), drones.len()).and_then(|p| {
+                match &self.remote {
+                    Some(r) => p.with_remote(r.clone(), drones.clone()),
+                    None => Ok(p),
+                }
+            });
+            match made {
                 Ok(planner) => {
                     let mut planner = planner;
                     let panic_next = self.panic_next.clone();
@@ -249,6 +286,8 @@ impl PlannerLink {
                         deadline_missed: false,
                         planner_died: false,
                         error: Some(e.to_string()),
+                        land: Vec::new(),
+                        notes: Vec::new(),
                     };
                 }
             }
@@ -337,12 +376,34 @@ impl PlannerLink {
                 self.worker = None;
             }
         }
+        // Remote agents: a drone silent for long enough lands (it held until now).
+        let mut land = Vec::new();
+        let mut notes = Vec::new();
+        if let Some(r) = &self.remote {
+            notes = r.notes();
+            if let Some(o) = &outcome {
+                let silent: Vec<usize> = o
+                    .silent_agents
+                    .iter()
+                    .filter_map(|&k| self.agents.get(k).copied())
+                    .collect();
+                self.silent_since.retain(|d, _| silent.contains(d));
+                for d in silent {
+                    let since = *self.silent_since.entry(d).or_insert(now);
+                    if now.duration_since(since).as_secs_f64() >= super::remote::SILENT_LAND_S {
+                        land.push(d);
+                    }
+                }
+            }
+        }
         TickResult {
             commands: self.agents.iter().copied().zip(commands).collect(),
             outcome,
             deadline_missed: missed,
             planner_died,
             error,
+            land,
+            notes,
         }
     }
 }

@@ -67,6 +67,9 @@ pub struct MissionOptions {
     /// Where TOCs are cached (the user's cache, [`DiskTocCache::from_env`]; tests point it
     /// elsewhere).
     pub toc_cache: DiskTocCache,
+    /// Agents in other processes (`--agents zenoh`, [`crate::net`]) plan instead of the
+    /// in-process planner; the live sink, if any, sees every record.
+    pub remote: Option<super::remote::RemoteHookup>,
 }
 
 impl MissionOptions {
@@ -81,6 +84,7 @@ impl MissionOptions {
             run_kind: "fly".into(),
             inject: None,
             toc_cache: DiskTocCache::from_env(),
+            remote: None,
         }
     }
 }
@@ -216,6 +220,11 @@ pub async fn run(
     } else {
         None
     };
+    if let (Some(r), Some(h)) = (&recorder, &opts.remote)
+        && let Some(sink) = h.take_live()
+    {
+        r.add_live(sink);
+    }
     let recording_path = recorder.as_ref().map(|r| r.path().display().to_string());
     let logbook = Logbook::with_stats(
         run,
@@ -266,7 +275,8 @@ pub async fn run(
                     .expect("the double integrator at 0.1 s is a valid model"),
             },
             opts.virtual_time,
-        ),
+        )
+        .with_remote(opts.remote.as_ref().map(|h| h.agents.clone())),
         mode: opts.mode,
         profile,
         clock,

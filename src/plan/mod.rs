@@ -27,6 +27,8 @@
 //!   agent per period against its neighbours' broadcast intents ([`corridor::CorridorMessage`]).
 //! - [`outcome`]: statuses, timings, fallbacks — outcomes as data; `cputime` measures work.
 //! - [`planner`]: the receding-horizon [`Planner`] (shifted nominals, delay compensation).
+//! - [`remote`]: corridor agents in other processes ([`remote::RemoteAgents`], the agent
+//!   side [`remote::CorridorPeer`]): the planner keeps its fallback and budget.
 //! - [`scenario`], [`generate`], [`offline`]: scenario files, generated rings / random
 //!   crossings / grids, and the `cfswarm plan` runs and reports.
 
@@ -45,6 +47,7 @@ pub mod offline;
 pub mod outcome;
 pub mod planner;
 mod qp;
+pub mod remote;
 pub mod scenario;
 mod sparse;
 

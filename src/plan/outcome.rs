@@ -197,6 +197,9 @@ pub struct PlanOutcome {
     /// ‖p_i(k) − c‖ − r(k) minimised over agents, steps k = 1..N and obstacles, m (≥ Δ when
     /// every obstacle row holds; less when a row asked only what the agent can reach).
     pub obstacle_clearance_m: Option<f64>,
+    /// Remote agents ([`super::remote`]) that sent no plan in time, agent indices: their plan
+    /// is the free response from s(0) (zero input: holding). Empty in-process.
+    pub silent_agents: Vec<usize>,
     /// Always present; [`PlanOutcome::commands`] uses it when the plan is not usable.
     pub fallback: Fallback,
 }

@@ -28,6 +28,7 @@ use super::outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Timings,
     min_separation,
 };
+use super::remote::{RemoteAgents, RemoteCall, RemoteStatus};
 
 /// A source of compute time, s. The planner measures its own work (real time even when the
 /// rest of a test runs on tokio's paused clock); tests inject a scripted clock.
@@ -100,6 +101,9 @@ enum Backend {
     Central(CentralSolver),
     Distributed(AdmmNetwork),
     Corridors(CorridorNetwork),
+    /// Corridor agents in other processes ([`super::remote`]): (the door, drone indices in
+    /// agent order, calls made).
+    Remote(std::sync::Arc<dyn RemoteAgents>, Vec<usize>, u64),
 }
 
 /// The multi-agent MPC planner.
@@ -157,6 +161,31 @@ impl Planner {
         })
     }
 
+    /// Plans with corridor agents in other processes instead ([`super::remote`]): `drones`
+    /// are the profile indices of the agents, in agent order. The configuration's solver
+    /// must be `corridors` (what the agents run).
+    pub fn with_remote(
+        mut self,
+        remote: std::sync::Arc<dyn RemoteAgents>,
+        drones: Vec<usize>,
+    ) -> Result<Self, PlanError> {
+        if self.config.solver != SolverKind::Corridors {
+            return Err(PlanError::Request(format!(
+                "remote agents run the corridor planner, not {}",
+                self.config.solver
+            )));
+        }
+        if drones.len() != self.agents {
+            return Err(PlanError::Request(format!(
+                "{} drones for {} agents",
+                drones.len(),
+                self.agents
+            )));
+        }
+        self.backend = Backend::Remote(remote, drones, 0);
+        Ok(self)
+    }
+
     /// Replaces the compute clock (tests script time with it).
     pub fn with_clock(mut self, clock: Box<dyn Clock>) -> Self {
         self.clock = clock;
@@ -183,6 +212,7 @@ impl Planner {
             Backend::Distributed(net) => net.reset(),
             Backend::Corridors(net) => net.reset(),
             Backend::Central(c) => c.reset(),
+            Backend::Remote(..) => {}
         }
     }
 
@@ -229,6 +259,7 @@ impl Planner {
             relaxation_m: None,
             delay_compensated: self.config.delay_compensation,
             obstacle_clearance_m: None,
+            silent_agents: Vec::new(),
             fallback,
         };
         let trajectories = match &mut self.backend {
@@ -266,6 +297,117 @@ impl Planner {
                     t.compute_ms - t.prediction_ms
                 });
                 run.trajectories
+            }
+            Backend::Remote(remote, drones, calls) => {
+                *calls += 1;
+                // Back within 90 % of the budget: the answer is flown, not late.
+                let wait_s = (self.config.time_budget_ms * 0.9 * 1e-3
+                    - (self.clock.now_s() - t_start))
+                    .max(0.0);
+                let call = RemoteCall {
+                    call: *calls,
+                    drones: drones.clone(),
+                    s0: s0.iter().map(|s| s.iter().copied().collect()).collect(),
+                    target_m: req.agents.iter().map(|a| a.target_m).collect(),
+                    delta_m: req.delta_m,
+                    obstacles: req.obstacles.clone(),
+                    deadline: std::time::Instant::now()
+                        + std::time::Duration::from_secs_f64(wait_s),
+                };
+                let answers = remote.solve(&call)?;
+                let mut trajectories = Vec::with_capacity(self.agents);
+                let mut failed = Vec::new();
+                let mut relaxed: Option<f64> = None;
+                let mut kept = Vec::new();
+                let zero = DVector::zeros(self.model.nu());
+                for (i, s) in s0.iter().enumerate() {
+                    let plan = answers.plans.get(i).cloned().flatten();
+                    let ok = plan.as_ref().filter(|p| {
+                        p.states.len() == n_h + 1
+                            && p.inputs.len() == n_h
+                            && p.states.iter().all(|x| x.len() == self.model.nx())
+                            && p.states.iter().flatten().all(|v| v.is_finite())
+                            && p.inputs.iter().flatten().all(|v| v.is_finite())
+                    });
+                    match (plan.as_ref(), ok) {
+                        (_, Some(p)) => {
+                            match p.status {
+                                RemoteStatus::Relaxed { by_m } => {
+                                    relaxed = Some(relaxed.unwrap_or(0.0).max(by_m))
+                                }
+                                RemoteStatus::KeptIntent => kept.push(i),
+                                _ => {}
+                            }
+                            outcome.timings.per_agent.push(AgentTimings {
+                                prediction_ms: p.qp_ms,
+                                coordination_ms: 0.0,
+                                compute_ms: p.compute_ms,
+                                waiting_ms: 0.0,
+                            });
+                            trajectories.push(Trajectory {
+                                states: p
+                                    .states
+                                    .iter()
+                                    .map(|x| DVector::from_column_slice(x))
+                                    .collect(),
+                                inputs: p
+                                    .inputs
+                                    .iter()
+                                    .map(|u| DVector::from_column_slice(u))
+                                    .collect(),
+                            });
+                        }
+                        (Some(p), None) if p.status == RemoteStatus::Failed => failed.push(i),
+                        _ => {
+                            // Silent (or a malformed plan): hold — the free response from
+                            // s(0), braking to rest.
+                            outcome.silent_agents.push(i);
+                            outcome.timings.per_agent.push(AgentTimings::default());
+                            let mut states = vec![s.clone()];
+                            for _ in 0..n_h {
+                                let next = self.model.propagate(&states[states.len() - 1], &zero);
+                                states.push(next);
+                            }
+                            trajectories.push(Trajectory {
+                                states,
+                                inputs: vec![zero.clone(); n_h],
+                            });
+                        }
+                    }
+                }
+                outcome.iterations = 1;
+                outcome.timings.solve_ms =
+                    max_over(&outcome.timings.per_agent, |t| t.prediction_ms);
+                if !failed.is_empty() {
+                    outcome.status = PlanStatus::Infeasible;
+                    outcome.reason = Some(format!(
+                        "agents {failed:?} found no plan in their corridors and have no intent to follow"
+                    ));
+                    Vec::new()
+                } else {
+                    let mut why = Vec::new();
+                    if let Some(r) = &answers.silent_reason
+                        && !outcome.silent_agents.is_empty()
+                    {
+                        why.push(r.clone());
+                    }
+                    if let Some(by) = relaxed {
+                        why.push(format!(
+                            "agents relaxed their planes (by up to {by:.3} m of their Δ/2) to what they can reach"
+                        ));
+                    }
+                    if !kept.is_empty() {
+                        why.push(format!("agents {kept:?} follow their intents"));
+                    }
+                    if !why.is_empty() {
+                        outcome.status = PlanStatus::Recovering;
+                        outcome.relaxation_m = relaxed;
+                        outcome.reason = Some(why.join("; "));
+                    }
+                    outcome.objective =
+                        Some(super::horizon::total_cost(&self.cost, &trajectories, &refs));
+                    trajectories
+                }
             }
             Backend::Distributed(net) => {
                 let run = net.solve(

@@ -42,8 +42,30 @@ use super::horizon::{Trajectory, total_cost};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus};
 use super::planner::PlanObstacle;
-use agent::{AgentResult, AgentStatus, CorridorAgent};
+pub(crate) use agent::CorridorAgent;
+use agent::{AgentResult, AgentStatus};
 pub use messages::CorridorMessage;
+
+/// How one agent's period ended, for agents that run in another process
+/// ([`super::remote::CorridorPeer`]).
+pub(crate) enum PeerStatus {
+    Solved,
+    /// Planes relaxed by this much, m.
+    Relaxed(f64),
+    KeptIntent,
+    Failed,
+}
+
+impl AgentResult {
+    pub(crate) fn peer_status(&self) -> PeerStatus {
+        match self.status {
+            AgentStatus::Solved => PeerStatus::Solved,
+            AgentStatus::Relaxed { by_m } => PeerStatus::Relaxed(by_m),
+            AgentStatus::KeptIntent => PeerStatus::KeptIntent,
+            AgentStatus::Failed => PeerStatus::Failed,
+        }
+    }
+}
 
 /// The result of one corridor period.
 pub(crate) struct CorridorRun {

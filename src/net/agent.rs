@@ -1,0 +1,374 @@
+//! `cfswarm agent`: the corridor planning agents of some drones of a flight, in their own
+//! process. Per period, for each of its drones: the console's request (start state, target,
+//! roster) → phase 1, the intent, published to every agent → the neighbours' intents for the
+//! period, waited for until a deadline (the agent plans with what it has, and its plan says
+//! how many it heard) → phase 2, the plan, published to the console. Each agent knows only
+//! its own drone's state and the messages it hears ([`crate::plan::corridor`]).
+//!
+//! At start the agent refuses to run a drone another agent of the flight already plans (the
+//! drone's liveliness token is taken) and stops when the console's token goes (the flight
+//! is over or the console died).
+//!
+//! Units: SI; waits in ms.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+use zenoh::sample::SampleKind;
+
+use super::wire::{Intent, Plan, Request};
+use super::{Endpoints, Flight, NetError, Ticket};
+use crate::plan::corridor::CorridorMessage;
+use crate::plan::remote::CorridorPeer;
+use crate::plan::{MpcConfig, PlanModel, PlanObstacle};
+
+/// How an agent process runs.
+#[derive(Clone, Debug)]
+pub struct AgentOptions {
+    /// The agent's name (a key chunk), unique in the flight.
+    pub name: String,
+    /// The drones it plans (profile names).
+    pub drones: Vec<String>,
+    /// Where the console's ticket is.
+    pub ticket: std::path::PathBuf,
+    /// How long to wait for the ticket to appear.
+    pub ticket_wait: Duration,
+    /// Extra endpoints; the ticket's `connect` endpoints are always used.
+    pub endpoints: Endpoints,
+    /// The share of the console's wait given to hearing the neighbours' intents.
+    pub intent_share: f64,
+    /// Print one line per this many periods (0: none).
+    pub report_every: u64,
+}
+
+enum Incoming {
+    Request(Request),
+    Intent(Intent),
+    ConsoleGone,
+}
+
+/// What an agent run did.
+#[derive(Clone, Debug, Default)]
+pub struct AgentReport {
+    pub periods: u64,
+    /// Periods in which some neighbour's intent did not arrive in time.
+    pub short_periods: u64,
+    /// Messages and bytes published.
+    pub messages_out: u64,
+    pub bytes_out: u64,
+}
+
+/// Runs the agent until the console goes. `mpc` and `model` as the console builds them.
+pub fn run(
+    opts: &AgentOptions,
+    mpc: &MpcConfig,
+    model: &PlanModel,
+    log: &mut dyn FnMut(&str),
+) -> Result<AgentReport, NetError> {
+    super::check_chunk("agent name", &opts.name)?;
+    for d in &opts.drones {
+        super::check_chunk("drone name", d)?;
+    }
+    let ticket = Ticket::read(&opts.ticket, opts.ticket_wait)?;
+    let flight = ticket.flight();
+    let mut endpoints = opts.endpoints.clone();
+    if endpoints.listen.is_empty() {
+        endpoints.listen.push("tcp/127.0.0.1:0".into());
+    }
+    for c in &ticket.connect {
+        if !endpoints.connect.contains(c) {
+            endpoints.connect.push(c.clone());
+        }
+    }
+    let session = super::open(&endpoints)?;
+    let z = |e: zenoh::Error| NetError::Zenoh(e.to_string());
+
+    // Refuse drones another agent already plans.
+    for d in &opts.drones {
+        let replies = session
+            .liveliness()
+            .get(flight.agent_key(d, "*"))
+            .timeout(Duration::from_millis(800))
+            .wait()
+            .map_err(z)?;
+        while let Ok(r) = replies.recv() {
+            if let Ok(s) = r.result() {
+                let other = s.key_expr().as_str().rsplit('/').next().unwrap_or("?");
+                return Err(NetError::Refused(format!(
+                    "{d} already has an agent in flight {}: {other:?}; refusing to plan it twice",
+                    flight.namespace
+                )));
+            }
+        }
+    }
+    let _tokens: Vec<_> = opts
+        .drones
+        .iter()
+        .map(|d| {
+            session
+                .liveliness()
+                .declare_token(flight.agent_key(d, &opts.name))
+                .wait()
+                .map_err(z)
+        })
+        .collect::<Result<_, _>>()?;
+
+    let (tx, rx) = mpsc::channel::<Incoming>();
+    let mine: Vec<String> = opts.drones.clone();
+    let t = tx.clone();
+    let f = flight.clone();
+    let _requests = session
+        .declare_subscriber(flight.key("*/agent/request"))
+        .callback(move |s| {
+            let Ok(r) = serde_json::from_slice::<Request>(&s.payload().to_bytes()) else {
+                return;
+            };
+            if mine.contains(&r.drone) && s.key_expr().as_str() == f.agent_key(&r.drone, "request")
+            {
+                let _ = t.send(Incoming::Request(r));
+            }
+        })
+        .wait()
+        .map_err(z)?;
+    let t = tx.clone();
+    let token = flight.token.clone();
+    let _intents = session
+        .declare_subscriber(flight.key("*/agent/intent"))
+        .callback(move |s| {
+            if let Ok(i) = serde_json::from_slice::<Intent>(&s.payload().to_bytes())
+                && i.token == token
+            {
+                let _ = t.send(Incoming::Intent(i));
+            }
+        })
+        .wait()
+        .map_err(z)?;
+    let t = tx.clone();
+    let _console = session
+        .liveliness()
+        .declare_subscriber(flight.key("console"))
+        .callback(move |s| {
+            if s.kind() == SampleKind::Delete {
+                let _ = t.send(Incoming::ConsoleGone);
+            }
+        })
+        .wait()
+        .map_err(z)?;
+    log(&format!(
+        "agent {}: planning {} in flight {} (corridors, N = {}, T = {:.2} s)",
+        opts.name,
+        opts.drones.join(", "),
+        flight.namespace,
+        mpc.horizon,
+        mpc.period_s
+    ));
+    let mut agent = Agent {
+        opts,
+        flight: &flight,
+        session: &session,
+        mpc,
+        model,
+        roster: Vec::new(),
+        peers: BTreeMap::new(),
+        report: AgentReport::default(),
+    };
+    agent.serve(&rx, log)?;
+    Ok(agent.report)
+}
+
+struct Agent<'a> {
+    opts: &'a AgentOptions,
+    flight: &'a Flight,
+    session: &'a zenoh::Session,
+    mpc: &'a MpcConfig,
+    model: &'a PlanModel,
+    roster: Vec<String>,
+    peers: BTreeMap<String, CorridorPeer>,
+    report: AgentReport,
+}
+
+impl Agent<'_> {
+    fn put<T: serde::Serialize>(&mut self, key: String, msg: &T) -> Result<(), NetError> {
+        let bytes = serde_json::to_vec(msg).map_err(|e| NetError::Zenoh(e.to_string()))?;
+        self.report.messages_out += 1;
+        self.report.bytes_out += bytes.len() as u64;
+        self.session
+            .put(key, bytes)
+            .wait()
+            .map_err(|e| NetError::Zenoh(e.to_string()))
+    }
+
+    fn serve(
+        &mut self,
+        rx: &mpsc::Receiver<Incoming>,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<(), NetError> {
+        let mut requests: BTreeMap<u64, HashMap<String, Request>> = BTreeMap::new();
+        let mut intents: BTreeMap<u64, HashMap<String, CorridorMessage>> = BTreeMap::new();
+        let mut done_seq = 0u64;
+        let mut first_at: HashMap<u64, Instant> = HashMap::new();
+        loop {
+            // While a period's requests are coming in, look again soon.
+            let patience = if requests.is_empty() { 50 } else { 2 };
+            let msg = match rx.recv_timeout(Duration::from_millis(patience)) {
+                Ok(m) => Some(m),
+                Err(mpsc::RecvTimeoutError::Timeout) => None,
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(()),
+            };
+            match msg {
+                Some(Incoming::ConsoleGone) => {
+                    log(&format!(
+                        "agent {}: the console is gone; {} periods planned, {} with an intent missing",
+                        self.opts.name, self.report.periods, self.report.short_periods
+                    ));
+                    return Ok(());
+                }
+                Some(Incoming::Request(r)) if r.seq > done_seq => {
+                    first_at.entry(r.seq).or_insert_with(Instant::now);
+                    requests
+                        .entry(r.seq)
+                        .or_default()
+                        .insert(r.drone.clone(), r);
+                }
+                Some(Incoming::Intent(i)) if i.seq > done_seq => {
+                    intents.entry(i.seq).or_default().insert(i.drone, i.message);
+                }
+                _ => {}
+            }
+            // A period is ready when every drone of ours in its roster has its request (or
+            // a short while after the first one came).
+            let Some((&seq, reqs)) = requests.iter().next_back() else {
+                continue;
+            };
+            let any = reqs.values().next().expect("a request");
+            let ours: Vec<String> = any
+                .roster
+                .iter()
+                .filter(|d| self.opts.drones.contains(d))
+                .cloned()
+                .collect();
+            let waited = first_at.get(&seq).map_or(Duration::ZERO, |t| t.elapsed());
+            let all_in = ours.iter().all(|d| reqs.contains_key(d));
+            if !all_in && waited < Duration::from_millis(10) {
+                continue;
+            }
+            let reqs = requests.remove(&seq).unwrap_or_default();
+            requests.retain(|s, _| *s > seq);
+            let t0 = first_at.remove(&seq).unwrap_or_else(Instant::now);
+            first_at.retain(|s, _| *s > seq);
+            done_seq = seq;
+            let inbox = intents.remove(&seq).unwrap_or_default();
+            intents.retain(|s, _| *s > seq);
+            self.period(seq, reqs, inbox, t0, rx)?;
+            if self.opts.report_every > 0 && self.report.periods % self.opts.report_every == 0 {
+                log(&format!(
+                    "agent {}: {} periods, {} with an intent missing, {} messages, {} bytes out",
+                    self.opts.name,
+                    self.report.periods,
+                    self.report.short_periods,
+                    self.report.messages_out,
+                    self.report.bytes_out
+                ));
+            }
+        }
+    }
+
+    /// One period: intents out, neighbours' intents in (until the deadline), plans out.
+    fn period(
+        &mut self,
+        seq: u64,
+        reqs: HashMap<String, Request>,
+        mut inbox: HashMap<String, CorridorMessage>,
+        t0: Instant,
+        rx: &mpsc::Receiver<Incoming>,
+    ) -> Result<(), NetError> {
+        let Some(any) = reqs.values().next() else {
+            return Ok(());
+        };
+        let roster = any.roster.clone();
+        let wait_ms = any.wait_ms;
+        if roster != self.roster {
+            // A new agent set: fresh agents (the console's planner is new too).
+            self.peers.clear();
+            self.roster = roster.clone();
+        }
+        for (d, r) in &reqs {
+            if !self.peers.contains_key(d) {
+                let Some(index) = roster.iter().position(|x| x == d) else {
+                    continue;
+                };
+                let peer = CorridorPeer::new(index, self.model, self.mpc)
+                    .map_err(|e| NetError::Refused(format!("agent for {d}: {e}")))?;
+                self.peers.insert(d.clone(), peer);
+            }
+            let _ = r;
+        }
+        // Phase 1.
+        let mut mine = Vec::new();
+        for (d, r) in &reqs {
+            let Some(peer) = self.peers.get_mut(d) else {
+                continue;
+            };
+            let Ok(message) = peer.intent(seq, &r.s0, r.target_m) else {
+                continue;
+            };
+            inbox.insert(d.clone(), message.clone());
+            mine.push(Intent {
+                token: self.flight.token.clone(),
+                agent: self.opts.name.clone(),
+                seq,
+                drone: d.clone(),
+                message,
+            });
+        }
+        for i in &mine {
+            let key = self.flight.agent_key(&i.drone, "intent");
+            self.put(key, i)?;
+        }
+        // The neighbours' intents, until every one is in or the deadline.
+        let deadline =
+            t0 + Duration::from_secs_f64(wait_ms.max(0.0) * 1e-3 * self.opts.intent_share);
+        while inbox.len() < roster.len() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            match rx.recv_timeout(left) {
+                Ok(Incoming::Intent(i)) if i.seq == seq && roster.contains(&i.drone) => {
+                    inbox.insert(i.drone, i.message);
+                }
+                Ok(Incoming::ConsoleGone) => return Ok(()),
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        self.report.periods += 1;
+        if inbox.len() < roster.len() {
+            self.report.short_periods += 1;
+        }
+        let heard: Vec<CorridorMessage> = inbox.into_values().collect();
+        // Phase 2.
+        for (d, r) in &reqs {
+            let Some(peer) = self.peers.get_mut(d) else {
+                continue;
+            };
+            let obstacles: Vec<PlanObstacle> = r.obstacles.iter().map(PlanObstacle::from).collect();
+            let plan = match peer.plan(seq, &heard, r.delta_m, &obstacles, roster.len() - 1) {
+                Ok(p) => p,
+                Err(_) => continue, // the console flies this drone a hold
+            };
+            let msg = Plan {
+                token: self.flight.token.clone(),
+                agent: self.opts.name.clone(),
+                seq,
+                drone: d.clone(),
+                plan,
+            };
+            let key = self.flight.agent_key(d, "plan");
+            self.put(key, &msg)?;
+        }
+        Ok(())
+    }
+}

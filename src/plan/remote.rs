@@ -1,0 +1,176 @@
+//! The planner's door to agents that run in other processes (or on other machines): the
+//! corridor planner's phase 1 and phase 2 (see [`super::corridor`]) done by one agent per
+//! drone elsewhere, the console's [`super::Planner`] keeping what it does in-process —
+//! delay compensation, the shifted-plan fallback, the time budget and the outcome.
+//!
+//! The planner hands a [`RemoteCall`] (the period's delay-compensated start states, targets,
+//! Δ and obstacles, in agent order) to a [`RemoteAgents`] implementation (Zenoh:
+//! `crate::net::console`), which returns, per agent, the plan its agent sent back before the
+//! deadline, or `None` for a silent agent. [`CorridorPeer`] is what an agent process runs per
+//! drone: the same [`super::corridor`] agent the in-process network runs, with its messages
+//! as plain data.
+//!
+//! Units: SI; states in the planning model's order (x, y m; vx, vy m/s; pitch, roll rad);
+//! positions in m, world frame; times in ms.
+
+use std::time::Instant;
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use super::PlanError;
+use super::config::MpcConfig;
+use super::corridor::{CorridorAgent, CorridorMessage, PeerStatus};
+use super::model::{PlanCost, PlanModel};
+use super::planner::PlanObstacle;
+
+/// One planning call for the remote agents.
+#[derive(Clone, Debug)]
+pub struct RemoteCall {
+    /// Increasing call number of this planner (agents drop older ones).
+    pub call: u64,
+    /// Profile indices of the drones, in agent order.
+    pub drones: Vec<usize>,
+    /// Start state s(0) per agent (delay compensated), model order.
+    pub s0: Vec<Vec<f64>>,
+    /// Target per agent, m.
+    pub target_m: Vec<[f64; 2]>,
+    /// Δ the plans keep, m.
+    pub delta_m: f64,
+    /// Fixed obstacles every agent keeps Δ + their radius from.
+    pub obstacles: Vec<PlanObstacle>,
+    /// Plans not back by this instant are silent.
+    pub deadline: Instant,
+}
+
+/// What an agent's plan said about how it was found.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum RemoteStatus {
+    /// Inside its corridor.
+    Solved,
+    /// Planes relaxed by up to `by_m` to what the agent can reach.
+    Relaxed { by_m: f64 },
+    /// The solve failed; the plan is the agent's intent.
+    KeptIntent,
+    /// No plan and no intent (first period): the trajectory is empty.
+    Failed,
+}
+
+/// One agent's plan for one call.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RemotePlan {
+    pub status: RemoteStatus,
+    /// s(k), k = 0..=N, model order.
+    pub states: Vec<Vec<f64>>,
+    /// u(k), k = 0..N−1, m/s.
+    pub inputs: Vec<[f64; 2]>,
+    /// The agent's QP time, ms.
+    pub qp_ms: f64,
+    /// The agent's compute for this period (both phases), ms.
+    pub compute_ms: f64,
+    /// The agent heard this many of the other agents' intents for this period (it plans with
+    /// what it has: a missing intent is a neighbour it cannot plan around).
+    pub heard: usize,
+    /// … of this many.
+    pub expected: usize,
+}
+
+/// The answers of one call, in agent order.
+pub struct RemoteAnswers {
+    /// The plan per agent, `None` for an agent that did not answer in time.
+    pub plans: Vec<Option<RemotePlan>>,
+    /// Words for the outcome when some agents are silent (which agent, which drones).
+    pub silent_reason: Option<String>,
+}
+
+/// Agents that plan elsewhere. Called on the planner thread; blocks at most until the
+/// call's deadline.
+pub trait RemoteAgents: Send + Sync {
+    fn solve(&self, call: &RemoteCall) -> Result<RemoteAnswers, PlanError>;
+    /// What happened since the last call that the event log should show (refused plans, an
+    /// agent gone), in words; drained.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
+}
+
+/// One drone's corridor agent, as an agent process runs it: phase 1 ([`Self::intent`]) and
+/// phase 2 ([`Self::plan`]) of [`super::corridor`], messages as plain data.
+pub struct CorridorPeer {
+    agent: CorridorAgent,
+    model: PlanModel,
+    index: usize,
+}
+
+impl CorridorPeer {
+    /// Agent number `index` (its place in the call's agent order) flying `model`.
+    pub fn new(index: usize, model: &PlanModel, config: &MpcConfig) -> Result<Self, PlanError> {
+        let cost = PlanCost::from_config(config, model)?;
+        Ok(Self {
+            agent: CorridorAgent::new(index, model, &cost, config),
+            model: model.clone(),
+            index,
+        })
+    }
+
+    /// Phase 1: the intent to broadcast, from start state `s0` towards `target_m`.
+    pub fn intent(
+        &mut self,
+        call: u64,
+        s0: &[f64],
+        target_m: [f64; 2],
+    ) -> Result<CorridorMessage, PlanError> {
+        if s0.len() != self.model.nx() || s0.iter().chain(&target_m).any(|v| !v.is_finite()) {
+            return Err(PlanError::Request(format!(
+                "start state of {} entries (the model has {}) or non-finite numbers",
+                s0.len(),
+                self.model.nx()
+            )));
+        }
+        let s = DVector::from_column_slice(s0);
+        let r = self.model.reference(target_m);
+        Ok(self.agent.intent(call, &s, &r))
+    }
+
+    /// Phase 2: the plan against the intents heard (`inbox`, this call's).
+    pub fn plan(
+        &mut self,
+        call: u64,
+        inbox: &[CorridorMessage],
+        delta_m: f64,
+        obstacles: &[PlanObstacle],
+        expected: usize,
+    ) -> Result<RemotePlan, PlanError> {
+        let heard = inbox
+            .iter()
+            .filter(|m| m.period == call && m.from != self.index)
+            .count();
+        let r = self.agent.plan(call, inbox, delta_m, obstacles)?;
+        let status = match r.peer_status() {
+            PeerStatus::Solved => RemoteStatus::Solved,
+            PeerStatus::Relaxed(by_m) => RemoteStatus::Relaxed { by_m },
+            PeerStatus::KeptIntent => RemoteStatus::KeptIntent,
+            PeerStatus::Failed => RemoteStatus::Failed,
+        };
+        let (states, inputs) = match &r.trajectory {
+            Some(t) => (
+                t.states
+                    .iter()
+                    .map(|s| s.iter().copied().collect())
+                    .collect(),
+                t.inputs.iter().map(|u| [u[0], u[1]]).collect(),
+            ),
+            None => (Vec::new(), Vec::new()),
+        };
+        Ok(RemotePlan {
+            status,
+            states,
+            inputs,
+            qp_ms: r.qp_s * 1e3,
+            compute_ms: r.compute_s * 1e3,
+            heard,
+            expected,
+        })
+    }
+}
