@@ -30,6 +30,9 @@ use zenoh::Wait;
 
 static ONE_FLIGHT: Mutex<()> = Mutex::new(());
 
+/// Live messages seen: count, count per schema, the first problems.
+type Seen = (u64, BTreeMap<String, u64>, Vec<String>);
+
 fn bin() -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cfswarm"));
     cmd.env(cfswarm::link::toc_cache::ENV, common::toc_cache_dir());
@@ -337,7 +340,7 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
 
     // A second process's view: a session that subscribes to every live topic.
     let watcher = session(&f.endpoint);
-    let seen: Arc<Mutex<(u64, BTreeMap<String, u64>, Vec<String>)>> = Default::default();
+    let seen: Arc<Mutex<Seen>> = Default::default();
     let s = seen.clone();
     let prefix = format!("cfswarm/{ns}/");
     let schemas: BTreeMap<&'static str, serde_json::Value> = Default::default();

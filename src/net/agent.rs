@@ -262,7 +262,9 @@ impl Agent<'_> {
             let inbox = intents.remove(&seq).unwrap_or_default();
             intents.retain(|s, _| *s > seq);
             self.period(seq, reqs, inbox, t0, rx)?;
-            if self.opts.report_every > 0 && self.report.periods % self.opts.report_every == 0 {
+            if self.opts.report_every > 0
+                && self.report.periods.is_multiple_of(self.opts.report_every)
+            {
                 log(&format!(
                     "agent {}: {} periods, {} with an intent missing, {} messages, {} bytes out",
                     self.opts.name,

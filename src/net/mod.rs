@@ -321,12 +321,12 @@ mod tests {
             .unwrap()
             .port();
         let e = format!("tcp/127.0.0.1:{port}");
-        let err = open(&Endpoints {
+        let Err(err) = open(&Endpoints {
             connect: vec![e.clone()],
             ..Default::default()
-        })
-        .err()
-        .expect("unreachable");
+        }) else {
+            panic!("{e} answered");
+        };
         assert!(err.to_string().contains(&e), "{err}");
     }
 }
