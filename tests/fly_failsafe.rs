@@ -307,12 +307,12 @@ fn a_link_cut_mid_crossing_keeps_the_lost_drone_as_an_obstacle() {
     assert_all_down(&truth);
 }
 
-/// Mission-relative time of the cut, s (boot + connect + origin + take-off + 2 s of the swap):
-/// cf1 is near the centre, heading out at 0.4 m/s, its neighbours passing it. A cut at 6.6 s,
-/// the moment cf2 passes cf1 0.38 m apart closing on cf1's position at 0.25 m/s, lets cf2
-/// come within 0.32–0.34 m of cf1's frozen estimate (Δ = 0.33 m) before it can turn away
-/// (0.1 s to see cf1 is stale, 0.2 s for the firmware to reverse cf2): see README, Known
-/// limits. Cuts from 6.8 s to 7.2 s keep 0.335–0.45 m.
+/// Mission-relative time of the cut, s (boot + connect + origin + take-off + 2 s of the swap,
+/// with the tests' TOC cache warm: a cold first connect shifts the mission by ~3 s): cf1 is
+/// near the centre, heading out at 0.4 m/s, its neighbours passing it. Other instants:
+/// [`cut_at`] (6.2–7.4 s). cf1 is not at its frozen estimate after the cut (it flies on its
+/// last setpoint): [`cut_at`] prints the distance to that point and judges the truth; at this
+/// instant the others also keep Δ from the frozen estimate.
 const CUT_AT_S: f64 = 7.0;
 
 #[test]
@@ -549,4 +549,129 @@ async fn the_firmware_landing_finishes_on_board_without_the_link() {
         SupervisorState::Locked,
         "landed, not cut by the watchdog"
     );
+}
+
+/// One cut of cf1's link at `cut_at_s` (mission-relative, see [`CUT_AT_S`]) in sim-3's
+/// crossing, judged as a lab would: the others keep Δ between their (fresh) estimates, ≥
+/// 0.95 Δ true from every drone including the lost one, and come home and land; printed with
+/// the distance from their estimates to where cf1 was predicted to be (its obstacle's track)
+/// and to where it was last seen (its frozen estimate, for comparison: it is not there).
+/// `need_home`: also require the others to land at home (where cf1 may not lie).
+fn cut_at(cut_at_s: f64, need_home: bool) {
+    let mut p = common::load("profiles/sim-3.toml");
+    let delta = p.flight.safety_radius_m;
+    let homes: Vec<(String, [f64; 3])> = p
+        .drones
+        .iter()
+        .map(|d| (d.name.clone(), d.start_m))
+        .collect();
+    with_faults(
+        &mut p,
+        "cf1",
+        FaultConfig {
+            cut_at_s: Some(cut_at_s),
+            ..FaultConfig::default()
+        },
+    );
+    let margin = p.flight.plan_margin_m;
+    let (out, truth, log) = fly(p, &format!("fs-cut-{cut_at_s}"));
+    let t0 = log.start_ns().unwrap_or(0);
+    let (seen_p, seen_s) = log
+        .states("cf1")
+        .last()
+        .map(|(t, st)| (st.position_m, (t - t0) as f64 * 1e-9))
+        .expect("cf1 states");
+    let (frozen, who, at) = closest_estimate_to(
+        &log,
+        &["cf2", "cf3"],
+        [seen_p.x, seen_p.y, seen_p.z],
+        seen_s,
+    );
+    let (est_t, a, b, est) = out.report.min_separation.clone().expect("pairs flew");
+    let track = out.report.min_to_obstacles.clone();
+    println!(
+        "cut at {cut_at_s:.1} s: estimated {est:.3} m ({a}–{b} at {est_t:.1} s), true {:.3} m, \
+         to cf1's predicted track {}, to its frozen estimate {frozen:.3} m ({who} at {at:.2} s); Δ {delta:.2} m",
+        truth.min_separation_m,
+        track.as_ref().map_or("-".into(), |(t, a, b, d)| format!(
+            "{d:.3} m ({a} to {b} at {t:.1} s)"
+        )),
+    );
+    assert!(
+        out.failures.len() == 1 && out.failures[0].starts_with("cf1 failed"),
+        "cut at {cut_at_s}: {:?}",
+        out.failures
+    );
+    assert!(
+        events(&log, EventKind::Disconnect, "cf1: link lost in flight").len() == 1,
+        "cut at {cut_at_s}: the loss is an event"
+    );
+    assert!(
+        est >= delta,
+        "cut at {cut_at_s}: estimated {est:.3} m ({a}–{b} at {est_t:.1} s) < Δ {delta:.3} m"
+    );
+    assert!(
+        truth.min_separation_m >= 0.95 * delta,
+        "cut at {cut_at_s}: true separation {:.3} m < 0.95 Δ",
+        truth.min_separation_m
+    );
+    // The others landed, confirmed, at home; cf1 was locked by its watchdog.
+    let (_, last) = truth.samples.last().expect("truth");
+    for (name, phase, _) in &out.report.outcomes {
+        if name != "cf1" {
+            assert_eq!(*phase, "landed", "cut at {cut_at_s}: {name}");
+        }
+    }
+    for t in last {
+        assert!(
+            t.on_ground && t.motor_cmd == [0; 4],
+            "cut at {cut_at_s}: {t:?}"
+        );
+        if t.name == "cf1" {
+            assert_eq!(t.supervisor, SupervisorState::Locked);
+            continue;
+        }
+        // Home, unless home lies where cf1 may have come down (within Δ + the planning
+        // margin of its final track): nobody may land there.
+        let home = homes.iter().find(|h| h.0 == t.name).expect("home").1;
+        let off = (t.position_m[0] - home[0]).hypot(t.position_m[1] - home[1]);
+        let (_, lost) = out.report.lost_where.first().expect("cf1's track");
+        let blocked = lost.distance_m([home[0], home[1]]) < lost.radius_m + delta + margin;
+        println!(
+            "{}: down {off:.2} m from home{}",
+            t.name,
+            if blocked {
+                " (home is within cf1's reach + Δ + margin)"
+            } else {
+                ""
+            }
+        );
+        assert!(
+            !need_home || off < 0.15 || blocked,
+            "cut at {cut_at_s}: {} landed {off:.2} m from home",
+            t.name
+        );
+    }
+}
+
+/// A link can be cut at any instant: cuts through sim-3's crossing, 6.2 s to 7.4 s (6.6 s is
+/// the worst moment: cf2 passes cf1 0.38 m apart, closing). At 6.6 s and 7.4 s cf2 is not
+/// required home: it stops 0.32–0.36 m short of it, stuck behind cf1's obstacle when the
+/// home formation's 9 s run out (README, Known limits); separation and landing hold.
+macro_rules! cut_tests {
+    ($($name:ident: $at:expr, $home:expr;)*) => {$(
+        #[test]
+        fn $name() {
+            cut_at($at, $home);
+        }
+    )*};
+}
+
+cut_tests! {
+    a_link_cut_at_6_2_s_of_the_crossing: 6.2, true;
+    a_link_cut_at_6_4_s_of_the_crossing: 6.4, true;
+    a_link_cut_at_6_6_s_of_the_crossing: 6.6, false;
+    a_link_cut_at_6_8_s_of_the_crossing: 6.8, true;
+    a_link_cut_at_7_2_s_of_the_crossing: 7.2, true;
+    a_link_cut_at_7_4_s_of_the_crossing: 7.4, false;
 }

@@ -301,10 +301,7 @@ fn every_planner_flies_round_a_fixed_obstacle_and_reaches_the_target() {
             ..config(solver)
         };
         let n_h = config.horizon;
-        let obstacle = PlanObstacle {
-            centre_m: [0.0, 0.0],
-            radius_m: vec![0.2; n_h + 1],
-        };
+        let obstacle = PlanObstacle::fixed([0.0, 0.0], vec![0.2; n_h + 1]);
         let mut planner = Planner::new(&config, m.clone(), 2).expect("planner");
         // Agent 0 straight through the obstacle's centre, agent 1 crossing it the other way.
         let mut req = request(
@@ -348,10 +345,7 @@ fn every_planner_flies_round_a_fixed_obstacle_and_reaches_the_target() {
     let mut planner =
         Planner::new(&config(SolverKind::Centralised), m.clone(), 1).expect("planner");
     let mut req = request(&m, &[[0.0, 1.0]], &[[1.0, 1.0]], delta);
-    req.obstacles = vec![PlanObstacle {
-        centre_m: [0.0, 0.0],
-        radius_m: vec![0.1; 3],
-    }];
+    req.obstacles = vec![PlanObstacle::fixed([0.0, 0.0], vec![0.1; 3])];
     let err = planner.plan(&req).expect_err("wrong radius count");
     assert!(err.to_string().contains("obstacle 0"), "{err}");
 }

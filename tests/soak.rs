@@ -22,7 +22,6 @@ fn three_seeds_through_the_lossy_radio() {
 /// Two seeds of `cfswarm soak --udp`: drones served over UDP as `cfswarm sim` serves them,
 /// 5 % of the datagrams lost each way, real time. The full 50: `cfswarm soak --udp`.
 #[test]
-#[ignore = "known failure after the merge: a UDP soak run can hang (idle, no progress) under real-time datagram loss; the run is now bounded and reported as failed (see the issue 10 note)"]
 fn two_seeds_over_udp_with_datagram_loss() {
     for seed in [1, 2] {
         let r = run_seed(seed, SoakLink::Udp).expect("sockets");

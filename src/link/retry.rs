@@ -18,7 +18,12 @@
 //! longer fit (`E2BIG`, seen in the UDP soak). It is resent as delete + create of the whole
 //! block with every variable the client asked it to hold (tracked from the create and append
 //! requests), which leaves the same block whether or not the first copy arrived; the create's
-//! reply answers the append (an `EEXIST` there means the delete was lost: rebuilt again).
+//! reply answers the append (an `EEXIST` there means the delete was lost: rebuilt again). A
+//! CRTP packet carries at most 30 bytes ([`VARS_PER_PACKET`] variables after the command and
+//! block id), so a block of more variables (the console's state block has 10) is rebuilt as
+//! delete + create of the first nine + appends of the rest, and the last append's reply
+//! answers, once the create's reply said the block was made (a create carrying all ten was
+//! 32 bytes, never answered, and hung the connect for good: the UDP soak's hang).
 //! A v1 append resent after its reply was lost appends twice; if the copy no longer fits,
 //! its `E2BIG` (7) is passed on as the first copy's success. Memory info, reads and writes
 //! (port 4) are resent too (trajectory uploads, the lib's memory scan at connect). Setpoints,
@@ -52,6 +57,9 @@ const LOG_CONTROL_CREATE: u8 = 0;
 const ERRNO_ENOENT: u8 = 2;
 const ERRNO_EEXIST: u8 = 17;
 const LOG_CONTROL_RESET: u8 = 5;
+/// Log variables one create or append (v2) can carry: `[cmd, block, (type, id u16)…]` in a
+/// CRTP packet's 30-byte payload (`CRTP_MAX_DATA_SIZE`, firmware `crtp.h`).
+pub const VARS_PER_PACKET: usize = 9;
 
 /// How much of a request's data its reply starts with, if the request may be resent.
 fn reply_prefix(pk: &Packet) -> Option<usize> {
@@ -93,9 +101,31 @@ struct Pending {
     /// An append resent as delete + create of its whole block ([`rebuild_packets`]): the
     /// create's reply answers it too.
     rebuilt: bool,
+    /// The rebuild's appends after its create (a block of more than [`VARS_PER_PACKET`]
+    /// variables); 0: the create's reply answers.
+    rebuild_tail: u32,
+    /// The current rebuild round as its replies come back: the create's outcome, and the
+    /// tail appends answered so far with the first error among them.
+    round_create_ok: Option<bool>,
+    round_tail_seen: u32,
+    round_tail_err: u8,
 }
 
 impl Pending {
+    fn new(packet: Packet, prefix: usize, sent_at: Instant) -> Self {
+        Self {
+            packet,
+            prefix,
+            sent_at,
+            resends: 0,
+            rebuilt: false,
+            rebuild_tail: 0,
+            round_create_ok: None,
+            round_tail_seen: 0,
+            round_tail_err: 0,
+        }
+    }
+
     fn answered_by(&self, pk: &Packet) -> bool {
         (self.packet.get_port() == pk.get_port()
             && self.packet.get_channel() == pk.get_channel()
@@ -147,19 +177,28 @@ fn track_blocks(blocks: &mut std::collections::BTreeMap<u8, Vec<u8>>, pk: &Packe
 /// was lost, and a later append to the block would then no longer fit (E2BIG). Resent, it
 /// becomes delete + create of the block with every variable asked for so far: the same
 /// block whether or not the first copy arrived (a delete of a missing block answers ENOENT,
-/// harmless). `None` when the block is unknown (then it is resent as it was).
+/// harmless). The create carries the first [`VARS_PER_PACKET`] variables, appends the rest,
+/// so that every packet fits CRTP's 30 bytes. `None` when the block is unknown (then it is
+/// resent as it was).
 fn rebuild_packets(
     blocks: &std::collections::BTreeMap<u8, Vec<u8>>,
     append: &Packet,
-) -> Option<[Packet; 2]> {
+) -> Option<Vec<Packet>> {
     let block = append.get_data()[1];
     let vars = blocks.get(&block)?;
+    let mut chunks = vars.chunks(3 * VARS_PER_PACKET);
     let mut create = vec![LOG_CONTROL_CREATE_V2, block];
-    create.extend_from_slice(vars);
-    Some([
+    create.extend_from_slice(chunks.next().unwrap_or(&[]));
+    let mut out = vec![
         Packet::new(5, 1, vec![LOG_CONTROL_DELETE, block]),
         Packet::new(5, 1, create),
-    ])
+    ];
+    for c in chunks {
+        let mut d = vec![LOG_CONTROL_APPEND_V2, block];
+        d.extend_from_slice(c);
+        out.push(Packet::new(5, 1, d));
+    }
+    Some(out)
 }
 
 #[derive(Debug, Default)]
@@ -249,11 +288,14 @@ async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>
                         .then(|| rebuild_packets(blocks, &p.packet))
                         .flatten()
                     {
-                        Some([delete, create]) => {
+                        Some(packets) => {
                             p.rebuilt = true;
+                            p.rebuild_tail = packets.len().saturating_sub(2) as u32;
+                            p.round_create_ok = None;
+                            p.round_tail_seen = 0;
+                            p.round_tail_err = 0;
                             rebuilds.push(p.packet.get_data()[1]);
-                            due.push(delete);
-                            due.push(create);
+                            due.extend(packets);
                         }
                         None => due.push(p.packet.clone()),
                     }
@@ -262,17 +304,8 @@ async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>
             // The delete's reply of each rebuild is not the client's: drop it.
             for block in rebuilds {
                 let delete = Packet::new(5, 1, vec![LOG_CONTROL_DELETE, block]);
-                s.extra.push((
-                    Pending {
-                        packet: delete,
-                        prefix: 2,
-                        sent_at: now,
-                        resends: 0,
-                        rebuilt: false,
-                    },
-                    1,
-                    now + EXTRA_TTL,
-                ));
+                s.extra
+                    .push((Pending::new(delete, 2, now), 1, now + EXTRA_TTL));
             }
             s.resent_total += due.len() as u64;
             due
@@ -288,7 +321,42 @@ async fn resend_loop(inner: std::sync::Weak<Connection>, state: Arc<Mutex<State>
 /// What to do with a packet from the drone.
 fn on_downlink(s: &mut State, mut pk: Packet, now: Instant) -> Option<Packet> {
     if let Some(i) = s.pending.iter().position(|p| p.answered_by(&pk)) {
-        if s.pending[i].rebuilt && is_create_reply(&pk, s.pending[i].packet.get_data()[1]) {
+        let block = s.pending[i].packet.get_data().get(1).copied().unwrap_or(0);
+        if s.pending[i].rebuilt && s.pending[i].rebuild_tail > 0 {
+            // A rebuild in several packets: its create's reply opens the round (dropped: the
+            // client asked for an append), the tail appends' replies follow in order; the
+            // last of them answers if the create made the block. A failed round (EEXIST: the
+            // delete was lost), or an append's reply outside a round (the first copy's, late),
+            // waits for the next rebuild.
+            let p = &mut s.pending[i];
+            let data = pk.get_data();
+            let err = data.get(2).copied().unwrap_or(0);
+            s.duplicates_dropped += 1;
+            if is_create_reply(&pk, block) {
+                p.round_create_ok = Some(err == 0);
+                p.round_tail_seen = 0;
+                p.round_tail_err = 0;
+                return None;
+            }
+            if p.round_create_ok != Some(true) {
+                return None;
+            }
+            p.round_tail_seen += 1;
+            if p.round_tail_err == 0 {
+                p.round_tail_err = err;
+            }
+            if p.round_tail_seen < p.rebuild_tail {
+                return None;
+            }
+            s.duplicates_dropped -= 1;
+            let p = s.pending.remove(i).expect("index from position");
+            let answer = Packet::new(5, 1, vec![LOG_CONTROL_APPEND_V2, block, p.round_tail_err]);
+            // Every reply of the other rounds (and the first copy's) is still to be dropped.
+            let n = p.resends * (1 + p.rebuild_tail) + 1;
+            s.extra.push((p, n, now + EXTRA_TTL));
+            return Some(answer);
+        }
+        if s.pending[i].rebuilt && is_create_reply(&pk, block) {
             // The rebuild's create: success answers the append; EEXIST means its delete was
             // lost (the block is as it was): the next resend rebuilds again.
             let err = pk.get_data()[2];
@@ -366,13 +434,7 @@ impl ConnectionTrait for RetryConnection {
             let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
             // A request the lib repeats itself replaces the one already waiting.
             track_blocks(&mut s.blocks, &packet);
-            let req = Pending {
-                packet: packet.clone(),
-                prefix,
-                sent_at: Instant::now(),
-                resends: 0,
-                rebuilt: false,
-            };
+            let req = Pending::new(packet.clone(), prefix, Instant::now());
             s.pending.retain(|p| {
                 !(p.packet.get_port() == req.packet.get_port()
                     && p.packet.get_channel() == req.packet.get_channel()
@@ -402,13 +464,8 @@ mod tests {
 
     fn req(port: u8, ch: u8, d: &[u8]) -> Pending {
         let packet = Packet::new(port, ch, d.to_vec());
-        Pending {
-            prefix: reply_prefix(&packet).expect("retryable"),
-            packet,
-            sent_at: Instant::now(),
-            resends: 0,
-            rebuilt: false,
-        }
+        let prefix = reply_prefix(&packet).expect("retryable");
+        Pending::new(packet, prefix, Instant::now())
     }
 
     #[test]
@@ -478,7 +535,10 @@ mod tests {
             track_blocks(&mut s.blocks, p);
         }
         // The block as asked: both variables once, whatever reached the firmware.
-        let [delete, rebuilt] = rebuild_packets(&s.blocks, &a2).expect("known block");
+        let [delete, rebuilt] = rebuild_packets(&s.blocks, &a2)
+            .expect("known block")
+            .try_into()
+            .expect("two variables: delete + create");
         assert_eq!(delete.get_data(), &[2, 3]);
         assert_eq!(rebuilt.get_data(), &[6, 3, 7, 10, 0, 7, 11, 0]);
         let mut append = req(5, 1, a2.get_data());
@@ -496,5 +556,47 @@ mod tests {
             rebuild_packets(&s.blocks, &a2).is_none(),
             "reset forgets the blocks"
         );
+    }
+
+    /// The console's state block has 10 variables: a create carrying all of them would be 32
+    /// bytes, more than CRTP's 30, and was never answered (the UDP soak's hang). Rebuilt, it
+    /// is a create of nine and an append of the tenth; the append's reply answers once the
+    /// create made the block.
+    #[tokio::test(start_paused = true)]
+    async fn a_rebuilt_block_of_ten_variables_fits_crtp_and_answers_after_its_last_append() {
+        let now = Instant::now();
+        let mut s = State::default();
+        track_blocks(&mut s.blocks, &Packet::new(5, 1, vec![6, 1]));
+        let mut last = None;
+        for id in 0..10u8 {
+            let a = Packet::new(5, 1, vec![7, 1, 5, 100 + id, 0]);
+            track_blocks(&mut s.blocks, &a);
+            last = Some(a);
+        }
+        let a10 = last.expect("ten appends");
+        let packets = rebuild_packets(&s.blocks, &a10).expect("known block");
+        assert_eq!(packets.len(), 3, "delete, create, append");
+        assert!(packets.iter().all(|p| p.get_data().len() <= 30));
+        assert_eq!(packets[1].get_data()[..2], [6, 1]);
+        assert_eq!(packets[1].get_data().len(), 2 + 27);
+        assert_eq!(packets[2].get_data(), &[7, 1, 5, 109, 0]);
+        let mut append = req(5, 1, a10.get_data());
+        append.resends = 1;
+        append.rebuilt = true;
+        append.rebuild_tail = 1;
+        s.pending.push_back(append);
+        // A round whose delete was lost: the create answers EEXIST, its append's reply does
+        // not count.
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![6, 1, 17]), now).is_none());
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![7, 1, 7]), now).is_none());
+        assert_eq!(s.pending.len(), 1, "still waiting");
+        // The next round: created, then the tail append answers the client's append.
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![6, 1, 0]), now).is_none());
+        let got = on_downlink(&mut s, Packet::new(5, 1, vec![7, 1, 0]), now).expect("answer");
+        assert_eq!(got.get_data(), &[7, 1, 0]);
+        assert!(s.pending.is_empty());
+        // Late replies of the other rounds are dropped, not passed on.
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![6, 1, 0]), now).is_none());
+        assert!(on_downlink(&mut s, Packet::new(5, 1, vec![7, 1, 0]), now).is_none());
     }
 }

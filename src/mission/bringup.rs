@@ -131,7 +131,12 @@ async fn bring_up_inner(
     let cf = Arc::new(connected.map_err(|e| e.to_string())?);
 
     stage("checking decks");
-    match cf.param.get_lossy("deck.bcFlow2").await {
+    // Every request below waits for the drone's answer: each is bounded, so a reply that
+    // never comes fails this drone with the stage it was at, never hangs the swarm.
+    let deck = tokio::time::timeout(connect_timeout, cf.param.get_lossy("deck.bcFlow2"))
+        .await
+        .map_err(|_| "checking the Flow Deck (deck.bcFlow2) timed out".to_string())?;
+    match deck {
         Ok(v) if v >= 1.0 => {}
         Ok(_) => {
             let _ = events.send(DroneEvent::Warning(
@@ -177,12 +182,18 @@ async fn bring_up_inner(
     }
 
     stage("starting telemetry");
-    let state_stream = start_block(&cf, &STATE_VARIABLES, flight.telemetry_period_ms as u64)
-        .await
-        .map_err(|e| format!("cannot start the state log block: {e}"))?;
-    let status_stream = start_block(&cf, &STATUS_VARIABLES, 100)
-        .await
-        .map_err(|e| format!("cannot start the status log block: {e}"))?;
+    let state_stream = start_block_within(
+        connect_timeout,
+        "state log block",
+        start_block(&cf, &STATE_VARIABLES, flight.telemetry_period_ms as u64),
+    )
+    .await?;
+    let status_stream = start_block_within(
+        connect_timeout,
+        "status log block",
+        start_block(&cf, &STATUS_VARIABLES, 100),
+    )
+    .await?;
 
     let mut tasks = vec![
         tokio::spawn(forward_state(index, state_stream, events.clone())),
@@ -193,14 +204,23 @@ async fn bring_up_inner(
         let n = blocks.len();
         for vars in blocks {
             let names: Vec<&str> = vars.iter().map(String::as_str).collect();
-            let stream = start_block(&cf, &names, u64::from(drone.log_period_ms))
-                .await
-                .map_err(|e| {
-                    format!(
-                        "cannot start the profile's log block ({}): {e}",
-                        vars.join(", ")
-                    )
-                })?;
+            let stream = tokio::time::timeout(
+                connect_timeout,
+                start_block(&cf, &names, u64::from(drone.log_period_ms)),
+            )
+            .await
+            .map_err(|_| {
+                format!(
+                    "starting the profile's log block ({}) timed out (no answer)",
+                    vars.join(", ")
+                )
+            })?
+            .map_err(|e| {
+                format!(
+                    "cannot start the profile's log block ({}): {e}",
+                    vars.join(", ")
+                )
+            })?;
             tasks.push(tokio::spawn(forward_vars(index, stream, events.clone())));
         }
         let _ = events.send(DroneEvent::Info(
@@ -427,6 +447,18 @@ async fn forward(
             return;
         }
     }
+}
+
+/// `start` (a [`start_block`]) within `limit`, its failure or silence in words.
+async fn start_block_within(
+    limit: Duration,
+    what: &str,
+    start: impl std::future::Future<Output = Result<LogStream, crazyflie_lib::Error>>,
+) -> Result<LogStream, String> {
+    tokio::time::timeout(limit, start)
+        .await
+        .map_err(|_| format!("starting the {what} timed out (no answer)"))?
+        .map_err(|e| format!("cannot start the {what}: {e}"))
 }
 
 /// Create and start a log block with `variables` at `period_ms`.

@@ -130,7 +130,7 @@ impl Mission {
                     i,
                     p,
                     v,
-                    slot.plan_cmd.unwrap_or([0.0; 2]),
+                    slot.held_mps,
                     last_heard_s,
                     slot.last_setpoint_s.max(last_heard_s),
                     until,
@@ -138,17 +138,22 @@ impl Mission {
                 self.lost.retain(|l| l.drone != i);
                 self.lost.push(lost);
                 let fs = &self.profile.failsafe;
+                let end = lost.track_at(lost.down_at_s, fs);
                 let text = format!(
-                    "link lost in flight ({reason}); {} at ({:.2}, {:.2}, {:.2}) m; the others plan around it: an obstacle growing to {:.2} m, down by {:.1} s and kept where it may lie",
-                    if until.is_some() {
-                        "the firmware's landing goes on"
-                    } else {
-                        "the firmware watchdog levels it out and stops it"
-                    },
+                    "link lost in flight ({reason}); last seen at ({:.2}, {:.2}, {:.2}) m, held setpoint ({:+.2}, {:+.2}) m/s; {}; the others plan around it: an obstacle along its track to ({:.2}, {:.2}) m, radius {:.2} m, down by {:.1} s and kept where it may lie",
                     p[0],
                     p[1],
                     p[2],
-                    lost.drift_m(lost.down_at_s, fs),
+                    lost.held_mps[0],
+                    lost.held_mps[1],
+                    if until.is_some() {
+                        "the firmware's landing goes on"
+                    } else {
+                        "the firmware flies it on, the watchdog levels it out and stops it"
+                    },
+                    end.flown_on_m[0],
+                    end.flown_on_m[1],
+                    end.radius_m,
                     lost.down_at_s
                 );
                 self.event(EventLevel::Error, EventKind::Disconnect, Some(i), text);

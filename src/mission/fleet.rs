@@ -60,6 +60,10 @@ pub struct DroneSlot {
     pub takeover: bool,
     /// Mission time of the last setpoint sent, s.
     pub last_setpoint_s: f64,
+    /// The last horizontal velocity sent while its estimate was fresh (world frame), m/s:
+    /// what its firmware keeps flying if nothing reaches it afterwards (off-board, where
+    /// rates are sent, its estimated velocity then).
+    pub held_mps: [f64; 2],
     /// An estimate older than this is stale (`[failsafe] stale_telemetry_s`), s.
     pub stale_s: f64,
     pub battery: BatteryWatch,
@@ -97,6 +101,7 @@ impl DroneSlot {
             lqr: None,
             takeover: false,
             last_setpoint_s: f64::NEG_INFINITY,
+            held_mps: [0.0; 2],
             stale_s,
             battery: BatteryWatch::default(),
             stale: StaleWatch::default(),

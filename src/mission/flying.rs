@@ -57,7 +57,7 @@ impl Mission {
                 position_m: st.position_m,
                 velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
                 heard_s: s.state_t_s,
-                command_mps: s.plan_cmd.unwrap_or([0.0; 2]),
+                held_mps: s.held_mps,
                 last_setpoint_s: s.last_setpoint_s,
             };
             if let Some(o) = failsafe::linked_obstacle(&seen, now_s) {
@@ -276,7 +276,7 @@ impl Mission {
                             position_m: st.position_m,
                             velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
                             heard_s: s.state_t_s,
-                            command_mps: s.plan_cmd.unwrap_or([0.0; 2]),
+                            held_mps: s.held_mps,
                             last_setpoint_s: s.last_setpoint_s,
                         };
                         if let Some(o) = failsafe::linked_obstacle(&seen, now_s) {
@@ -321,6 +321,7 @@ impl Mission {
                 };
                 let (cmd, _ok) =
                     control::send_offboard(&cf, lqr, &map, &st, &reference, CONTROL_PERIOD_S).await;
+                slot.held_mps = [st.velocity_mps[0], st.velocity_mps[1]];
                 cmd
             } else {
                 // The blind moment of a new obstacle (see `update_obstacle_hold`): a drone near
@@ -351,6 +352,9 @@ impl Mission {
                     None => ([0.0, 0.0], slot.cfg.start_yaw_rad),
                 };
                 let (cmd, _ok) = control::send_hover(&cf, v, yaw, z_ref).await;
+                if state.is_some() {
+                    self.slots[i].held_mps = v;
+                }
                 cmd
             };
             self.slots[i].last_setpoint_s = now_s;

@@ -213,6 +213,11 @@ fn print_report(r: &MissionReport, failures: &[String]) {
         )),
         None => say_out("minimum separation: - (fewer than two drones flew)"),
     }
+    if let Some((t, a, b, d)) = &r.min_to_obstacles {
+        say_out(&format!(
+            "closest to an obstacle's predicted track: {d:.3} m ({a} to {b} at {t:.1} s)"
+        ));
+    }
     say_out(&format!(
         "planner: {} calls, solve p50 {:.2} ms, p99 {:.2} ms, {} missed deadlines, {} over budget",
         r.planner_calls, r.planner_p50_ms, r.planner_p99_ms, r.deadline_misses, r.over_budget

@@ -54,12 +54,36 @@ impl Mission {
         );
     }
 
+    /// The separation monitor on the fresh estimates, and the distance from them to the
+    /// obstacles' predicted tracks. An estimate older than `stale_telemetry_s` no longer says
+    /// where its drone is (it flies on its last setpoint or has braked): that drone is an
+    /// obstacle, and the distance to it is measured to where it is predicted to be, the
+    /// nearest point of its track (`core::failsafe::Track`, horizontal, without its radius) —
+    /// the console's own figure for it, kept apart from the separation between estimates.
     pub(super) fn separation_tick(&mut self, now_s: f64) {
         let positions: Vec<Option<[f64; 3]>> = self
             .slots
             .iter()
-            .map(|s| if s.active() { s.position() } else { None })
+            .map(|s| {
+                s.active()
+                    .then(|| s.fresh_state(now_s).map(|st| st.position_m))
+                    .flatten()
+            })
             .collect();
+        let fs = self.profile.failsafe.clone();
+        for o in self.obstacles(now_s) {
+            let track = o.track_at(now_s, &fs);
+            for (i, p) in positions.iter().enumerate() {
+                let Some(p) = p else { continue };
+                if i == o.drone || !self.slots[i].flight.airborne() {
+                    continue;
+                }
+                let d = track.distance_m([p[0], p[1]]);
+                if self.obstacle_min.is_none_or(|m| d < m.3) {
+                    self.obstacle_min = Some((now_s, i, o.drone, d));
+                }
+            }
+        }
         for (slot, p) in self.slots.iter_mut().zip(&positions) {
             if let Some(p) = p {
                 slot.trail.push_back([p[0], p[1]]);

@@ -50,7 +50,7 @@ impl Mission {
         let obstacles: Vec<_> = self
             .obstacles(now_s)
             .iter()
-            .map(|o| o.plan_obstacle(t0_s, period_s, horizon, fs))
+            .flat_map(|o| o.plan_obstacles(t0_s, period_s, horizon, fs))
             .collect();
         let result = self.planner.tick(&inputs, delta_plan, obstacles);
         for (i, cmd) in &result.commands {

@@ -91,8 +91,15 @@ pub struct MissionReport {
     pub recording: Option<Result<RecordingReport, String>>,
     /// Drones that failed or were lost: (name, reason).
     pub failed: Vec<(String, String)>,
-    /// Smallest separation (t s, drone a, drone b, m).
+    /// Smallest separation between fresh estimates (t s, drone a, drone b, m).
     pub min_separation: Option<(f64, String, String, f64)>,
+    /// Smallest distance from a flying drone's fresh estimate to where an obstacle (a drone
+    /// lost, unseen or landing) is predicted to be, the nearest point of its track,
+    /// horizontal: (t s, drone, obstacle, m); `None` if there was no obstacle.
+    pub min_to_obstacles: Option<(f64, String, String, f64)>,
+    /// Where each drone lost in flight may lie at the end (its obstacle's last track): the
+    /// others cannot reach a target within Δ + the planning margin of it.
+    pub lost_where: Vec<(String, super::core::failsafe::Track)>,
     pub delta_m: f64,
     pub planner_calls: u64,
     pub deadline_misses: u64,
@@ -162,6 +169,9 @@ pub(super) struct Mission {
     /// The planned drones hold: a plan made before a lost or unseen drone was known crosses
     /// where it may be (until the planner's next plan, which plans around it).
     pub obstacle_hold: bool,
+    /// Smallest distance from a fresh estimate to an obstacle's predicted track so far:
+    /// (t s, drone, obstacle drone, m) (`logging::separation_tick`).
+    pub obstacle_min: Option<(f64, usize, usize, f64)>,
     /// Why the flight is ending early (first fatal fault or exit event).
     pub fatal: Option<String>,
     pub inject: Option<InjectedFault>,
@@ -293,6 +303,7 @@ pub async fn run(
         last_residuals: (None, None),
         lost: Vec::new(),
         obstacle_hold: false,
+        obstacle_min: None,
         fatal: None,
         stop_tasks: Vec::new(),
         inject: opts.inject,
@@ -544,6 +555,22 @@ impl Mission {
                 d,
             )
         });
+        let min_to_obstacles = self.obstacle_min.map(|(t, a, b, d)| {
+            (
+                t,
+                self.slots[a].cfg.name.clone(),
+                self.slots[b].cfg.name.clone(),
+                d,
+            )
+        });
+        let lost_where = self
+            .lost
+            .iter()
+            .map(|l| {
+                let end = l.track_at(f64::INFINITY, &self.profile.failsafe);
+                (self.slots[l.drone].cfg.name.clone(), end)
+            })
+            .collect();
         let (p50, p99) = self.planner.percentiles();
         let truth = self.truth.ends();
         match &self.fatal {
@@ -569,6 +596,8 @@ impl Mission {
             recording: recording.map(|r| r.map_err(|e| e.to_string())),
             failed,
             min_separation,
+            min_to_obstacles,
+            lost_where,
             delta_m: self.profile.flight.safety_radius_m,
             planner_calls: self.planner.calls,
             deadline_misses: self.planner.deadline_misses,

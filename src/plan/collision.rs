@@ -262,12 +262,12 @@ pub(crate) fn obstacle_rows(
     id: usize,
 ) -> Vec<(usize, HalfPlane, f64)> {
     let n_h = nominal.len().saturating_sub(1);
-    let c = obstacle.centre_m;
+    let centre = |k: usize| obstacle.centre_at(k);
     let radius = |k: usize| obstacle.radius_m.get(k).copied().unwrap_or(0.0);
     let need = |k: usize| delta_m + radius(k);
     let steps: Vec<usize> = (1..=n_h)
         .filter(|&k| {
-            let f = free[k];
+            let (f, c) = (free[k], centre(k));
             (f[0] - c[0]).hypot(f[1] - c[1]) <= need(k) + reach_m[k] + 1e-9
         })
         .collect();
@@ -275,11 +275,14 @@ pub(crate) fn obstacle_rows(
         return Vec::new();
     }
     let widest = (1..=n_h).map(need).fold(0.0, f64::max);
-    let fixed = vec![c; n_h];
+    // The other end of each row: the obstacle's centre at that step (fixed in the call; a
+    // moving one — a lost drone flying its last setpoint — is a pair whose j does not plan).
+    let fixed: Vec<[f64; 2]> = (1..=n_h).map(centre).collect();
+    let (c_start, c_end) = (centre(0), centre(n_h));
     let geometry = PairGeometry {
         delta_m: widest,
-        goal_m: [target_m[0] - c[0], target_m[1] - c[1]],
-        start_m: [nominal[0][0] - c[0], nominal[0][1] - c[1]],
+        goal_m: [target_m[0] - c_end[0], target_m[1] - c_end[1]],
+        start_m: [nominal[0][0] - c_start[0], nominal[0][1] - c_start[1]],
         turn_blocked: true,
         reach_m: &reach_m[1..],
     };
@@ -288,6 +291,7 @@ pub(crate) fn obstacle_rows(
         .into_iter()
         .map(|k| {
             let eta = rows[k - 1].eta;
+            let c = centre(k);
             let full = need(k) + eta[0] * c[0] + eta[1] * c[1];
             let reachable =
                 eta[0] * free[k][0] + eta[1] * free[k][1] + OBSTACLE_REACH_SHARE * reach_m[k];
@@ -304,7 +308,7 @@ mod tests {
     #[test]
     fn obstacle_rows_keep_delta_plus_radius_and_ask_only_what_is_reachable() {
         let o = super::super::planner::PlanObstacle {
-            centre_m: [0.0, 0.0],
+            centre_m: vec![[0.0, 0.0]; 11],
             radius_m: (0..=10).map(|k| 0.1 + 0.03 * k as f64).collect(),
         };
         // Heading straight through the obstacle towards (1, 0): every reachable step has a

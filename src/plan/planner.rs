@@ -65,18 +65,37 @@ pub struct AgentRequest {
     pub applied_input: [f64; 2],
 }
 
-/// A place no agent may come near: a circle that may grow over the horizon — e.g. a drone
-/// that cannot be planned (link lost, telemetry stale) at its last known position, grown by
-/// how far it may have drifted since. Every planner keeps each plan position p_i(k) at least
-/// Δ + `radius_m[k]` from `centre_m`, with rows of the same kind as between agents (the
-/// separation (6.5) linearised as (6.6)/(6.20) with the other end fixed), each asking at most
-/// what the agent can reach (see `collision::obstacle_rows`).
+/// A place no agent may come near: a circle that may move and grow over the horizon — e.g.
+/// a drone that cannot be planned (link lost, telemetry stale) where it is predicted to fly
+/// on its last setpoint, grown by what is not known of it. Every planner keeps each plan
+/// position p_i(k) at least Δ + `radius_m[k]` from `centre_m[k]`, with rows of the same kind
+/// as between agents (the separation (6.5) linearised as (6.6)/(6.20) with the other end
+/// fixed), each asking at most what the agent can reach (see `collision::obstacle_rows`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanObstacle {
-    /// Centre, m, world frame.
-    pub centre_m: [f64; 2],
-    /// Radius at plan step k = 0..=N (one entry per step, N = `mpc.horizon`), m, ≥ 0.
+    /// Centre at plan step k = 0..=N (one entry per step, N = `mpc.horizon`), m, world frame.
+    pub centre_m: Vec<[f64; 2]>,
+    /// Radius at plan step k = 0..=N (one entry per step), m, ≥ 0.
     pub radius_m: Vec<f64>,
+}
+
+impl PlanObstacle {
+    /// A circle that stays at `centre_m` with radius `radius_m[k]` at step k.
+    pub fn fixed(centre_m: [f64; 2], radius_m: Vec<f64>) -> Self {
+        Self {
+            centre_m: vec![centre_m; radius_m.len()],
+            radius_m,
+        }
+    }
+
+    /// Its centre at step k (the last one past the end; the origin if it has none), m.
+    pub fn centre_at(&self, k: usize) -> [f64; 2] {
+        self.centre_m
+            .get(k)
+            .or(self.centre_m.last())
+            .copied()
+            .unwrap_or([0.0; 2])
+    }
 }
 
 /// Everything one planning call needs.
@@ -363,15 +382,18 @@ impl Planner {
             }
         }
         for (n, o) in req.obstacles.iter().enumerate() {
-            if o.radius_m.len() != self.config.horizon + 1 {
+            if o.radius_m.len() != self.config.horizon + 1
+                || o.centre_m.len() != self.config.horizon + 1
+            {
                 return bad(format!(
-                    "obstacle {n}: {} radii, expected one per step k = 0..={}",
+                    "obstacle {n}: {} radii and {} centres, expected one per step k = 0..={}",
                     o.radius_m.len(),
+                    o.centre_m.len(),
                     self.config.horizon
                 ));
             }
             let bad_radius = o.radius_m.iter().any(|r| !(r.is_finite() && *r >= 0.0));
-            if bad_radius || o.centre_m.iter().any(|v| !v.is_finite()) {
+            if bad_radius || o.centre_m.iter().flatten().any(|v| !v.is_finite()) {
                 return bad(format!(
                     "obstacle {n}: non-finite centre or a negative radius"
                 ));
@@ -464,7 +486,8 @@ fn obstacle_clearance(positions: &[Vec<[f64; 2]>], obstacles: &[PlanObstacle]) -
         for p in positions {
             for (k, q) in p.iter().enumerate().skip(1) {
                 let r = o.radius_m.get(k).copied().unwrap_or(0.0);
-                let d = (q[0] - o.centre_m[0]).hypot(q[1] - o.centre_m[1]) - r;
+                let c = o.centre_at(k);
+                let d = (q[0] - c[0]).hypot(q[1] - c[1]) - r;
                 best = Some(best.map_or(d, |b: f64| b.min(d)));
             }
         }

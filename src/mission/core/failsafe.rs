@@ -7,28 +7,36 @@
 //! - geofence: a drone `geofence_slack_m` outside the arena (or above its ceiling) lands;
 //! - obstacles ([`linked_obstacle`], [`LostDrone`]): a drone the others cannot plan with — its
 //!   link lost in flight, its telemetry stale, or landing (no planner agent any more) — is an
-//!   obstacle the planner keeps Δ + its radius from ([`Obstacle::plan_obstacle`]): a circle
-//!   at its last known position, grown by how far it can drift since it was last heard
-//!   ([`LostDrone::drift_m`]). A lost drone stays an obstacle after it is known down (locked
-//!   by the watchdog and fallen, or its firmware landing over), as a static one where it may
-//!   lie on the floor, to the end of the flight: nobody sees where it fell, and the others
-//!   must not land on it. A stale drone is one again as soon as its telemetry is fresh;
-//!   plans made before an obstacle was known are held ([`plan_predates`], [`plan_conflicts`]).
+//!   obstacle the planner keeps Δ + its radius from ([`Obstacle::plan_obstacles`]): not a
+//!   circle at its frozen estimate, but where its firmware flies it ([`LostDrone::track_at`]).
+//!   A lost drone stays an obstacle after it is known down (locked by the watchdog and
+//!   fallen, or its firmware landing over), as a static one where it may lie on the floor, to
+//!   the end of the flight: nobody sees where it fell, and the others must not land on it. A
+//!   stale drone is one again as soon as its telemetry is fresh; plans made before an
+//!   obstacle was known are held ([`plan_predates`], [`plan_conflicts`]).
 //!
-//! The drift bound: the firmware flies the last setpoint it received until it is 500 ms old,
-//! then levels out (x/y control off, roll = pitch = 0, z kept) and coasts, slowed only by
-//! drag; at 2000 ms the watchdog cuts and locks the motors (`src/modules/src/supervisor.c`,
-//! `COMMANDER_WDT_TIMEOUT_STABILIZE` / `COMMANDER_WDT_TIMEOUT_SHUTDOWN`, WarningLevelOut →
-//! ExceptFreeFall → Locked in `supervisor_state_machine.c`) and it falls from its height h
-//! in √(2h/g), keeping its horizontal speed. Its horizontal speed never exceeds the larger of
-//! its last estimated speed and its commands: the mission sends the planner's command until
-//! the drone is stale (`stale_telemetry_s` after it was last heard), then zero-velocity hold
-//! setpoints, which brake it if they get through. So it is within
-//! v·min(τ, stale_telemetry_s + 2 s + √(2h/g)) + `lost_level_out_m` of where it was last seen,
-//! τ after it was last heard (the allowance covers the levelling transient). It is surely
-//! down 2 s after the last setpoint the mission sent (any of them may have arrived) plus the
-//! fall. `pm.state` 3 is low power (`src/hal/interface/pm.h`). Crazyswarm2's defaults of
-//! 3.8 V / 3.7 V come from its `crazyflies.yaml` (`battery_voltage_warning`,
+//! What the firmware does with a drone that hears nothing more (`src/modules/src/commander.c`,
+//! `supervisor.c`, `supervisor_state_machine.c` of crazyflie-firmware): the commander keeps
+//! handing the stabiliser the LAST setpoint it received (`commanderGetSetpoint` peeks the
+//! queue); the supervisor, once that setpoint is older than `COMMANDER_WDT_TIMEOUT_STABILIZE`
+//! (500 ms), levels it out (`supervisorOverrideSetpoint`: x/y control off, roll = pitch = 0,
+//! yaw rate 0, z kept) and it coasts, slowed only by drag; older than
+//! `COMMANDER_WDT_TIMEOUT_SHUTDOWN` (2000 ms) it cuts the motors and locks (WarningLevelOut →
+//! ExceptFreeFall → Locked), and it falls from its height h in √(2h/g), keeping its
+//! horizontal speed. On board the mission sends hover setpoints (`hoverDecoder` in
+//! `crtp_commander_generic.c`: a velocity, x/y in velocity mode): the last one it sent while
+//! the drone was seen is the velocity it holds. Until the drone is stale the mission sends it
+//! the planner's command, then zero-velocity hold setpoints, and nobody knows which of those
+//! arrived. So, τ after it was last heard at p with velocity v, held setpoint c, it is within
+//! r(τ) of the segment from p + v·min(τ, stale + [`VELOCITY_RESPONSE_S`]) (the hold reached it:
+//! braked) to p + c·τ (nothing did: flown on, levelled at 0.5 s, coasting; drag only slows it,
+//! towards the braked end), with r(τ) = `lost_level_out_m` + |v − c|·min(τ,
+//! [`VELOCITY_RESPONSE_S`]) (it was still turning from v to c) + ½·[`LEVEL_OUT_DRIFT_MPS2`]·
+//! (τ − 0.5 s)² after the level-out (a levelled drone holds its own idea of level); τ runs to
+//! stale + 2 s + √(2h/g) and the track stays there, where it may lie. It is surely down 2 s
+//! after the last setpoint the mission sent (any of them may have arrived) plus the fall.
+//! `pm.state` 3 is low power (`src/hal/interface/pm.h`). Crazyswarm2's defaults of 3.8 V /
+//! 3.7 V come from its `crazyflies.yaml` (`battery_voltage_warning`,
 //! `battery_voltage_critical`).
 //!
 //! Units: V, m, m/s, s (mission time).
@@ -36,8 +44,24 @@
 use crate::plan::PlanObstacle;
 use crate::profile::{Arena, FailsafeConfig};
 
-/// The firmware locks the motors of a drone that has heard no setpoint this long, s.
+/// The firmware levels out a drone that has heard no setpoint this long, s
+/// (`COMMANDER_WDT_TIMEOUT_STABILIZE`, `supervisor.c`).
+pub const WATCHDOG_LEVEL_OUT_S: f64 = 0.5;
+/// The firmware locks the motors of a drone that has heard no setpoint this long, s
+/// (`COMMANDER_WDT_TIMEOUT_SHUTDOWN`).
 pub const WATCHDOG_LOCK_S: f64 = 2.0;
+/// How long the firmware's velocity loop takes to bring a drone onto a new velocity setpoint,
+/// s: braking from v on a zero-velocity setpoint it stops within v·this, and one at v told
+/// c is within |v − c|·this of having flown c all along. An allowance, not a measurement (the
+/// velocity PID's response at the firmware's default gains is a few tenths of a second); the
+/// link-cut tests (`tests/fly_failsafe.rs`) check the truth against it.
+pub const VELOCITY_RESPONSE_S: f64 = 0.4;
+/// The horizontal acceleration a levelled-out drone may still have, m/s²: level is roll =
+/// pitch = 0 of its own attitude estimate, which is taken to be within 1° of the truth
+/// (g·sin 1°); it drifts ½·a·t² off its coasting line.
+pub const LEVEL_OUT_DRIFT_MPS2: f64 = 0.17;
+/// At most this many discs cover one obstacle's track for the planner.
+pub const TRACK_DISCS_MAX: usize = 5;
 /// Standard gravity, m/s².
 const G_MPS2: f64 = 9.81;
 /// `pm.state` low power.
@@ -155,15 +179,18 @@ pub fn outside_geofence(p: [f64; 3], arena: &Arena, slack_m: f64) -> bool {
         || p[2] > arena.z_max_m + slack_m
 }
 
-/// A drone whose link was lost in flight, as the others must see it.
+/// A drone whose link was lost in flight (or whose estimate is gone), as the others must see
+/// it: its last estimate and the setpoint it may still be flying (module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LostDrone {
     pub drone: usize,
     /// Last known position, m.
     pub position_m: [f64; 3],
-    /// Horizontal speed it may keep: the larger of its last estimated speed and what it was
-    /// last commanded, m/s.
-    pub speed_mps: f64,
+    /// Its estimated horizontal velocity when last heard, m/s.
+    pub velocity_mps: [f64; 2],
+    /// The horizontal velocity it was last sent while it was seen: the setpoint its firmware
+    /// keeps flying if nothing reached it afterwards, m/s.
+    pub held_mps: [f64; 2],
     /// Mission time it was last heard from (its last state), s.
     pub last_heard_s: f64,
     /// From when it is known to be down (motors locked and fallen, or its firmware landing
@@ -178,19 +205,19 @@ pub struct LostDrone {
 
 impl LostDrone {
     /// A drone lost in flight: last heard at `last_heard_s` at `position_m` with horizontal
-    /// velocity `velocity_mps` and last commanded horizontal velocity `command_mps`; the
-    /// mission's last setpoint to it went out at `last_setpoint_s`.
-    /// `firmware_landing_until_s`: its firmware landing (if one was handed over) ends then.
+    /// velocity `velocity_mps`; `held_mps` the horizontal velocity it was last sent while it
+    /// was seen; the mission's last setpoint to it (of any kind) went out at
+    /// `last_setpoint_s`. `firmware_landing_until_s`: its firmware landing (if one was handed
+    /// over) ends then.
     pub fn new(
         drone: usize,
         position_m: [f64; 3],
         velocity_mps: [f64; 2],
-        command_mps: [f64; 2],
+        held_mps: [f64; 2],
         last_heard_s: f64,
         last_setpoint_s: f64,
         firmware_landing_until_s: Option<f64>,
     ) -> Self {
-        let speed = |v: [f64; 2]| v[0].hypot(v[1]);
         let fall_s = (2.0 * position_m[2].max(0.0) / G_MPS2).sqrt();
         // The watchdog locks the motors 2 s after the last setpoint it got; the drone then
         // falls. A firmware landing under way is not stopped by the watchdog (its setpoints
@@ -206,7 +233,8 @@ impl LostDrone {
         Self {
             drone,
             position_m,
-            speed_mps: speed(velocity_mps).max(speed(command_mps)),
+            velocity_mps,
+            held_mps,
             last_heard_s,
             down_at_s,
             drift_for_s,
@@ -220,10 +248,31 @@ impl LostDrone {
             .unwrap_or(cfg.stale_telemetry_s + WATCHDOG_LOCK_S + self.fall_s)
     }
 
-    /// How far from its last known position it may be at `now_s`, m (module docs).
-    pub fn drift_m(&self, now_s: f64, cfg: &FailsafeConfig) -> f64 {
-        let flying_s = (now_s - self.last_heard_s).clamp(0.0, self.drift_for_s(cfg));
-        self.speed_mps * flying_s + cfg.lost_level_out_m
+    /// Where it may be at `now_s` (module docs): the track from where it stops if the
+    /// mission's hold setpoints reach it to where it flies on its held setpoint, and how far
+    /// off that track it may be.
+    pub fn track_at(&self, now_s: f64, cfg: &FailsafeConfig) -> Track {
+        let tau = (now_s - self.last_heard_s).clamp(0.0, self.drift_for_s(cfg));
+        let p = [self.position_m[0], self.position_m[1]];
+        let (v, c) = (self.velocity_mps, self.held_mps);
+        let braking_s = tau.min(cfg.stale_telemetry_s + VELOCITY_RESPONSE_S);
+        let levelled_s = (tau - WATCHDOG_LEVEL_OUT_S).max(0.0);
+        let mismatch = (v[0] - c[0]).hypot(v[1] - c[1]);
+        Track {
+            braked_m: [p[0] + v[0] * braking_s, p[1] + v[1] * braking_s],
+            flown_on_m: [p[0] + c[0] * tau, p[1] + c[1] * tau],
+            radius_m: cfg.lost_level_out_m
+                + mismatch * tau.min(VELOCITY_RESPONSE_S)
+                + 0.5 * LEVEL_OUT_DRIFT_MPS2 * levelled_s * levelled_s,
+        }
+    }
+
+    /// The farthest it may be from its last known position at `now_s`, m.
+    pub fn reach_m(&self, now_s: f64, cfg: &FailsafeConfig) -> f64 {
+        let t = self.track_at(now_s, cfg);
+        let p = [self.position_m[0], self.position_m[1]];
+        let far = |q: [f64; 2]| (q[0] - p[0]).hypot(q[1] - p[1]);
+        far(t.braked_m).max(far(t.flown_on_m)) + t.radius_m
     }
 
     /// When the others learnt that it cannot be planned with: it went stale, s.
@@ -237,12 +286,55 @@ impl LostDrone {
     }
 }
 
-/// A place the others must keep away from: a drone that cannot be flown or seen (lost, or
-/// its telemetry stale) at its last known position, growing with time.
+/// Where a lost or unseen drone may be at one instant: within `radius_m` of the segment from
+/// `braked_m` (the mission's hold setpoints reached it and it stopped) to `flown_on_m` (none
+/// did, and it flies on its held setpoint); anything in between — setpoints that got through
+/// late, drag slowing it after the level-out — lies on that segment. Horizontal, m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Track {
+    pub braked_m: [f64; 2],
+    pub flown_on_m: [f64; 2],
+    pub radius_m: f64,
+}
+
+impl Track {
+    /// Length of the segment, m.
+    pub fn length_m(&self) -> f64 {
+        (self.flown_on_m[0] - self.braked_m[0]).hypot(self.flown_on_m[1] - self.braked_m[1])
+    }
+
+    /// The point of the segment nearest to `p`, m.
+    pub fn nearest_m(&self, p: [f64; 2]) -> [f64; 2] {
+        let (a, b) = (self.braked_m, self.flown_on_m);
+        let ab = [b[0] - a[0], b[1] - a[1]];
+        let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+        let f = if l2 > 1e-18 {
+            (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        [a[0] + f * ab[0], a[1] + f * ab[1]]
+    }
+
+    /// Distance from `p` to the segment (the predicted position nearest to it), m.
+    pub fn distance_m(&self, p: [f64; 2]) -> f64 {
+        let q = self.nearest_m(p);
+        (p[0] - q[0]).hypot(p[1] - q[1])
+    }
+
+    /// The point `f` ∈ [0, 1] of the way from `braked_m` to `flown_on_m`, m.
+    fn at(&self, f: f64) -> [f64; 2] {
+        let (a, b) = (self.braked_m, self.flown_on_m);
+        [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+    }
+}
+
+/// A place the others must keep away from: a drone that cannot be flown or seen (lost, its
+/// telemetry stale, or landing) where it may be, moving and growing with time
+/// ([`LostDrone::track_at`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obstacle {
     pub drone: usize,
-    pub centre_m: [f64; 2],
     /// Its drift model.
     pub drone_model: LostDrone,
 }
@@ -251,31 +343,63 @@ impl Obstacle {
     pub fn of(lost: LostDrone) -> Self {
         Self {
             drone: lost.drone,
-            centre_m: [lost.position_m[0], lost.position_m[1]],
             drone_model: lost,
         }
     }
 
-    /// Radius of where it may be at `t_s`, m.
-    pub fn radius_m(&self, t_s: f64, cfg: &FailsafeConfig) -> f64 {
-        self.drone_model.drift_m(t_s, cfg)
+    /// Where it may be at `t_s`.
+    pub fn track_at(&self, t_s: f64, cfg: &FailsafeConfig) -> Track {
+        self.drone_model.track_at(t_s, cfg)
     }
 
-    /// The obstacle as the planner takes it: its centre and its radius at each step
-    /// k = 0..=`horizon` of a plan whose p(0) is at `t0_s`, steps `period_s` apart.
-    pub fn plan_obstacle(
+    /// The obstacle as the planner takes it, at each step k = 0..=`horizon` of a plan whose
+    /// p(0) is at `t0_s`, steps `period_s` apart: discs along its track (at most
+    /// [`TRACK_DISCS_MAX`], spaced s apart; each of radius √(r² + (s/2)²), so together they
+    /// cover every point within r of the track).
+    pub fn plan_obstacles(
         &self,
         t0_s: f64,
         period_s: f64,
         horizon: usize,
         cfg: &FailsafeConfig,
-    ) -> PlanObstacle {
-        PlanObstacle {
-            centre_m: self.centre_m,
-            radius_m: (0..=horizon)
-                .map(|k| self.radius_m(t0_s + k as f64 * period_s, cfg))
-                .collect(),
-        }
+    ) -> Vec<PlanObstacle> {
+        let tracks: Vec<Track> = (0..=horizon)
+            .map(|k| self.track_at(t0_s + k as f64 * period_s, cfg))
+            .collect();
+        let longest = tracks.iter().map(Track::length_m).fold(0.0, f64::max);
+        let thinnest = tracks
+            .iter()
+            .map(|t| t.radius_m)
+            .fold(f64::INFINITY, f64::min)
+            .max(0.02);
+        let n = if longest <= 1e-3 {
+            1
+        } else {
+            ((longest / thinnest).ceil() as usize + 1).clamp(2, TRACK_DISCS_MAX)
+        };
+        (0..n)
+            .map(|j| {
+                let f = if n == 1 {
+                    0.0
+                } else {
+                    j as f64 / (n - 1) as f64
+                };
+                PlanObstacle {
+                    centre_m: tracks.iter().map(|t| t.at(f)).collect(),
+                    radius_m: tracks
+                        .iter()
+                        .map(|t| {
+                            if n == 1 {
+                                t.radius_m + t.length_m()
+                            } else {
+                                let half = 0.5 * t.length_m() / (n - 1) as f64;
+                                t.radius_m.hypot(half)
+                            }
+                        })
+                        .collect(),
+                }
+            })
+            .collect()
     }
 }
 
@@ -292,31 +416,30 @@ pub struct LinkedDrone {
     pub position_m: [f64; 3],
     pub velocity_mps: [f64; 2],
     pub heard_s: f64,
-    /// The last horizontal velocity it was commanded, m/s, and when the last setpoint went
-    /// out, s.
-    pub command_mps: [f64; 2],
+    /// The last horizontal velocity it was sent while its estimate was fresh, m/s, and when
+    /// the last setpoint (of any kind) went out, s.
+    pub held_mps: [f64; 2],
     pub last_setpoint_s: f64,
 }
 
-/// The obstacle rule for a linked drone: airborne and unseen (stale: it drifts from where it
-/// was last seen, at most as fast as its last speed or command) or landing (it descends
-/// where it is: heard now, standing) → an obstacle for the others; else none (a planner
-/// agent, or on the floor).
+/// The obstacle rule for a linked drone: airborne and unseen (stale: it may fly on its held
+/// setpoint from where it was last seen, or have stopped) or landing (it descends where it
+/// is: heard now, standing) → an obstacle for the others; else none (a planner agent, or on
+/// the floor).
 pub fn linked_obstacle(d: &LinkedDrone, now_s: f64) -> Option<LostDrone> {
     if !d.airborne || (d.fresh && !d.landing) {
         return None;
     }
-    let (heard_s, command) = if d.fresh {
-        (now_s, [0.0; 2])
+    let (heard_s, velocity, held) = if d.fresh {
+        (now_s, [0.0; 2], [0.0; 2])
     } else {
-        (d.heard_s, d.command_mps)
+        (d.heard_s, d.velocity_mps, d.held_mps)
     };
-    let velocity = if d.fresh { [0.0; 2] } else { d.velocity_mps };
     Some(LostDrone::new(
         d.drone,
         d.position_m,
         velocity,
-        command,
+        held,
         heard_s,
         d.last_setpoint_s.max(heard_s),
         None,
@@ -324,11 +447,11 @@ pub fn linked_obstacle(d: &LinkedDrone, now_s: f64) -> Option<LostDrone> {
 }
 
 /// In the blind moment (plans made before an obstacle was known are held): a drone within
-/// `clearance_m` (Δ + planning margin) + an obstacle's reach now + [`EVADE_MARGIN_M`] flies
-/// straight away from that obstacle's centre at `speed_mps` until the next plan, which plans
-/// around it, arrives; braking in place (the hold) would let it coast on into where the
-/// obstacle may be (the firmware's velocity loop needs a few tenths of a second to stop it).
-/// The nearest such obstacle counts; None: hold where it is.
+/// `clearance_m` (Δ + planning margin) + an obstacle's radius + [`EVADE_MARGIN_M`] of its
+/// track now flies straight away from the track's nearest point at `speed_mps` until the
+/// next plan, which plans around it, arrives; braking in place (the hold) would let it coast
+/// on into where the obstacle may be (the firmware's velocity loop needs a few tenths of a
+/// second to stop it). The nearest such obstacle counts; None: hold where it is.
 pub fn evade_velocity(
     position_m: [f64; 2],
     obstacles: &[Obstacle],
@@ -340,9 +463,11 @@ pub fn evade_velocity(
     obstacles
         .iter()
         .filter_map(|o| {
-            let d = [position_m[0] - o.centre_m[0], position_m[1] - o.centre_m[1]];
+            let t = o.track_at(now_s, cfg);
+            let q = t.nearest_m(position_m);
+            let d = [position_m[0] - q[0], position_m[1] - q[1]];
             let r = d[0].hypot(d[1]);
-            let near = clearance_m + o.radius_m(now_s, cfg) + EVADE_MARGIN_M;
+            let near = clearance_m + t.radius_m + EVADE_MARGIN_M;
             (r < near && r > 1e-6).then_some((r, [d[0] / r * speed_mps, d[1] / r * speed_mps]))
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -389,8 +514,8 @@ pub fn plan_conflicts(
         period_s,
     } = *path;
     let near = |p: [f64; 2], t: f64| {
-        let c = obstacle.centre_m;
-        (p[0] - c[0]).hypot(p[1] - c[1]) < clearance_m + obstacle.radius_m(t, cfg)
+        let track = obstacle.track_at(t, cfg);
+        track.distance_m(p) < clearance_m + track.radius_m
     };
     if near(position_m, now_s) {
         return true;
@@ -479,32 +604,47 @@ mod tests {
     }
 
     #[test]
-    fn a_lost_drone_grows_with_its_speed_until_the_watchdog_and_is_down_after_its_fall() {
+    fn a_lost_drone_flies_on_its_held_setpoint_or_brakes_and_is_down_after_its_fall() {
         let c = cfg();
-        // Heard at 10 s; setpoints went out until the link was declared lost at 11 s.
-        let l = LostDrone::new(2, [0.0, 0.0, 0.5], [0.3, 0.4], [0.1, 0.0], 10.0, 11.0, None);
+        // Heard at 10 s at the origin, moving +x at 0.4 m/s, last sent +x 0.4 m/s; setpoints
+        // went out until the link was declared lost at 11 s.
+        let l = LostDrone::new(2, [0.0, 0.0, 0.5], [0.4, 0.0], [0.4, 0.0], 10.0, 11.0, None);
         assert_eq!(l.drone, 2);
-        assert!(
-            (l.speed_mps - 0.5).abs() < 1e-12,
-            "the faster of estimate and command"
-        );
-        assert!((l.drift_m(10.0, &c) - c.lost_level_out_m).abs() < 1e-12);
-        assert!((l.drift_m(11.0, &c) - (0.5 + c.lost_level_out_m)).abs() < 1e-12);
-        let fall = (2.0 * 0.5 / G_MPS2).sqrt();
+        let t0 = l.track_at(10.0, &c);
+        assert_eq!(t0.braked_m, [0.0, 0.0]);
+        assert_eq!(t0.flown_on_m, [0.0, 0.0]);
+        assert!((t0.radius_m - c.lost_level_out_m).abs() < 1e-12);
+        // 1 s later: flown on 0.4 m along +x, or braked after the stale limit and the
+        // velocity loop's response; levelled for 0.5 s.
+        let t1 = l.track_at(11.0, &c);
+        assert!((t1.flown_on_m[0] - 0.4).abs() < 1e-12 && t1.flown_on_m[1] == 0.0);
+        let braked = 0.4 * (c.stale_telemetry_s + VELOCITY_RESPONSE_S);
+        assert!((t1.braked_m[0] - braked).abs() < 1e-12);
+        let r1 = c.lost_level_out_m + 0.5 * LEVEL_OUT_DRIFT_MPS2 * 0.25;
+        assert!((t1.radius_m - r1).abs() < 1e-12, "{}", t1.radius_m);
+        // Not where it was last seen: a point 0.45 m ahead of its last estimate, on its way,
+        // is within the track's reach; one 0.45 m behind it is not.
+        assert!(t1.distance_m([0.45, 0.0]) < t1.radius_m);
+        assert!(t1.distance_m([-0.45, 0.0]) > t1.radius_m + 0.2);
         // It moves until the stale limit + the watchdog's 2 s + the fall, then no more.
+        let fall = (2.0 * 0.5 / G_MPS2).sqrt();
         let moving_s = c.stale_telemetry_s + WATCHDOG_LOCK_S + fall;
         assert!((l.drift_for_s(&c) - moving_s).abs() < 1e-12);
-        let capped = 0.5 * moving_s + c.lost_level_out_m;
-        assert!((l.drift_m(20.0, &c) - capped).abs() < 1e-12, "capped");
-        assert!(l.drift_m(10.0 + moving_s - 0.1, &c) < capped);
+        let end = l.track_at(10.0 + moving_s, &c);
+        assert_eq!(l.track_at(60.0, &c), end, "where it may lie");
+        assert!((end.flown_on_m[0] - 0.4 * moving_s).abs() < 1e-12);
+        assert!((l.reach_m(60.0, &c) - (0.4 * moving_s + end.radius_m)).abs() < 1e-12);
         // Down 2 s after the last setpoint that may have reached it, plus the fall.
         assert!(l.in_the_air(11.0 + WATCHDOG_LOCK_S + fall - 1e-6));
         assert!(!l.in_the_air(11.0 + WATCHDOG_LOCK_S + fall));
         assert!((l.known_s(&c) - (10.0 + c.stale_telemetry_s)).abs() < 1e-12);
-        // Commanded faster than it was seen moving: the command counts.
-        let k = LostDrone::new(0, [0.0; 3], [0.0, 0.0], [0.0, -0.8], 0.0, 0.0, None);
-        assert!((k.speed_mps - 0.8).abs() < 1e-12);
-        // Lost during its firmware landing: down when that landing ends, drifting until then.
+        // Told to turn (held −y while still moving +x): it was still turning, the radius says
+        // by how much.
+        let k = LostDrone::new(0, [0.0; 3], [0.3, 0.0], [0.0, -0.4], 0.0, 0.0, None);
+        let tk = k.track_at(1.0, &c);
+        assert!((tk.flown_on_m[1] + 0.4).abs() < 1e-12);
+        assert!(tk.radius_m >= c.lost_level_out_m + 0.5 * VELOCITY_RESPONSE_S - 1e-12);
+        // Lost during its firmware landing: down when that landing ends, moving until then.
         let f = LostDrone::new(
             1,
             [0.0, 0.0, 0.3],
@@ -515,43 +655,90 @@ mod tests {
             Some(6.5),
         );
         assert!(f.in_the_air(6.4) && !f.in_the_air(6.5));
-        assert!((f.drift_m(9.0, &c) - (0.1 * 1.5 + c.lost_level_out_m)).abs() < 1e-12);
+        assert!((f.drift_for_s(&c) - 1.5).abs() < 1e-12);
+        assert_eq!(f.track_at(9.0, &c), f.track_at(6.5, &c));
     }
 
     #[test]
-    fn in_the_blind_moment_only_drones_near_an_obstacle_fly_away_from_it() {
+    fn track_distance_is_to_the_nearest_point_of_the_segment() {
+        let t = Track {
+            braked_m: [0.0, 0.0],
+            flown_on_m: [1.0, 0.0],
+            radius_m: 0.1,
+        };
+        assert!((t.length_m() - 1.0).abs() < 1e-12);
+        assert!((t.distance_m([0.5, 0.3]) - 0.3).abs() < 1e-12);
+        assert!((t.distance_m([-0.3, 0.4]) - 0.5).abs() < 1e-12);
+        assert!((t.distance_m([1.3, -0.4]) - 0.5).abs() < 1e-12);
+        let dot = Track {
+            braked_m: [1.0, 1.0],
+            flown_on_m: [1.0, 1.0],
+            radius_m: 0.1,
+        };
+        assert!((dot.distance_m([1.0, 2.0]) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn in_the_blind_moment_only_drones_near_an_obstacle_fly_away_from_its_track() {
         let c = cfg();
-        let l = LostDrone::new(0, [0.0, 0.0, 0.5], [0.3, 0.0], [0.0; 2], 10.0, 10.0, None);
+        let l = LostDrone::new(0, [0.0, 0.0, 0.5], [0.3, 0.0], [0.3, 0.0], 10.0, 10.0, None);
         let o = [Obstacle::of(l)];
-        // At 10.1 s the reach is 0.03 + 0.1 m: near within 0.36 + 0.13 + 0.1 m.
-        let v = evade_velocity([0.3, 0.4], &o, 10.1, 0.36, 1.0, &c).unwrap();
+        // At 10.1 s the track runs from x = 0.03 (braked so far) to x = 0.03 (flown on), radius
+        // 0.1 m: near within 0.36 + 0.1 + 0.1 m.
+        let v = evade_velocity([0.33, 0.4], &o, 10.1, 0.36, 1.0, &c).unwrap();
         assert!(
-            (v[0] - 0.6).abs() < 1e-12 && (v[1] - 0.8).abs() < 1e-12,
+            (v[0] - 0.6).abs() < 1e-9 && (v[1] - 0.8).abs() < 1e-9,
             "{v:?}"
         );
-        assert!(evade_velocity([0.0, 0.6], &o, 10.1, 0.36, 1.0, &c).is_none());
-        assert!(evade_velocity([0.0, 0.0], &o, 10.1, 0.36, 1.0, &c).is_none());
+        assert!(evade_velocity([0.03, 0.6], &o, 10.1, 0.36, 1.0, &c).is_none());
+        // Beside the track later on: away from its nearest point, sideways.
+        let v = evade_velocity([0.2, 0.4], &o, 11.0, 0.36, 1.0, &c).unwrap();
+        assert!(v[0].abs() < 1e-9 && (v[1] - 1.0).abs() < 1e-9, "{v:?}");
     }
 
     #[test]
-    fn the_planner_gets_the_obstacle_growing_over_its_horizon() {
+    fn the_planner_gets_discs_covering_the_track_over_its_horizon() {
         let c = cfg();
-        let l = LostDrone::new(0, [0.2, 0.1, 0.5], [0.3, 0.0], [0.0; 2], 10.0, 10.0, None);
-        let o = Obstacle::of(l).plan_obstacle(10.5, 0.1, 10, &c);
-        assert_eq!(o.centre_m, [0.2, 0.1]);
-        assert_eq!(o.radius_m.len(), 11);
-        assert!((o.radius_m[0] - (0.3 * 0.5 + c.lost_level_out_m)).abs() < 1e-12);
-        assert!((o.radius_m[10] - (0.3 * 1.5 + c.lost_level_out_m)).abs() < 1e-12);
-        assert!(o.radius_m.windows(2).all(|w| w[1] >= w[0]));
-        // Long after: a static obstacle where it may lie.
-        let late = Obstacle::of(l).plan_obstacle(60.0, 0.1, 10, &c);
+        let l = LostDrone::new(0, [0.2, 0.1, 0.5], [0.3, 0.0], [0.3, 0.0], 10.0, 10.0, None);
+        let o = Obstacle::of(l);
+        let discs = o.plan_obstacles(10.5, 0.1, 10, &c);
         assert!(
-            late.radius_m
-                .iter()
-                .all(|r| (r - late.radius_m[0]).abs() < 1e-12)
+            (2..=TRACK_DISCS_MAX).contains(&discs.len()),
+            "{}",
+            discs.len()
         );
-        let most = l.speed_mps * l.drift_for_s(&c) + c.lost_level_out_m;
-        assert!((late.radius_m[0] - most).abs() < 1e-12);
+        for d in &discs {
+            assert_eq!(d.centre_m.len(), 11);
+            assert_eq!(d.radius_m.len(), 11);
+        }
+        // Every point within r(k) of the track at step k is inside one of the discs; the
+        // discs' centres move with the track.
+        for k in 0..=10 {
+            let t = o.track_at(10.5 + 0.1 * k as f64, &c);
+            for f in 0..=20 {
+                let a = t.at(f as f64 / 20.0);
+                for side in [-1.0, 1.0] {
+                    let q = [a[0], a[1] + side * t.radius_m];
+                    let inside = discs.iter().any(|d| {
+                        let cc = d.centre_m[k];
+                        (q[0] - cc[0]).hypot(q[1] - cc[1]) <= d.radius_m[k] + 1e-9
+                    });
+                    assert!(inside, "step {k}, point {q:?}");
+                }
+            }
+        }
+        assert!(discs.last().unwrap().centre_m[10][0] > discs.last().unwrap().centre_m[0][0]);
+        // Long after: static discs where it may lie.
+        let late = o.plan_obstacles(60.0, 0.1, 10, &c);
+        for d in &late {
+            assert!(d.centre_m.iter().all(|p| *p == d.centre_m[0]));
+            assert!(d.radius_m.iter().all(|r| (r - d.radius_m[0]).abs() < 1e-12));
+        }
+        // A landing drone (standing, heard now): one disc of the base radius.
+        let standing = LostDrone::new(1, [1.0, 1.0, 0.3], [0.0; 2], [0.0; 2], 10.0, 10.0, None);
+        let one = Obstacle::of(standing).plan_obstacles(10.0, 0.1, 4, &c);
+        assert_eq!(one.len(), 1);
+        assert!((one[0].radius_m[0] - c.lost_level_out_m).abs() < 1e-12);
     }
 
     #[test]
@@ -565,7 +752,7 @@ mod tests {
             position_m: [0.5, 0.0, 0.5],
             velocity_mps: [0.2, 0.0],
             heard_s: 9.95,
-            command_mps: [0.4, 0.0],
+            held_mps: [0.4, 0.0],
             last_setpoint_s: 9.99,
         };
         assert!(linked_obstacle(&d, 10.0).is_none(), "a planner agent");
@@ -583,10 +770,10 @@ mod tests {
         );
         let stale = linked_obstacle(&LinkedDrone { fresh: false, ..d }, 10.3).unwrap();
         assert_eq!(stale.last_heard_s, 9.95);
-        assert!((stale.speed_mps - 0.4).abs() < 1e-12, "its command counts");
+        assert_eq!(stale.held_mps, [0.4, 0.0], "its held setpoint counts");
         let landing = linked_obstacle(&LinkedDrone { landing: true, ..d }, 10.0).unwrap();
-        assert_eq!(landing.speed_mps, 0.0);
-        assert!((landing.drift_m(10.0, &c) - c.lost_level_out_m).abs() < 1e-12);
+        assert_eq!(landing.held_mps, [0.0; 2]);
+        assert!((landing.reach_m(10.0, &c) - c.lost_level_out_m).abs() < 1e-12);
         // A plan asked for before the drone went stale may cross it; one asked after may not.
         let o = Obstacle::of(stale);
         let known = 9.95 + c.stale_telemetry_s;
@@ -595,66 +782,38 @@ mod tests {
     }
 
     #[test]
-    fn a_plan_into_the_lost_drones_reach_conflicts_and_one_beside_it_does_not() {
+    fn a_plan_into_the_lost_drones_track_conflicts_and_one_beside_it_does_not() {
         let c = cfg();
-        let lost = LostDrone::new(1, [0.0, 0.0, 0.5], [0.2, 0.0], [0.0; 2], 10.0, 10.0, None);
+        let lost = LostDrone::new(1, [0.0, 0.0, 0.5], [0.2, 0.0], [0.2, 0.0], 10.0, 10.0, None);
         let o = Obstacle::of(lost);
-        assert_eq!(o.centre_m, [0.0, 0.0]);
-        // Crossing the centre within the next second: conflict.
-        let crossing: Vec<[f64; 2]> = (0..=10).map(|k| [-1.0 + 0.1 * k as f64, 0.0]).collect();
-        assert!(plan_conflicts(
-            &PlanPath {
-                position_m: [-1.0, 0.0],
-                plan_m: &crossing,
-                plan_t0_s: 10.0,
-                period_s: 0.1
-            },
-            10.0,
-            &o,
-            0.36,
-            &c
-        ));
-        // Passing 1.5 m to the side: radius at most 0.2·(0.1 + 2 + 0.32) + 0.1 = 0.58 m,
-        // clearance 0.36.
-        let beside: Vec<[f64; 2]> = (0..=10).map(|k| [-1.0 + 0.1 * k as f64, 1.5]).collect();
-        assert!(!plan_conflicts(
-            &PlanPath {
-                position_m: [-1.0, 1.5],
-                plan_m: &beside,
-                plan_t0_s: 10.0,
-                period_s: 0.1
-            },
-            10.0,
-            &o,
-            0.36,
-            &c
-        ));
-        // Standing 0.8 m away: fine now, inside once it may have drifted 0.4 m (t = 12 s).
+        let path = |p: [f64; 2], plan: &[[f64; 2]], t0: f64| {
+            plan_conflicts(
+                &PlanPath {
+                    position_m: p,
+                    plan_m: plan,
+                    plan_t0_s: t0,
+                    period_s: 0.1,
+                },
+                t0,
+                &o,
+                0.36,
+                &c,
+            )
+        };
+        // Crossing its track within the next second: conflict.
+        let crossing: Vec<[f64; 2]> = (0..=10).map(|k| [0.1, -1.0 + 0.1 * k as f64]).collect();
+        assert!(path([0.1, -1.0], &crossing, 10.0));
+        // Passing 1.2 m to the side: the track is at most 0.2·2.42 m long, r ≤ 0.1 +
+        // ½·0.17·1.92² ≈ 0.41 m, clearance 0.36.
+        let beside: Vec<[f64; 2]> = (0..=10).map(|k| [-1.0 + 0.1 * k as f64, 1.2]).collect();
+        assert!(!path([-1.0, 1.2], &beside, 10.0));
+        // Standing 0.8 m ahead of it: fine now, inside once it may have flown on (t = 12 s).
         let here = [[0.8, 0.0]];
-        assert!(!plan_conflicts(
-            &PlanPath {
-                position_m: [0.8, 0.0],
-                plan_m: &here,
-                plan_t0_s: 10.0,
-                period_s: 0.1
-            },
-            10.0,
-            &o,
-            0.36,
-            &c
-        ));
-        assert!(plan_conflicts(
-            &PlanPath {
-                position_m: [0.8, 0.0],
-                plan_m: &here,
-                plan_t0_s: 12.0,
-                period_s: 0.1
-            },
-            12.0,
-            &o,
-            0.36,
-            &c
-        ));
+        assert!(!path([0.8, 0.0], &here, 10.0));
+        assert!(path([0.8, 0.0], &here, 12.0));
+        // Standing 0.8 m behind where it was seen: it flies away from there, never a conflict.
+        let behind = [[-0.8, 0.0]];
+        assert!(!path([-0.8, 0.0], &behind, 12.0));
         // Plan steps already in the past do not count.
         let old = [[0.0, 0.0], [2.0, 2.0]];
         assert!(!plan_conflicts(
