@@ -29,7 +29,8 @@ pub struct Request {
 /// [`PlanObstacle`] on the wire.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Obstacle {
-    pub centre_m: [f64; 2],
+    /// Centre per plan step k = 0..=N, m, world frame.
+    pub centre_m: Vec<[f64; 2]>,
     /// One radius per plan step k = 0..=N, m.
     pub radius_m: Vec<f64>,
 }
@@ -37,7 +38,7 @@ pub struct Obstacle {
 impl From<&PlanObstacle> for Obstacle {
     fn from(o: &PlanObstacle) -> Self {
         Self {
-            centre_m: o.centre_m,
+            centre_m: o.centre_m.clone(),
             radius_m: o.radius_m.clone(),
         }
     }
@@ -46,7 +47,7 @@ impl From<&PlanObstacle> for Obstacle {
 impl From<&Obstacle> for PlanObstacle {
     fn from(o: &Obstacle) -> Self {
         Self {
-            centre_m: o.centre_m,
+            centre_m: o.centre_m.clone(),
             radius_m: o.radius_m.clone(),
         }
     }
