@@ -156,6 +156,13 @@ pub struct FlyArgs {
     /// `cfswarm keys --help`).
     #[arg(long, value_name = "FILE")]
     pub keys: Option<PathBuf>,
+    /// Serve the flight live to Foxglove over its WebSocket protocol (publish only), on
+    /// ADDR (HOST:PORT; default 127.0.0.1:8765, this machine only; port 0: any free port).
+    /// The bound address is in the event log. Same topics and schemas as the MCAP file;
+    /// works with --no-record too.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = crate::record::foxglove_ws::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -183,6 +190,10 @@ pub struct LadderArgs {
     /// Do not record.
     #[arg(long)]
     pub no_record: bool,
+    /// Serve the run live to Foxglove (as `cfswarm fly --foxglove`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = crate::record::foxglove_ws::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -434,6 +445,9 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
     if args.no_record {
         opts.record = false;
     }
+    if let Some(addr) = &args.foxglove {
+        opts.foxglove = Some(crate::record::foxglove_ws::parse_addr(addr)?);
+    }
     if args.fast && !profile.drones.iter().all(|d| d.uri.is_sim()) {
         anyhow::bail!(
             "--fast flies on simulated time, which only virtual drones (sim://) can follow; \
@@ -522,6 +536,14 @@ fn ladder(args: LadderArgs) -> anyhow::Result<ExitCode> {
         virtual_time: args.fast,
         record: profile.record.enabled && !args.no_record,
         record_dir: crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir),
+        foxglove: match &args.foxglove {
+            Some(a) => Some(crate::record::foxglove_ws::parse_addr(a)?),
+            None => profile
+                .record
+                .foxglove
+                .as_deref()
+                .and_then(|a| crate::record::foxglove_ws::parse_addr(a).ok()),
+        },
         print: !args.json,
         exits: Some(crate::mission::exits::ExitWatch::install()),
         toc_cache: crate::link::DiskTocCache::from_env(),

@@ -19,6 +19,7 @@ fn run(integral: bool, mode: LadderMode, tag: &str) -> (LadderReport, std::path:
         virtual_time: true,
         record: true,
         record_dir: dir.clone(),
+        foxglove: None,
         print: false,
         exits: None,
         toc_cache: common::toc_cache(),

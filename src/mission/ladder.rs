@@ -46,6 +46,9 @@ pub struct LadderOptions {
     pub virtual_time: bool,
     pub record: bool,
     pub record_dir: std::path::PathBuf,
+    /// Serve the run live over Foxglove WebSocket on this address
+    /// ([`crate::record::foxglove_ws`]).
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Print progress lines.
     pub print: bool,
     /// The process's exit events (`None`: not watched).
@@ -163,6 +166,11 @@ async fn run_one(
         None
     };
     report.recording = recorder.as_ref().map(|r| r.path().display().to_string());
+    let (recorder, live_notes) =
+        crate::record::foxglove_ws::attach(recorder, opts.foxglove, &profile.record);
+    for (_, text) in &live_notes {
+        say(opts, &clock, text);
+    }
     let mut book = Logbook::with_stats(run, recorder, StatsConfig::default());
     let event = |book: &mut Logbook, level: LogLevel, kind: EventKind, text: &str| {
         let t = clock.now_ns();

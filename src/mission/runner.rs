@@ -67,6 +67,9 @@ pub struct MissionOptions {
     /// Where TOCs are cached (the user's cache, [`DiskTocCache::from_env`]; tests point it
     /// elsewhere).
     pub toc_cache: DiskTocCache,
+    /// Serve the flight live over Foxglove WebSocket on this address
+    /// ([`crate::record::foxglove_ws`]; `--foxglove`, `[record] foxglove`).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 impl MissionOptions {
@@ -81,6 +84,12 @@ impl MissionOptions {
             run_kind: "fly".into(),
             inject: None,
             toc_cache: DiskTocCache::from_env(),
+            // Checked when the profile was loaded.
+            foxglove: profile
+                .record
+                .foxglove
+                .as_deref()
+                .and_then(|a| crate::record::foxglove_ws::parse_addr(a).ok()),
         }
     }
 }
@@ -217,6 +226,8 @@ pub async fn run(
         None
     };
     let recording_path = recorder.as_ref().map(|r| r.path().display().to_string());
+    let (recorder, live_events) =
+        crate::record::foxglove_ws::attach(recorder, opts.foxglove, &profile.record);
     let logbook = Logbook::with_stats(
         run,
         recorder,
@@ -334,6 +345,13 @@ pub async fn run(
             None,
             format!("recording to {p}"),
         );
+    }
+    for (level, text) in live_events {
+        let level = match level {
+            LogLevel::Error => EventLevel::Error,
+            _ => EventLevel::Info,
+        };
+        m.event(level, EventKind::Recorder, None, text);
     }
     m.radio_budget_events(&radio_fit);
     for i in 0..m.slots.len() {
@@ -564,6 +582,8 @@ impl Mission {
             s.link = None;
         }
         let (summary, recording) = self.logbook.finish();
+        // A live-only recorder (`--no-record --foxglove`) wrote no file to report.
+        let recording = recording.filter(|_| self.recording_path.is_some());
         MissionReport {
             summary,
             recording: recording.map(|r| r.map_err(|e| e.to_string())),

@@ -36,6 +36,9 @@ pub struct RecordConfig {
     pub flush_interval_ms: u64,
     /// Chunk compression (default zstd).
     pub compression: Compression,
+    /// Also serve every flight live over the Foxglove WebSocket protocol on this address
+    /// (`HOST:PORT`, e.g. "127.0.0.1:8765"; default: off, see `cfswarm fly --foxglove`).
+    pub foxglove: Option<String>,
 }
 
 impl Default for RecordConfig {
@@ -47,6 +50,7 @@ impl Default for RecordConfig {
             chunk_size_kib: 1024,
             flush_interval_ms: 1000,
             compression: Compression::Zstd,
+            foxglove: None,
         }
     }
 }
@@ -84,6 +88,14 @@ impl RecordConfig {
             10_000.0,
             "ms",
         );
+        if let Some(addr) = &self.foxglove
+            && let Err(e) = super::foxglove_ws::parse_addr(addr)
+        {
+            problems.push(ConfigProblem::new(
+                format!("{prefix}.foxglove"),
+                e.to_string(),
+            ));
+        }
     }
 }
 

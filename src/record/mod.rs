@@ -29,6 +29,7 @@ mod config;
 mod csv;
 mod drone_stats;
 pub mod foxglove;
+pub mod foxglove_ws;
 mod kind;
 pub mod live;
 mod log;

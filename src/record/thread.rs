@@ -62,7 +62,7 @@ impl Shared {
     }
 }
 
-type FileWriter = Writer<BufWriter<File>>;
+pub(super) type FileWriter = Writer<BufWriter<File>>;
 
 /// Open the MCAP writer on `file`: options from `config`, then the run metadata and the
 /// profile attachment, flushed so they reach the disk before any flight data.
@@ -123,10 +123,11 @@ pub(super) struct WriterState {
 }
 
 impl WriterState {
-    pub(super) fn new(path: PathBuf, writer: FileWriter, shared: Arc<Shared>) -> Self {
+    /// `writer` is `None` for a live-only recorder ([`super::Recorder::live_only`]).
+    pub(super) fn new(path: PathBuf, writer: Option<FileWriter>, shared: Arc<Shared>) -> Self {
         Self {
             path,
-            writer: Some(writer),
+            writer,
             schemas: HashMap::new(),
             channels: HashMap::new(),
             per_topic: BTreeMap::new(),

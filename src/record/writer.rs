@@ -143,6 +143,21 @@ impl Recorder {
             source,
         };
         let w = open_writer(file, run, config).map_err(mcap_err)?;
+        Self::spawn(path, Some(w), config)
+    }
+
+    /// A recorder that writes no file and only feeds its live sinks ([`Self::add_live`]):
+    /// a `--no-record` flight watched live. Its [`Self::path`] is empty and its report
+    /// counts no messages.
+    pub fn live_only(config: &RecordConfig) -> Result<Self, RecordError> {
+        Self::spawn(PathBuf::new(), None, config)
+    }
+
+    fn spawn(
+        path: PathBuf,
+        w: Option<super::thread::FileWriter>,
+        config: &RecordConfig,
+    ) -> Result<Self, RecordError> {
         let (tx, rx) = sync_channel(config.queue_capacity.max(1));
         let shared = Arc::new(Shared::new());
         let state = WriterState::new(path.clone(), w, shared.clone());
