@@ -70,6 +70,9 @@ pub struct MissionOptions {
     /// Agents in other processes (`--agents zenoh`, [`crate::net`]) plan instead of the
     /// in-process planner; the live sink, if any, sees every record.
     pub remote: Option<super::remote::RemoteHookup>,
+    /// Serve the flight live over Foxglove WebSocket on this address
+    /// ([`crate::record::foxglove_ws`]; `--foxglove`, `[record] foxglove`).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 impl MissionOptions {
@@ -85,6 +88,12 @@ impl MissionOptions {
             inject: None,
             toc_cache: DiskTocCache::from_env(),
             remote: None,
+            // Checked when the profile was loaded.
+            foxglove: profile
+                .record
+                .foxglove
+                .as_deref()
+                .and_then(|a| crate::record::foxglove_ws::parse_addr(a).ok()),
         }
     }
 }
@@ -230,12 +239,16 @@ pub async fn run(
     } else {
         None
     };
+    let recording_path = recorder.as_ref().map(|r| r.path().display().to_string());
+    // Live views: Foxglove (which may start a file-less recorder for --no-record), then the
+    // Zenoh publisher of `--agents zenoh`.
+    let (recorder, live_events) =
+        crate::record::foxglove_ws::attach(recorder, opts.foxglove, &profile.record);
     if let (Some(r), Some(h)) = (&recorder, &opts.remote)
         && let Some(sink) = h.take_live()
     {
         r.add_live(sink);
     }
-    let recording_path = recorder.as_ref().map(|r| r.path().display().to_string());
     let logbook = Logbook::with_stats(
         run,
         recorder,
@@ -355,6 +368,13 @@ pub async fn run(
             None,
             format!("recording to {p}"),
         );
+    }
+    for (level, text) in live_events {
+        let level = match level {
+            LogLevel::Error => EventLevel::Error,
+            _ => EventLevel::Info,
+        };
+        m.event(level, EventKind::Recorder, None, text);
     }
     m.radio_budget_events(&radio_fit);
     for i in 0..m.slots.len() {
@@ -601,6 +621,8 @@ impl Mission {
             s.link = None;
         }
         let (summary, recording) = self.logbook.finish();
+        // A live-only recorder (`--no-record --foxglove`) wrote no file to report.
+        let recording = recording.filter(|_| self.recording_path.is_some());
         MissionReport {
             summary,
             recording: recording.map(|r| r.map_err(|e| e.to_string())),
