@@ -1,7 +1,9 @@
 //! The ladder step test on a virtual Crazyflie through crazyflie-lib (rate mode, sensor noise
 //! on, virtual time): with plain LQR the height error after settling stays within 2 cm at
-//! heights ≥ 30 cm (the seed's Figure 4.7 claim), within 1 cm with integral action; the
-//! model-predicted response tracks the measured one; the metrics land in the MCAP log.
+//! heights ≥ 30 cm (the seed's Figure 4.7 claim), within 1 cm with integral action — both on
+//! the estimate the console reads (`stateEstimateZ`, 1 mm resolution) — and, on the virtual
+//! drone's true height, within 5 mm with either; the model-predicted response tracks the
+//! measured one; the metrics (estimated and true) land in the MCAP log.
 
 mod common;
 
@@ -45,7 +47,13 @@ fn check_common(r: &LadderReport) {
         // The model predicts the flight: a few millimetres RMS per step.
         let rms = s.prediction_rms_m.expect("prediction");
         assert!(rms < 0.01, "step {} model RMS {rms:.4} m\n{r}", s.index);
+        assert!(
+            s.true_metrics.is_some(),
+            "a virtual drone has its truth\n{r}"
+        );
     }
+    assert_eq!(r.true_heights_m.len(), r.trace.len());
+    assert!(r.true_heights_m.iter().all(Option::is_some), "{r}");
     assert!(
         (r.loop_period_mean_ms - 10.0).abs() < 0.05,
         "100 Hz loop: {r}"
@@ -60,6 +68,11 @@ fn plain_lqr_keeps_the_height_error_within_2_cm() {
     assert!(!r.integral_action);
     let worst = r.max_error_after_settling_m.unwrap();
     assert!(worst <= 0.02, "max error after settling {worst:.3} m\n{r}");
+    let true_worst = r.max_true_error_after_settling_m.unwrap();
+    assert!(
+        true_worst <= 0.005,
+        "max true height error after settling {true_worst:.4} m\n{r}"
+    );
 
     // The recording carries the run and every step's metrics.
     let file = std::fs::read_dir(&dir)
@@ -76,6 +89,12 @@ fn plain_lqr_keeps_the_height_error_within_2_cm() {
             logged.max_error_after_settling_m,
             step.metrics.max_error_after_settling_m
         );
+        assert_eq!(
+            logged.true_max_error_after_settling_m,
+            step.true_metrics
+                .as_ref()
+                .map(|t| t.max_error_after_settling_m)
+        );
     }
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -88,6 +107,11 @@ fn integral_action_keeps_it_within_1_cm() {
     assert!(r.integral_action);
     let worst = r.max_error_after_settling_m.unwrap();
     assert!(worst <= 0.01, "max error after settling {worst:.3} m\n{r}");
+    let true_worst = r.max_true_error_after_settling_m.unwrap();
+    assert!(
+        true_worst <= 0.005,
+        "max true height error after settling {true_worst:.4} m\n{r}"
+    );
     for s in &r.steps[1..] {
         assert!(
             s.metrics.steady_state_error_m.abs() < 0.005,

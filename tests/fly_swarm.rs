@@ -1,10 +1,13 @@
 //! Headless swarm flights of `profiles/sim-3.toml` through crazyflie-lib on virtual
 //! Crazyflies with sensor noise on: take off, swap the three drones across the arena (all
 //! paths cross the centre), fly home, land — with the centralised MPC and with the
-//! decentralised ADMM on-board, and with the centralised MPC off-board (host LQR). Checks
-//! the separation (estimated and true), that every drone reached every formation target,
-//! that every drone is down with its motors off, and that the MCAP log reads back with the
-//! same figures the flight printed.
+//! decentralised ADMM on-board, and with the centralised MPC off-board (host LQR tracking the
+//! plan's states; and, `[mpc] offboard_loop_model`, planned with the off-board loop's own
+//! model and flown by its velocity inputs). Checks the separation (estimated and true), that
+//! every drone reached every formation target, that every drone is down with its motors
+//! off, that the MCAP log reads back with the same figures the flight printed, and that the
+//! loop model keeps at least the tracking scheme's margin to Δ (issue 15 asks the on-board
+//! margin within 5 mm: printed, not met — README, Known limits).
 
 mod common;
 
@@ -13,12 +16,16 @@ use cfswarm::plan::SolverKind;
 use cfswarm::profile::FlightMode;
 use cfswarm::record;
 
-fn fly_sim3(solver: SolverKind, tag: &str) {
-    fly_sim3_in(FlightMode::Onboard, solver, tag)
+/// The minimum separations a flight kept: (estimated, true), m.
+type Margins = (f64, f64);
+
+fn fly_sim3(solver: SolverKind, tag: &str) -> Margins {
+    fly_sim3_in(FlightMode::Onboard, solver, false, tag)
 }
 
-fn fly_sim3_in(mode: FlightMode, solver: SolverKind, tag: &str) {
-    let profile = common::load("profiles/sim-3.toml");
+fn fly_sim3_in(mode: FlightMode, solver: SolverKind, loop_model: bool, tag: &str) -> Margins {
+    let mut profile = common::load("profiles/sim-3.toml");
+    profile.mpc.offboard_loop_model = loop_model;
     assert!(
         profile.sim.noise.position_std_m > 0.0,
         "the flight must be noisy"
@@ -105,25 +112,67 @@ fn fly_sim3_in(mode: FlightMode, solver: SolverKind, tag: &str) {
         assert_eq!(f.settled_rms_m, l.settled_rms_m, "{}", l.name);
         assert_eq!(f.path_length_m, l.path_length_m, "{}", l.name);
     }
+    // The true figures are in the log's summary too.
+    let true_min = from_file.true_min_separation_m.expect("virtual drones");
+    assert!(
+        (true_min - truth.min_separation_m).abs() < 0.02,
+        "logged true minimum {true_min:.3} m, sampled {:.3} m",
+        truth.min_separation_m
+    );
+    for d in &from_file.drones {
+        // The true error adds the estimate's drift since the origin was set (the Flow deck
+        // model's random walk), which no controller on the estimate can see.
+        let e = d.worst_true_final_error_m.expect("truth logged");
+        assert!(e <= 0.1, "{}: true final error {e:.3} m", d.name);
+        // The live model check: a nominal drone's model describes it all flight.
+        eprintln!(
+            "{mode}: {} model RMS max {:?} m, true final error {e:.3} m",
+            d.name, d.model_rms_max_m
+        );
+        assert!(
+            d.model_rms_max_m.is_some(),
+            "{}: no model check logged",
+            d.name
+        );
+        assert_eq!(
+            d.model_warnings, 0,
+            "{}: model warning in a nominal flight",
+            d.name
+        );
+    }
     let _ = std::fs::remove_dir_all(dir);
+    (est_min, truth.min_separation_m)
 }
 
+/// On board; off board tracking the plan's states; off board on the loop's own model.
 #[test]
-fn sim3_swap_centralised_onboard() {
-    fly_sim3(SolverKind::Centralised, "sim3-central");
+fn sim3_swap_centralised_onboard_and_offboard() {
+    let on = fly_sim3(SolverKind::Centralised, "sim3-central");
+    let track = fly_sim3_in(
+        FlightMode::Offboard,
+        SolverKind::Centralised,
+        false,
+        "sim3-offboard",
+    );
+    let looped = fly_sim3_in(
+        FlightMode::Offboard,
+        SolverKind::Centralised,
+        true,
+        "sim3-offboard-loop",
+    );
+    eprintln!(
+        "sim-3 minimum separation, estimated / true: on-board {:.3} / {:.3} m, off-board tracking {:.3} / {:.3} m, off-board loop model {:.3} / {:.3} m",
+        on.0, on.1, track.0, track.1, looped.0, looped.1
+    );
+    assert!(
+        looped.0 >= track.0 - 0.002,
+        "the loop model's margin {:.3} m against tracking's {:.3} m",
+        looped.0,
+        track.0
+    );
 }
 
 #[test]
 fn sim3_swap_distributed_onboard() {
-    fly_sim3(SolverKind::Distributed, "sim3-admm");
-}
-
-/// Off-board: the host LQR tracks each drone's plan (position, velocity and tilt) in rate mode.
-#[test]
-fn sim3_swap_centralised_offboard() {
-    fly_sim3_in(
-        FlightMode::Offboard,
-        SolverKind::Centralised,
-        "sim3-offboard",
-    );
+    let _ = fly_sim3(SolverKind::Distributed, "sim3-admm");
 }

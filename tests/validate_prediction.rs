@@ -212,6 +212,7 @@ fn budget(pr: &Predictor, reduced: bool) -> Budget {
     let lag_s = rate_lag_s + 0.5 / 500.0 + 0.5 * PERIOD_S;
     let reduction_s = if reduced {
         pr.planning()
+            .expect("the on-board model is reduced")
             .reduction
             .iter()
             .map(|r| r.rms_1s[0])

@@ -17,7 +17,8 @@ use crate::model::ModelError;
 
 pub use config::{LqrConfig, ThrustMapKind};
 pub use offboard::{
-    LqrDesign, Measured, OffboardLqr, OffboardOutput, OffboardStatus, Reference, design,
+    LqrDesign, Measured, OffboardLqr, OffboardOutput, OffboardStatus, Reference, VelocityReference,
+    design,
 };
 pub use rpyt::{RateThrust, RpytSetpoint, firmware_targets, from_rpyt, to_rpyt, wire_payload};
 pub use thrust::ThrustMap;

@@ -147,6 +147,68 @@ pub fn design(vehicle: &VehicleParams, cfg: &LqrConfig) -> Result<LqrDesign, Con
     })
 }
 
+/// The planning model (6.9)–(6.11) of the off-board loop of `cfg` driven by velocity
+/// references through [`VelocityReference`] ([`crate::model::offboard_loop`]), discretised
+/// with step `t_s` seconds: what the planner predicts with in off-board mode.
+pub fn planning_model(
+    vehicle: &VehicleParams,
+    cfg: &LqrConfig,
+    t_s: f64,
+) -> Result<crate::model::OffboardPlanningModel, ControlError> {
+    let d = design(vehicle, cfg)?;
+    Ok(crate::model::offboard_planning_model(
+        vehicle,
+        &d.solution.k,
+        t_s,
+    )?)
+}
+
+/// The LQR's reference when the planner flies the drone off-board by velocity references
+/// u = [vx_ref, vy_ref] (6.11): a reference point p_r that integrates them (ṗ_r = u, Euler
+/// at the control tick), the reference velocity u, level attitude, height and yaw held — the
+/// loop [`crate::model::offboard_loop`] models. Starts at the drone's position when first
+/// stepped after a [`Self::reset`]. (A step of u steps the velocity error: the rate command
+/// jumps by K_v·Δu, at the planner's 0.7 m/s steps up to the rate limit.)
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VelocityReference {
+    position_m: Option<[f64; 2]>,
+}
+
+impl VelocityReference {
+    /// Forget the reference point (the planner stopped driving the drone).
+    pub fn reset(&mut self) {
+        self.position_m = None;
+    }
+
+    /// The reference point p_r, m, world frame (`None`: not driven).
+    pub fn position_m(&self) -> Option<[f64; 2]> {
+        self.position_m
+    }
+
+    /// The reference for this tick (from `from_m`, the drone's x/y position, m, if not
+    /// driven yet), then p_r advanced by `velocity_mps`·`dt_s`. Non-finite velocities or dt
+    /// hold p_r.
+    pub fn step(
+        &mut self,
+        from_m: [f64; 2],
+        velocity_mps: [f64; 2],
+        z_m: f64,
+        yaw_rad: f64,
+        dt_s: f64,
+    ) -> Reference {
+        let p = *self.position_m.get_or_insert(from_m);
+        let ok = velocity_mps.iter().all(|v| v.is_finite()) && dt_s.is_finite() && dt_s >= 0.0;
+        let v = if ok { velocity_mps } else { [0.0; 2] };
+        self.position_m = Some([p[0] + v[0] * dt_s, p[1] + v[1] * dt_s]);
+        Reference {
+            position_m: [p[0], p[1], z_m],
+            yaw_rad,
+            velocity_mps: [v[0], v[1], 0.0],
+            attitude_rad: [0.0; 2],
+        }
+    }
+}
+
 /// The off-board LQR/LQI controller of one drone.
 #[derive(Clone, Debug)]
 pub struct OffboardLqr {

@@ -6,11 +6,12 @@
 
 use std::collections::VecDeque;
 
-use crate::control::OffboardLqr;
+use crate::control::{OffboardLqr, VelocityReference};
 use crate::profile::DroneConfig;
 
 use super::bringup::DroneLink;
 use super::core::failsafe::{BatteryWatch, StaleWatch};
+use super::core::model_check::ModelCheck;
 use super::snapshot::{EstimatorView, LinkState};
 use super::telemetry::{StateSample, StatusSample};
 
@@ -56,6 +57,14 @@ pub struct DroneSlot {
     pub trail: VecDeque<[f64; 2]>,
     /// Off-board controller (present while flying off-board).
     pub lqr: Option<OffboardLqr>,
+    /// The live model check (built at take-off for the mode flown; `None` before).
+    pub model_check: Option<ModelCheck>,
+    /// Mission time of the last estimate the model check saw, and of its last log, s.
+    pub model_seen_t_s: f64,
+    pub model_logged_t_s: f64,
+    /// Off-board: the LQR's reference point while the planner drives the drone by velocity
+    /// references (the loop the off-board planning model describes).
+    pub velocity_ref: VelocityReference,
     /// Off-board drone handed to the firmware's own controller (stale telemetry).
     pub takeover: bool,
     /// Mission time of the last setpoint sent, s.
@@ -95,6 +104,10 @@ impl DroneSlot {
             command: String::new(),
             trail: VecDeque::new(),
             lqr: None,
+            velocity_ref: VelocityReference::default(),
+            model_check: None,
+            model_seen_t_s: f64::NEG_INFINITY,
+            model_logged_t_s: f64::NEG_INFINITY,
             takeover: false,
             last_setpoint_s: f64::NEG_INFINITY,
             stale_s,

@@ -1,7 +1,9 @@
 //! The control tick (100 Hz): for every airborne drone, the failsafes of this tick
 //! (geofence, stale telemetry), one step of its flight state machine
 //! ([`super::core::flight`]) and what that step asks for — a setpoint at the step's height
-//! (on-board hover setpoint from the plan or the hold law; off-board LQR), motors off at a
+//! (on-board hover setpoint from the plan or the hold law; off-board LQR on the plan — its
+//! states, or with the loop model its velocity input integrated into a reference point — or
+//! on the hold point), motors off at a
 //! confirmed touchdown, or the hand-over to the firmware's high-level landing.
 //!
 //! Units: m, m/s, rad; mission time s.
@@ -295,6 +297,7 @@ impl Mission {
                 Some(FlightChange::Airborne) | None => {}
             }
             let Some(z_ref) = step.z_ref_m else { continue };
+            self.check_model(i, now_s, state, z_ref);
             let phase = self.slots[i].flight;
             let slot = &self.slots[i];
             let planned = (phase == DroneFlight::Flying && self.planner_on && !self.obstacle_hold)
@@ -313,7 +316,8 @@ impl Mission {
             let slot = &self.slots[i];
             let cmd = if offboard && !slot.takeover {
                 let Some(st) = state else { continue };
-                let reference = self.offboard_reference(i, now_s, z_ref);
+                let reference =
+                    self.offboard_reference(i, now_s, [st.position_m[0], st.position_m[1]], z_ref);
                 let map = self.thrust_map;
                 let slot = &mut self.slots[i];
                 let Some(lqr) = slot.lqr.as_mut() else {
@@ -365,6 +369,9 @@ impl Mission {
         let slot = &mut self.slots[i];
         slot.touchdown_speed_mps = speed_mps;
         slot.lqr = None;
+        if let Some(c) = slot.model_check.as_mut() {
+            c.stop();
+        }
         slot.plan_cmd = None;
         // The touchdown in the log now, not at the next status sample (the mission may end
         // before it).
@@ -391,23 +398,43 @@ impl Mission {
         }
         let slot = &mut self.slots[i];
         slot.plan_cmd = None;
+        if let Some(c) = slot.model_check.as_mut() {
+            c.stop();
+        }
         slot.command = format!("firmware landing ({duration_s:.1} s)");
     }
 
-    /// The off-board LQR's reference for drone `i` at `now_s`, at height `z_ref`: while the
-    /// planner drives the drone, the plan's state interpolated a step ahead — position,
-    /// velocity and tilt, so the LQR tracks the planned trajectory with its velocity and
-    /// attitude as feed-forward instead of chasing positions; otherwise the hold point, at
-    /// rest, level.
-    pub(super) fn offboard_reference(&self, i: usize, now_s: f64, z_ref: f64) -> Reference {
+    /// The off-board LQR's reference for drone `i` (estimated x/y position `from_m`) at
+    /// `now_s`, at height `z_ref`. While the planner drives the drone: with the off-board
+    /// loop's own planning model (`[mpc] offboard_loop_model`), the plan's velocity input for
+    /// this period integrated into a reference point ([`crate::control::VelocityReference`]:
+    /// the loop that model describes); otherwise the plan's state interpolated a step ahead —
+    /// position, velocity and tilt, so the LQR tracks the planned trajectory with its
+    /// velocity and attitude as feed-forward. Not driven: the hold point, at rest, level.
+    pub(super) fn offboard_reference(
+        &mut self,
+        i: usize,
+        now_s: f64,
+        from_m: [f64; 2],
+        z_ref: f64,
+    ) -> Reference {
         use crate::model::PlanningModel as Pm;
-        let slot = &self.slots[i];
+        let loop_model = self.planner.model().nx()
+            == crate::model::offboard_loop::OFFBOARD_PLANNING_STATES.len();
         let t = self.planner.period_s();
+        let driven = self.planner_on && !self.obstacle_hold;
+        let slot = &mut self.slots[i];
         let yaw = slot.cfg.start_yaw_rad;
+        let flying = slot.flight == DroneFlight::Flying;
+        if loop_model && let Some(v) = slot.plan_cmd.filter(|_| driven && flying) {
+            return slot
+                .velocity_ref
+                .step(from_m, v, z_ref, yaw, CONTROL_PERIOD_S);
+        }
+        slot.velocity_ref.reset();
         let states = &slot.plan_states;
-        let planned = self.planner_on
-            && !self.obstacle_hold
-            && slot.flight == DroneFlight::Flying
+        let planned = driven
+            && flying
             && states.len() >= 2
             && states
                 .iter()

@@ -5,6 +5,10 @@
 //! computes the model-predicted response driven by the same references — off-board the
 //! nonlinear rigid body (4.1) closed by the same LQR ([`super::predict`]), on-board the
 //! 16-state closed-loop model (4.9) — and per-step metrics ([`super::step_metrics`]).
+//! The metrics are taken twice: on the drone's estimate (what the controller flies on, and
+//! all a real drone has; `stateEstimateZ` is logged at 1 mm resolution) and, for a virtual
+//! drone, on its true height from the simulator ([`super::truth`]) — the figure that says
+//! how well the drone really holds its height.
 //! Everything goes to the MCAP log (`/ladder`, `/<drone>/state`, `/<drone>/setpoint`, …).
 //!
 //! Units: m, s; the control loop runs at 100 Hz and reports its measured period jitter.
@@ -21,7 +25,7 @@ use tokio::sync::mpsc;
 
 use crate::control::{OffboardLqr, Reference, ThrustMap};
 use crate::link::LinkEnv;
-use crate::model::{LinearDiscrete, onboard_model};
+use crate::model::{LinearDiscrete, onboard_model_with_thrust_slope};
 use crate::profile::{FlightMode, LadderMode, Profile};
 use crate::record::types::{LadderSample, LadderStepMetrics, Setpoint};
 use crate::record::{
@@ -62,6 +66,8 @@ pub struct LadderStep {
     pub metrics: StepMetrics,
     /// RMS of measured − predicted height over the step, m.
     pub prediction_rms_m: Option<f64>,
+    /// The same metrics on the virtual drone's true height (`None`: a real drone).
+    pub true_metrics: Option<StepMetrics>,
 }
 
 /// The result of one ladder run (one mode).
@@ -72,14 +78,19 @@ pub struct LadderReport {
     pub mode: String,
     pub integral_action: bool,
     pub steps: Vec<LadderStep>,
-    /// Largest |error| after settling over the steps at or above 0.3 m, m.
+    /// Largest |error| after settling over the steps at or above 0.3 m, m (estimate).
     pub max_error_after_settling_m: Option<f64>,
+    /// The same on the virtual drone's true height, m (`None`: a real drone).
+    pub max_true_error_after_settling_m: Option<f64>,
     /// Control loop period: mean and worst deviation from 10 ms, ms.
     pub loop_period_mean_ms: f64,
     pub loop_jitter_max_ms: f64,
     /// (t s, reference m, measured m, predicted m) at 100 Hz.
     #[serde(skip)]
     pub trace: Vec<(f64, f64, f64, Option<f64>)>,
+    /// The virtual drone's true height at each `trace` sample, m (`None`: no truth).
+    #[serde(skip)]
+    pub true_heights_m: Vec<Option<f64>>,
     pub recording: Option<String>,
     /// Why the run is not usable (empty: fine).
     pub failures: Vec<String>,
@@ -138,9 +149,11 @@ async fn run_one(
         integral_action: mode == FlightMode::Offboard && profile.lqr.integral,
         steps: Vec::new(),
         max_error_after_settling_m: None,
+        max_true_error_after_settling_m: None,
         loop_period_mean_ms: 0.0,
         loop_jitter_max_ms: 0.0,
         trace: Vec::new(),
+        true_heights_m: Vec::new(),
         recording: None,
         failures: Vec::new(),
     };
@@ -402,9 +415,11 @@ async fn run_one(
         let predicted = prediction
             .as_ref()
             .and_then(|p| p.get((t / PERIOD_S).round() as usize).copied());
+        let true_z = truth.latest(&drone.name).map(|s| s.position_m[2]);
         report
             .trace
             .push((t, z_ref, state.position_m[2], predicted));
+        report.true_heights_m.push(true_z);
         book.log(
             tn,
             Record::Ladder(LadderSample {
@@ -414,6 +429,7 @@ async fn run_one(
                 reference_m: z_ref,
                 measured_m: state.position_m[2],
                 predicted_m: predicted,
+                true_m: true_z,
                 step: None,
             }),
         );
@@ -455,6 +471,7 @@ async fn run_one(
 
     // Metrics per step, from the trace.
     let mut worst = None::<f64>;
+    let mut worst_true = None::<f64>;
     for (k, &h) in heights.iter().enumerate() {
         let ts = if k == 0 {
             0.0
@@ -474,6 +491,17 @@ async fn run_one(
         let Some(m) = step_metrics(&samples, ts, from, h, lp.settle_band_m, steady_after) else {
             continue;
         };
+        let true_samples: Vec<(f64, f64)> = report
+            .trace
+            .iter()
+            .zip(&report.true_heights_m)
+            .filter(|((t, ..), _)| *t >= ts && *t < te)
+            .filter_map(|((t, ..), z)| z.map(|z| (*t, z)))
+            .collect();
+        // Truth for the whole step, or no true metrics (a real drone has none).
+        let true_metrics = (true_samples.len() == samples.len())
+            .then(|| step_metrics(&true_samples, ts, from, h, lp.settle_band_m, steady_after))
+            .flatten();
         let pred: Vec<f64> = report
             .trace
             .iter()
@@ -486,6 +514,10 @@ async fn run_one(
             worst = Some(worst.map_or(m.max_error_after_settling_m, |w| {
                 w.max(m.max_error_after_settling_m)
             }));
+            if let Some(tm) = &true_metrics {
+                let e = tm.max_error_after_settling_m;
+                worst_true = Some(worst_true.map_or(e, |w| w.max(e)));
+            }
         }
         let tn = clock.now_ns();
         book.log(
@@ -497,6 +529,7 @@ async fn run_one(
                 reference_m: h,
                 measured_m: samples.last().map_or(f64::NAN, |s| s.1),
                 predicted_m: None,
+                true_m: true_samples.last().map(|s| s.1),
                 step: Some(LadderStepMetrics {
                     step_index: k as u32,
                     from_m: m.from_m,
@@ -507,6 +540,12 @@ async fn run_one(
                     steady_state_error_m: m.steady_state_error_m,
                     max_error_after_settling_m: m.max_error_after_settling_m,
                     model_rms_error_m: prediction_rms_m,
+                    true_max_error_after_settling_m: true_metrics
+                        .as_ref()
+                        .map(|t| t.max_error_after_settling_m),
+                    true_steady_state_error_m: true_metrics
+                        .as_ref()
+                        .map(|t| t.steady_state_error_m),
                 }),
             }),
         );
@@ -514,9 +553,11 @@ async fn run_one(
             index: k,
             metrics: m,
             prediction_rms_m,
+            true_metrics,
         });
     }
     report.max_error_after_settling_m = worst;
+    report.max_true_error_after_settling_m = worst_true;
     report.loop_period_mean_ms = period_sum / periods.max(1) as f64;
     report.loop_jitter_max_ms = jitter_max;
     drop(link);
@@ -560,7 +601,10 @@ fn predicted_heights(
         }
         FlightMode::Onboard => {
             // The linear closed-loop model (4.9) from rest, z reference as its input.
-            let m = onboard_model(&profile.vehicle, &profile.firmware)
+            // With the thrust map the profile chooses, linearised at hover.
+            let slope = ThrustMap::new(profile.lqr.thrust_map, &profile.vehicle)
+                .slope_n_per_unit(profile.vehicle.hover_thrust_n());
+            let m = onboard_model_with_thrust_slope(&profile.vehicle, &profile.firmware, slope)
                 .discretise(PERIOD_S)
                 .ok()?;
             let n = m.a_d().nrows();
@@ -592,14 +636,15 @@ impl std::fmt::Display for LadderReport {
         )?;
         writeln!(
             f,
-            "  step  from→to m   rise s  overshoot %  settle s  ss error mm  max err after settle mm  model RMS mm"
+            "  step  from→to m   rise s  overshoot %  settle s  ss error mm  max err after settle mm  model RMS mm  true: ss error mm  max err mm"
         )?;
         let o = |v: Option<f64>, s: f64| v.map_or("-".to_string(), |x| format!("{:.2}", x * s));
         for s in &self.steps {
             let m = &s.metrics;
+            let t = s.true_metrics.as_ref();
             writeln!(
                 f,
-                "  {:>4}  {:.2}→{:.2}  {:>7}  {:>11.1}  {:>8}  {:>11.1}  {:>23.1}  {:>12}",
+                "  {:>4}  {:.2}→{:.2}  {:>7}  {:>11.1}  {:>8}  {:>11.1}  {:>23.1}  {:>12}  {:>17}  {:>10}",
                 s.index,
                 m.from_m,
                 m.to_m,
@@ -608,13 +653,16 @@ impl std::fmt::Display for LadderReport {
                 o(m.settling_time_s, 1.0),
                 m.steady_state_error_m * 1e3,
                 m.max_error_after_settling_m * 1e3,
-                o(s.prediction_rms_m, 1e3)
+                o(s.prediction_rms_m, 1e3),
+                o(t.map(|t| t.steady_state_error_m), 1e3),
+                o(t.map(|t| t.max_error_after_settling_m), 1e3),
             )?;
         }
         writeln!(
             f,
-            "  max height error after settling (≥ 0.30 m): {}",
-            o(self.max_error_after_settling_m, 1e3) + " mm"
+            "  max height error after settling (≥ 0.30 m): {} on the estimate, {} on the true height",
+            o(self.max_error_after_settling_m, 1e3) + " mm",
+            o(self.max_true_error_after_settling_m, 1e3) + " mm"
         )?;
         writeln!(
             f,

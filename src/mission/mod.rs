@@ -18,6 +18,7 @@ pub mod headless;
 pub mod inject;
 pub mod ladder;
 mod logging;
+mod model_watch;
 mod operator;
 mod plan_tick;
 pub mod planning;

@@ -71,11 +71,22 @@ impl Mission {
             Action::ToggleMode => match actions::toggle_mode(self.mode, &self.facts()) {
                 Ok(m) => {
                     self.mode = m;
+                    // The planner predicts with the new mode's loop from its next plan.
+                    let model = match self
+                        .plan_models
+                        .of(m, self.planner.config().offboard_loop_model)
+                    {
+                        Ok(model) => {
+                            self.planner.set_model(model.clone());
+                            "planning model: its closed loop".to_string()
+                        }
+                        Err(e) => format!("planning model: {e}; the planner cannot run"),
+                    };
                     self.event(
                         EventLevel::Info,
                         EventKind::Mode,
                         None,
-                        format!("mode: {m}"),
+                        format!("mode: {m} ({model})"),
                     );
                 }
                 Err(why) => self.event(EventLevel::Warning, EventKind::Mode, None, why),

@@ -16,6 +16,8 @@ impl Mission {
         if !self.planner_on || self.phase != Phase::Flying {
             return;
         }
+        let offboard_model = self.planner.model().nx()
+            == crate::model::offboard_loop::OFFBOARD_PLANNING_STATES.len();
         let inputs: Vec<AgentInput> = (0..self.slots.len())
             .filter_map(|i| {
                 let s = &self.slots[i];
@@ -23,13 +25,23 @@ impl Mission {
                     return None;
                 }
                 let st = s.fresh_state(now_s)?;
-                let x = crate::model::PlanningModel::state_from_measurement(
-                    st.position_m,
-                    st.velocity_mps,
-                    st.attitude_rad[0],
-                    st.attitude_rad[1],
-                    st.attitude_rad[2],
-                );
+                // The mode's planning state: off board the reference-point errors too.
+                let x = if offboard_model {
+                    crate::model::OffboardPlanningModel::state_from_measurement(
+                        st.position_m,
+                        st.velocity_mps,
+                        st.attitude_rad,
+                        s.velocity_ref.position_m(),
+                    )
+                } else {
+                    crate::model::PlanningModel::state_from_measurement(
+                        st.position_m,
+                        st.velocity_mps,
+                        st.attitude_rad[0],
+                        st.attitude_rad[1],
+                        st.attitude_rad[2],
+                    )
+                };
                 Some(AgentInput {
                     drone: i,
                     state: x.iter().copied().collect(),
@@ -65,7 +77,7 @@ impl Mission {
             for (k, (i, _)) in result.commands.iter().enumerate() {
                 // What the drones fly: a usable plan; else the fallback — the previous plan
                 // (kept, so it runs on shifted) or holding where each drone is. Off-board
-                // drones track the stored plan, so a rejected one must not replace it.
+                // drones fly its first input like on-board ones (`VelocityReference`).
                 let slot = &mut self.slots[*i];
                 if usable {
                     if let Some(a) = o.agents.get(k) {

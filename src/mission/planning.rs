@@ -20,6 +20,11 @@
 //! no CPU clock exists, the wall time. (The planner's own time-budget check stays on the wall
 //! clock.)
 //!
+//! The model the planner predicts with is the one of the mode being flown ([`ModeModels`]):
+//! the reduced on-board loop (6.9) on board; off board with `[mpc] offboard_loop_model` the
+//! off-board LQR loop's ([`crate::model::offboard_loop`]), else (6.9) too, the LQR tracking
+//! the plan's states; switching mode (on the floor) switches it.
+//!
 //! Units: m, m/s, ms for timings; world frame.
 
 use std::sync::Arc;
@@ -48,12 +53,79 @@ fn compute_ms(o: &PlanOutcome) -> f64 {
     if cpu > 0.0 { cpu } else { o.timings.total_ms }
 }
 
+/// The planning model of each flight mode, built once from the profile (an error in words
+/// when a mode's model cannot be built: the planner then refuses to run in that mode), and
+/// each mode's height loop at the control period for the live model check.
+#[derive(Clone, Debug)]
+pub struct ModeModels {
+    pub onboard: Result<PlanModel, String>,
+    pub offboard: Result<PlanModel, String>,
+    pub onboard_height: Result<crate::model::DiscreteStateSpace, String>,
+    pub offboard_height: Result<crate::model::DiscreteStateSpace, String>,
+}
+
+impl ModeModels {
+    /// Both models of `profile` at the planner's step `period_s`: (6.9) of the firmware's
+    /// loop with the profile's vehicle and gains, and the off-board LQR(I) loop's with its
+    /// `[lqr]` settings.
+    pub fn new(profile: &crate::profile::Profile, period_s: f64) -> Self {
+        use crate::model::height::{offboard_height_loop, onboard_height_loop};
+        let v = &profile.vehicle;
+        let dt = super::runner::CONTROL_PERIOD_S;
+        // On board with the thrust map the profile chooses, linearised at hover.
+        let slope = crate::control::ThrustMap::new(profile.lqr.thrust_map, v)
+            .slope_n_per_unit(v.hover_thrust_n());
+        let onboard_height = onboard_height_loop(v, &profile.firmware, slope)
+            .and_then(|m| m.discretise(dt))
+            .map_err(|e| e.to_string());
+        let offboard_height = crate::control::design(v, &profile.lqr)
+            .map_err(|e| e.to_string())
+            .and_then(|d| {
+                offboard_height_loop(v, &d.solution.k)
+                    .and_then(|m| m.discretise(dt))
+                    .map_err(|e| e.to_string())
+            });
+        Self {
+            onboard: PlanModel::crazyflie(v, &profile.firmware, period_s)
+                .map_err(|e| e.to_string()),
+            offboard: PlanModel::crazyflie_offboard(v, &profile.lqr, period_s)
+                .map_err(|e| e.to_string()),
+            onboard_height,
+            offboard_height,
+        }
+    }
+
+    /// The height loop of `mode` (live model check).
+    pub fn height(
+        &self,
+        mode: crate::profile::FlightMode,
+    ) -> &Result<crate::model::DiscreteStateSpace, String> {
+        match mode {
+            crate::profile::FlightMode::Onboard => &self.onboard_height,
+            crate::profile::FlightMode::Offboard => &self.offboard_height,
+        }
+    }
+
+    /// The model the planner uses in `mode`: off board the LQR loop's only with
+    /// `[mpc] offboard_loop_model` (`offboard_loop`), else (6.9).
+    pub fn of(
+        &self,
+        mode: crate::profile::FlightMode,
+        offboard_loop: bool,
+    ) -> &Result<PlanModel, String> {
+        match mode {
+            crate::profile::FlightMode::Offboard if offboard_loop => &self.offboard,
+            _ => &self.onboard,
+        }
+    }
+}
+
 /// One agent's input to a planning call.
 #[derive(Clone, Debug)]
 pub struct AgentInput {
     /// Index of the drone in the profile.
     pub drone: usize,
-    /// Planning state (model order: x, y, vx, vy, pitch, roll).
+    /// Planning state (model order: x, y, vx, vy, pitch, roll; off board then e_x, e_y).
     pub state: Vec<f64>,
     pub target_m: [f64; 2],
 }
@@ -126,6 +198,22 @@ impl PlannerLink {
 
     pub fn solver(&self) -> SolverKind {
         self.config.solver
+    }
+
+    /// The model the planner predicts with.
+    pub fn model(&self) -> &PlanModel {
+        &self.model
+    }
+
+    /// Switch the planning model (the flight mode changed); the next tick builds a new
+    /// planner. Returns true if it changed.
+    pub fn set_model(&mut self, model: PlanModel) -> bool {
+        if self.model == model {
+            return false;
+        }
+        self.model = model;
+        self.stop();
+        true
     }
 
     /// Switch the solver; the next tick builds a new planner.

@@ -32,7 +32,7 @@ use super::exits::{ExitRequest, ExitWatch};
 use super::fleet::{DroneFlight, DroneSlot};
 use super::guard::FleetGuard;
 use super::inject::InjectedFault;
-use super::planning::PlannerLink;
+use super::planning::{ModeModels, PlannerLink};
 use super::separation::SeparationMonitor;
 use super::simfleet::SimFleet;
 use super::snapshot::{Action, EventLevel, EventLine, LinkState, Phase, Snapshot};
@@ -130,6 +130,8 @@ pub(super) struct Mission {
     pub slots: Vec<DroneSlot>,
     pub phase: Phase,
     pub mode: FlightMode,
+    /// The planning model of each mode; the planner uses the one of `mode`.
+    pub plan_models: ModeModels,
     pub planner: PlannerLink,
     pub planner_on: bool,
     pub formation: Option<usize>,
@@ -241,8 +243,8 @@ pub async fn run(
             _ => None,
         }),
     );
-    let model = PlanModel::crazyflie(&profile.vehicle, &profile.firmware, mpc.period_s)
-        .map_err(|e| e.to_string());
+    let models = ModeModels::new(&profile, mpc.period_s);
+    let model = models.of(opts.mode, mpc.offboard_loop_model).clone();
     let mut m = Mission {
         thrust_map: ThrustMap::new(profile.lqr.thrust_map, &profile.vehicle),
         separation: SeparationMonitor::new(
@@ -268,6 +270,7 @@ pub async fn run(
             opts.virtual_time,
         ),
         mode: opts.mode,
+        plan_models: models,
         profile,
         clock,
         phase: Phase::Connecting,
@@ -304,7 +307,10 @@ pub async fn run(
             EventLevel::Error,
             EventKind::Error,
             None,
-            format!("planning model: {e}; the planner cannot run"),
+            format!(
+                "planning model ({}): {e}; the planner cannot run",
+                opts.mode
+            ),
         );
     }
     if !m.profile.shelved.is_empty() {

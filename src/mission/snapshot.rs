@@ -164,6 +164,11 @@ pub struct PlannerView {
     /// Results over the time budget (flown as the fallback).
     pub over_budget: u64,
     pub period_ms: f64,
+    /// The live model check per airborne drone: (name, RMS of measured − predicted over
+    /// the window m, warning raised) — `mission::core::model_check`.
+    pub model: Vec<(String, Option<f64>, bool)>,
+    /// The model check's warning threshold, m.
+    pub model_threshold_m: f64,
 }
 
 /// Alarm level of the separation monitor.

@@ -43,6 +43,7 @@ pub const SIM_FAULTS: FaultConfig = FaultConfig {
     cut_at_s: None,
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
+    mass_scale: 1.0,
 };
 
 /// The UDP links' faults in the soak.
@@ -54,6 +55,7 @@ pub const UDP_FAULTS: FaultConfig = FaultConfig {
     cut_at_s: None,
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
+    mass_scale: 1.0,
 };
 
 /// Which link the soak flies through.

@@ -98,12 +98,22 @@ impl TruthWatch {
                     velocity_mps: Vector3::from_array(t.velocity_mps),
                     on_ground: t.on_ground,
                     motors_off: t.motor_cmd == [0; 4],
+                    motor_cmd: t.motor_cmd,
                     supervisor_state: format!("{:?}", t.supervisor),
                 },
             });
             d.last = Some(t);
         }
         out
+    }
+
+    /// The last true state sampled of drone `name` (`None`: not a watched virtual drone, or
+    /// not sampled yet).
+    pub fn latest(&self, name: &str) -> Option<&TruthState> {
+        self.drones
+            .iter()
+            .find(|d| d.name == name)
+            .and_then(|d| d.last.as_ref())
     }
 
     /// True if every watched drone is at rest on the floor with its motors off.

@@ -90,6 +90,22 @@ impl Mission {
                 deadline_misses: self.planner.deadline_misses,
                 over_budget: self.planner.over_budget,
                 period_ms: self.planner.period_s() * 1e3,
+                model: self
+                    .slots
+                    .iter()
+                    .filter_map(|s| {
+                        let c = s
+                            .model_check
+                            .as_ref()
+                            .filter(|c| c.running() && c.judging())?;
+                        Some((
+                            s.cfg.name.clone(),
+                            c.residual().map(|r| r.total_m),
+                            c.warned(),
+                        ))
+                    })
+                    .collect(),
+                model_threshold_m: self.profile.flight.model_check_rms_m,
             },
             separations: self.separation.view().clone(),
             events: self.events.clone(),

@@ -3,6 +3,9 @@
 //! - [`hover`]: the outer-loop hover model (4.7a)/(4.8a), 9 states, thrust + body-rate inputs;
 //! - [`onboard`]: the full on-board closed loop (4.9), 16 states, reference inputs;
 //! - [`planning`]: the reduced per-axis planning model (6.9)–(6.11) for the MPC;
+//! - [`height`]: each mode's height loop, for the live model check;
+//! - [`offboard_loop`]: the off-board LQR (4.12) loop driven by velocity references, and its
+//!   x/y planning model (6.9)–(6.11) plus the host's reference-point errors;
 //! - [`c2d`] (ZOH discretisation), [`dare`] / [`care`] (Riccati, (6.31) and (4.12)),
 //!   [`simulate`] and small linear-algebra helpers;
 //! - [`report`]: everything above as one printable / JSON report (`cfswarm model`);
@@ -14,8 +17,10 @@
 
 mod c2d;
 mod error;
+pub mod height;
 pub mod hover;
 mod linalg;
+pub mod offboard_loop;
 pub mod onboard;
 pub mod planning;
 mod report;
@@ -30,7 +35,8 @@ pub use hover::hover_model;
 pub use linalg::{
     eigenvalues, lyapunov_continuous, lyapunov_discrete, max_real_part, spectral_radius,
 };
-pub use onboard::onboard_model;
+pub use offboard_loop::{OffboardPlanningModel, offboard_loop, offboard_planning_model};
+pub use onboard::{onboard_model, onboard_model_with_thrust_slope};
 pub use planning::{AxisReduction, PlanningModel, planning_model};
 pub use report::{LqrSection, ModelReport, ModelSection, report};
 pub use riccati::{

@@ -23,7 +23,10 @@
 //! Firmware units converted here, from [`FirmwareGains`] and [`VehicleParams`]:
 //! velocity-x/y PID outputs are degrees, attitude PIDs map degrees to deg/s; velocity-z
 //! output × `thrust_scale` (1000) is 16-bit thrust, and thrust → newtons uses the linear map
-//! of current firmware, 4 · `thrust_max_per_motor_n` / 65535 N per unit. The firmware keeps
+//! of current firmware, 4 · `thrust_max_per_motor_n` / 65535 N per unit ([`onboard_model`]),
+//! or the slope at hover of whichever map the profile chooses
+//! ([`onboard_model_with_thrust_slope`], `control::ThrustMap::slope_n_per_unit`: Förster's
+//! quadratic is about 9 % steeper at hover). The firmware keeps
 //! pitch with the legacy sign (nose up positive): its velocity-x PID output is negated into a
 //! legacy pitch target, compared with the negated pitch estimate, and its rate loop tracks
 //! −gyro.y; the three negations cancel, so in true signs θ_t = +PID_vx and ω_y = PI(θ_t − θ).
@@ -111,8 +114,19 @@ fn pi(kp: f64, e: Sig, ki: f64, xi: usize) -> Sig {
     e.scale(kp).add(Sig::unit(xi).scale(ki))
 }
 
-/// The 16-state on-board closed-loop model (4.9), built from the firmware's gains.
+/// The 16-state on-board closed-loop model (4.9), built from the firmware's gains, with the
+/// linear thrust map of current firmware.
 pub fn onboard_model(vehicle: &VehicleParams, gains: &FirmwareGains) -> StateSpace {
+    onboard_model_with_thrust_slope(vehicle, gains, newtons_per_thrust_unit(vehicle))
+}
+
+/// [`onboard_model`] with the thrust map linearised at hover to `newtons_per_unit` (N of
+/// total thrust per unit of 16-bit command).
+pub fn onboard_model_with_thrust_slope(
+    vehicle: &VehicleParams,
+    gains: &FirmwareGains,
+    newtons_per_unit: f64,
+) -> StateSpace {
     use idx::*;
     let rad = std::f64::consts::PI / 180.0;
     let deg = 1.0 / rad;
@@ -125,7 +139,7 @@ pub fn onboard_model(vehicle: &VehicleParams, gains: &FirmwareGains) -> StateSpa
     let vz_ref = pi(gains.pos_z.kp, e_z, gains.pos_z.ki, XI_Z);
     let e_vz = vz_ref.sub(s(h::VZ));
     let thrust_units = pi(gains.vel_z.kp, e_vz, gains.vel_z.ki, XI_VZ).scale(gains.thrust_scale);
-    let thrust_n = thrust_units.scale(newtons_per_thrust_unit(vehicle));
+    let thrust_n = thrust_units.scale(newtons_per_unit);
 
     // x (Figure 4.4): velocity-x PI (m/s → deg), negated into the legacy pitch target; the
     // attitude PI runs on legacy pitch (deg → deg/s) and the rate loop tracks −gyro.y.

@@ -211,45 +211,86 @@ fn reduce_axis(
     full: &StateSpace,
     axis: &AxisChain,
 ) -> Result<(DMatrix<f64>, DMatrix<f64>, AxisReduction), ModelError> {
-    let ch = axis.chain;
-    // The axis must be decoupled from every other state and reference.
-    for &i in &ch {
-        let coupled = (0..full.n_states()).any(|j| !ch.contains(&j) && full.a[(i, j)] != 0.0)
-            || (0..full.n_inputs()).any(|j| j != axis.input && full.b[(i, j)] != 0.0);
+    let (an, bn) = axis_chain(full, &axis.chain, axis.input, axis.name)?;
+    reduce_chain(axis.name, &an, &bn)
+}
+
+/// The sub-system of `full` on the states `chain` (position, velocity, tilt, then the hidden
+/// states) driven by input `input`; an error if the chain is coupled to any other state or
+/// input.
+pub(super) fn axis_chain(
+    full: &StateSpace,
+    chain: &[usize],
+    input: usize,
+    name: &'static str,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+    for &i in chain {
+        let coupled = (0..full.n_states()).any(|j| !chain.contains(&j) && full.a[(i, j)] != 0.0)
+            || (0..full.n_inputs()).any(|j| j != input && full.b[(i, j)] != 0.0);
         if coupled {
             return Err(ModelError::Unstable {
                 what: "planning model",
-                reason: format!(
-                    "axis {} of the on-board model is coupled to other axes",
-                    axis.name
-                ),
+                reason: format!("axis {name} of the closed-loop model is coupled to other axes"),
             });
         }
     }
-    let a5 = DMatrix::from_fn(5, 5, |i, j| full.a[(ch[i], ch[j])]);
-    let b5 = DMatrix::from_fn(5, 1, |i, _| full.b[(ch[i], axis.input)]);
-    let (d, gamma) = (-a5[(1, 1)], a5[(1, 2)]);
+    let n = chain.len();
+    Ok((
+        DMatrix::from_fn(n, n, |i, j| full.a[(chain[i], chain[j])]),
+        DMatrix::from_fn(n, 1, |i, _| full.b[(chain[i], input)]),
+    ))
+}
+
+/// Reduce one axis chain (`an`: n × n with state 0 the position, 1 the velocity, 2 the
+/// tilt, 3.. the loop's hidden states (integrators, reference errors); `bn`: n × 1) to the
+/// 3-state [p, v, θ] model of the module docs; returns (A, B) and the reduction record.
+pub(super) fn reduce_chain(
+    name: &'static str,
+    an: &DMatrix<f64>,
+    bn: &DMatrix<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>, AxisReduction), ModelError> {
+    let n = an.nrows();
+    if n < 3 || an.ncols() != n || bn.nrows() != n || bn.ncols() != 1 {
+        return Err(ModelError::Dimension {
+            what: "planning model axis chain",
+            expected: "n × n and n × 1, n ≥ 3".into(),
+            got: format!(
+                "{}×{} and {}×{}",
+                an.nrows(),
+                an.ncols(),
+                bn.nrows(),
+                bn.ncols()
+            ),
+        });
+    }
+    let (d, gamma) = (-an[(1, 1)], an[(1, 2)]);
     if gamma == 0.0 {
         return Err(ModelError::Unstable {
             what: "planning model",
-            reason: format!("axis {}: tilt does not accelerate the drone", axis.name),
+            reason: format!("axis {name}: tilt does not accelerate the drone"),
         });
     }
-    // Stable part: everything but the position integrator (column 0 of a5 is zero).
-    let stable = a5.view((1, 1), (4, 4)).into_owned();
+    if (0..n).any(|i| an[(i, 0)] != 0.0) || an[(0, 1)] != 1.0 {
+        return Err(ModelError::Unstable {
+            what: "planning model",
+            reason: format!("axis {name}: the position is not a pure integrator of the velocity"),
+        });
+    }
+    // Stable part: everything but the position integrator (column 0 is zero).
+    let stable = an.view((1, 1), (n - 1, n - 1)).into_owned();
     let ev = eigenvalues(&stable)?;
     if let Some(l) = ev.iter().find(|l| l.re >= 0.0) {
         return Err(ModelError::Unstable {
             what: "planning model",
             reason: format!(
-                "axis {}: the on-board velocity loop has an eigenvalue {:.4}{:+.4}i with Re ≥ 0",
-                axis.name, l.re, l.im
+                "axis {name}: the velocity loop has an eigenvalue {:.4}{:+.4}i with Re ≥ 0",
+                l.re, l.im
             ),
         });
     }
     let steps_3s = (3.0 / EVAL_DT_S).round() as usize;
     let steps_1s = (1.0 / EVAL_DT_S).round() as usize;
-    let full_d = discrete(&a5, &b5)?;
+    let full_d = discrete(an, bn)?;
     let y_full = step_response(&full_d, 0, 1.0, steps_3s)?;
     let scale = ev.iter().map(|l| l.norm()).fold(1.0, f64::max);
     // Best (error, i, j, β) over all real or complex-conjugate pairs.
@@ -286,7 +327,7 @@ fn reduce_axis(
     let Some((_, i, j, beta)) = best else {
         return Err(ModelError::Unstable {
             what: "planning model",
-            reason: format!("axis {}: no real or complex-conjugate pole pair", axis.name),
+            reason: format!("axis {name}: no real or complex-conjugate pole pair"),
         });
     };
     let (li, lj) = (ev[i], ev[j]);
@@ -295,7 +336,7 @@ fn reduce_axis(
     let y_red = step_response(&discrete(&a3, &b3)?, 0, 1.0, steps_3s)?;
     let rms = |n: usize| [0, 1, 2].map(|s| rms_difference(&y_full, &y_red, s, s, n + 1));
     let record = AxisReduction {
-        axis: axis.name,
+        axis: name,
         tilt_decay_per_s: a,
         reference_gain_rad_per_m: beta,
         velocity_gain_rad_per_m: kappa,
@@ -337,11 +378,24 @@ pub fn planning_model(
         return Err(ModelError::SampleTime { t_s });
     }
     let full = onboard_model(vehicle, gains);
+    let x = reduce_axis(&full, &AXES[0])?;
+    let y = reduce_axis(&full, &AXES[1])?;
+    assemble([x, y], t_s)
+}
+
+/// The 6-state planning model from the reduced x and y axes ([p, v, θ] each, one input),
+/// discretised (ZOH) with step `t_s`.
+pub(super) fn assemble(
+    axes: [(DMatrix<f64>, DMatrix<f64>, AxisReduction); 2],
+    t_s: f64,
+) -> Result<PlanningModel, ModelError> {
+    if !(t_s.is_finite() && t_s > 0.0) {
+        return Err(ModelError::SampleTime { t_s });
+    }
     let mut a_c = DMatrix::<f64>::zeros(6, 6);
     let mut b_c = DMatrix::<f64>::zeros(6, 2);
     let mut records = Vec::with_capacity(2);
-    for axis in &AXES {
-        let (a3, b3, record) = reduce_axis(&full, axis)?;
+    for (axis, (a3, b3, record)) in AXES.iter().zip(axes) {
         let rows = axis.plan_rows;
         for i in 0..3 {
             for j in 0..3 {

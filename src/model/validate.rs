@@ -1,7 +1,10 @@
 //! Prediction error of the linear models against a flown trace: from one observed state,
-//! run the reduced planning model (6.9) and the full on-board model (4.9) open loop under
-//! the same x/y velocity references the drone was sent, and measure how far their x/y
-//! positions and velocities stray from what was observed afterwards.
+//! run the reduced planning model (6.9) and the full closed loop it was reduced from open
+//! loop under the same x/y velocity references the drone was sent, and measure how far their
+//! x/y positions and velocities stray from what was observed afterwards. Two loops: on
+//! board, the firmware's PID cascade (4.9) ([`Predictor::new`]); off board, the host LQR
+//! (4.12) driven by velocity references ([`Predictor::offboard`],
+//! [`super::offboard_loop`]).
 //!
 //! This is the check behind the planner's use of (6.9): the MPC predicts exactly this way
 //! (initial state from the estimate, references as inputs). The flights that produce the
@@ -12,19 +15,22 @@
 //! Inputs are world-frame velocity references (m/s), one per sample period `t_s`, held
 //! between samples (ZOH, as the setpoint stream holds them). The models are written at yaw 0;
 //! both are rotation-invariant in x/y once the tilt is rotated into the world frame
-//! ([`PlanningModel::state_from_measurement`]), so any heading works. The full model starts
-//! with its seven controller integrators at zero deviation (they are not observable from the
-//! telemetry) and its height and yaw references at the observed height and yaw.
+//! ([`PlanningModel::state_from_measurement`]), so any heading works. The full on-board model
+//! starts with its seven controller integrators at zero deviation (they are not observable
+//! from the telemetry) and its height and yaw references at the observed height and yaw; the
+//! full off-board loop with its reference point at the observed position (e = 0, as
+//! `control::VelocityReference` starts) and its integral held.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 use super::hover::idx as h;
+use super::offboard_loop::{offboard_loop, offboard_planning_model};
 use super::onboard::{idx as o, onboard_model};
 use super::planning::idx as p;
 use super::simulate::simulate;
 use super::state_space::DiscreteStateSpace;
-use super::{ModelError, PlanningModel, planning_model};
+use super::{ModelError, OffboardPlanningModel, PlanningModel, planning_model};
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
 /// One observed state (an estimate or the truth), SI, world frame.
@@ -69,11 +75,29 @@ pub struct PredictionError {
     pub samples: usize,
 }
 
+/// Which closed loop the full model is.
+#[derive(Clone, Debug)]
+enum FullLoop {
+    /// (4.9): 16 states, inputs [z_ref, vx_ref, vy_ref, yaw_ref].
+    Onboard(DiscreteStateSpace),
+    /// The off-board LQR loop: 12 or 15 states, inputs [vx_ref, vy_ref].
+    Offboard(DiscreteStateSpace),
+}
+
+/// The planning model of a [`Predictor`].
+#[derive(Clone, Debug)]
+enum Planning {
+    /// (6.9) reduced from (4.9).
+    Onboard(PlanningModel),
+    /// The off-board loop's x/y model, reference-point errors included.
+    Offboard(OffboardPlanningModel),
+}
+
 /// Both models, discretised (ZOH) at the trace's sample period.
 #[derive(Clone, Debug)]
 pub struct Predictor {
-    planning: PlanningModel,
-    onboard: DiscreteStateSpace,
+    planning: Planning,
+    full: FullLoop,
 }
 
 impl Predictor {
@@ -85,17 +109,42 @@ impl Predictor {
     ) -> Result<Self, ModelError> {
         let planning = planning_model(vehicle, gains, t_s)?;
         let onboard = onboard_model(vehicle, gains).discretise(t_s)?;
-        Ok(Self { planning, onboard })
+        Ok(Self {
+            planning: Planning::Onboard(planning),
+            full: FullLoop::Onboard(onboard),
+        })
+    }
+
+    /// The off-board pair: the planning model of the LQR loop with gain `k`
+    /// ([`offboard_planning_model`]) and that loop itself (integral held), step `t_s`. Both
+    /// start with the reference point at the observed position (e = 0).
+    pub fn offboard(
+        vehicle: &VehicleParams,
+        k: &DMatrix<f64>,
+        t_s: f64,
+    ) -> Result<Self, ModelError> {
+        let planning = offboard_planning_model(vehicle, k, t_s)?;
+        let full = offboard_loop(vehicle, k, true)?.discretise(t_s)?;
+        Ok(Self {
+            planning: Planning::Offboard(planning),
+            full: FullLoop::Offboard(full),
+        })
     }
 
     /// Sample period, s.
     pub fn t_s(&self) -> f64 {
-        self.planning.t_s
+        match &self.planning {
+            Planning::Onboard(m) => m.t_s,
+            Planning::Offboard(m) => m.t_s,
+        }
     }
 
-    /// The reduced planning model used.
-    pub fn planning(&self) -> &PlanningModel {
-        &self.planning
+    /// The reduced on-board planning model (6.9) used (`None` off board: not reduced).
+    pub fn planning(&self) -> Option<&PlanningModel> {
+        match &self.planning {
+            Planning::Onboard(m) => Some(m),
+            Planning::Offboard(_) => None,
+        }
     }
 
     /// The reduced model (6.9) from `x0` under `inputs` ([vx_ref, vy_ref] m/s, world):
@@ -106,10 +155,28 @@ impl Predictor {
         inputs: &[[f64; 2]],
     ) -> Result<Vec<PlanarState>, ModelError> {
         let [roll, pitch, yaw] = x0.attitude_rad;
-        let s0 =
-            PlanningModel::state_from_measurement(x0.position_m, x0.velocity_mps, roll, pitch, yaw);
         let u: Vec<DVector<f64>> = inputs.iter().map(|v| DVector::from_row_slice(v)).collect();
-        let xs = simulate(&self.planning, &s0, &u)?;
+        let xs = match &self.planning {
+            Planning::Onboard(m) => {
+                let s0 = PlanningModel::state_from_measurement(
+                    x0.position_m,
+                    x0.velocity_mps,
+                    roll,
+                    pitch,
+                    yaw,
+                );
+                simulate(m, &s0, &u)?
+            }
+            Planning::Offboard(m) => {
+                let s0 = OffboardPlanningModel::state_from_measurement(
+                    x0.position_m,
+                    x0.velocity_mps,
+                    x0.attitude_rad,
+                    None,
+                );
+                simulate(m, &s0, &u)?
+            }
+        };
         Ok(xs
             .iter()
             .map(|s| PlanarState {
@@ -119,8 +186,9 @@ impl Predictor {
             .collect())
     }
 
-    /// The full on-board model (4.9) from `x0` (controller integrators at zero deviation,
-    /// height and yaw references held at `x0`'s) under `inputs`: `inputs.len() + 1` states.
+    /// The full closed loop from `x0` under `inputs`: `inputs.len() + 1` states. On board
+    /// (4.9): controller integrators at zero deviation, height and yaw references held at
+    /// `x0`'s; off board: reference point at `x0` (e = 0), integral held at zero.
     pub fn full(
         &self,
         x0: &ObservedState,
@@ -129,7 +197,10 @@ impl Predictor {
         let [roll, pitch, yaw] = x0.attitude_rad;
         let tilt =
             PlanningModel::state_from_measurement(x0.position_m, x0.velocity_mps, roll, pitch, yaw);
-        let mut s0 = DVector::<f64>::zeros(self.onboard.a_d.nrows());
+        let model = match &self.full {
+            FullLoop::Onboard(m) | FullLoop::Offboard(m) => m,
+        };
+        let mut s0 = DVector::<f64>::zeros(model.a_d.nrows());
         s0[h::X] = x0.position_m[0];
         s0[h::Y] = x0.position_m[1];
         s0[h::Z] = x0.position_m[2];
@@ -140,18 +211,24 @@ impl Predictor {
         s0[h::ROLL] = tilt[p::ROLL];
         // Yaw in the heading frame: zero deviation from its (held) reference.
         s0[h::YAW] = 0.0;
+        let onboard = matches!(self.full, FullLoop::Onboard(_));
         let u: Vec<DVector<f64>> = inputs
             .iter()
             .map(|v| {
-                let mut u = DVector::zeros(self.onboard.b_d.ncols());
-                u[o::U_Z_REF] = x0.position_m[2];
-                u[o::U_VX_REF] = v[0];
-                u[o::U_VY_REF] = v[1];
-                u[o::U_YAW_REF] = 0.0;
-                u
+                if onboard {
+                    let mut u = DVector::zeros(model.b_d.ncols());
+                    u[o::U_Z_REF] = x0.position_m[2];
+                    u[o::U_VX_REF] = v[0];
+                    u[o::U_VY_REF] = v[1];
+                    u[o::U_YAW_REF] = 0.0;
+                    u
+                } else {
+                    // Off board the height error e_z starts at zero (held reference).
+                    DVector::from_row_slice(v)
+                }
             })
             .collect();
-        let xs = simulate(&self.onboard, &s0, &u)?;
+        let xs = simulate(model, &s0, &u)?;
         Ok(xs
             .iter()
             .map(|s| PlanarState {

@@ -138,6 +138,13 @@ pub struct MpcConfig {
     pub fallback_max_deviation_m: f64,
     /// Optional arena; none by default.
     pub arena: Option<ArenaBounds>,
+    /// Off board, plan with the off-board LQR loop's own model and fly its velocity inputs
+    /// through a host reference point (`model::offboard_loop`, `control::VelocityReference`)
+    /// instead of tracking the plan's states on the on-board model (6.9). Off by default:
+    /// it keeps Δ with three drones (sim-3 0.354 m against 0.345 m) but not with ten — the
+    /// larger model overruns the centralised planner's budget and the velocity steps the
+    /// LQR's rate limit (README, Known limits).
+    pub offboard_loop_model: bool,
 }
 
 impl Default for MpcConfig {
@@ -162,6 +169,7 @@ impl Default for MpcConfig {
             time_budget_ms: 80.0,
             fallback_max_deviation_m: 0.1,
             arena: None,
+            offboard_loop_model: false,
         }
     }
 }

@@ -3,7 +3,9 @@
 //!
 //! The planner is written against any such model: it only needs to know which two states are
 //! the x/y position (metres, world frame) and which two are the x/y velocity (m/s). The live
-//! console uses the reduced Crazyflie model (6.9)–(6.11) from [`crate::model`]; tests also use
+//! console uses the reduced Crazyflie model (6.9)–(6.11) from [`crate::model`] of the mode
+//! being flown — the on-board PID loop (4.9) or the off-board LQR loop (4.12) driven by
+//! velocity references ([`crate::model::offboard_loop`]); tests also use
 //! the double integrator (6.2). Position states must be pure integrators (the columns of A_d
 //! for them are unit vectors), so that any target position at rest is an equilibrium with
 //! zero input, which the reference r (target position, all other states zero) relies on.
@@ -102,6 +104,20 @@ impl PlanModel {
         let m = crate::model::planning_model(vehicle, gains, step_s)
             .map_err(|e| PlanError::Model(e.to_string()))?;
         Self::from_planning(&m)
+    }
+
+    /// The planning model of the off-board loop: the host LQR(I) of `lqr` driven by
+    /// velocity references ([`crate::control::offboard::planning_model`]): the states of
+    /// [`Self::crazyflie`] plus the reference-point errors [e_x, e_y], same inputs,
+    /// discretised with step `step_s`.
+    pub fn crazyflie_offboard(
+        vehicle: &crate::vehicle::VehicleParams,
+        lqr: &crate::control::LqrConfig,
+        step_s: f64,
+    ) -> Result<Self, PlanError> {
+        let m = crate::control::offboard::planning_model(vehicle, lqr, step_s)
+            .map_err(|e| PlanError::Model(e.to_string()))?;
+        Self::new(m.a_d, m.b_d, [0, 1], [2, 3], m.t_s)
     }
 
     /// The planar double integrator (6.2): state [x, y, vx, vy], input [ax, ay] (m/s²).

@@ -247,6 +247,11 @@ pub struct FlightConfig {
     /// motors off rather than the firmware's level-out. Firmware `supervisor.c`
     /// (`supervisorRequestEmergencyStopWatchdog`, 1000 ms); cannot be disarmed until reboot.
     pub emergency_stop_watchdog: bool,
+    /// The live model check (`mission::core::model_check`): RMS window, s.
+    pub model_check_window_s: f64,
+    /// The model check warns when the RMS of (measured − predicted) position over the
+    /// window exceeds this, m.
+    pub model_check_rms_m: f64,
 }
 
 impl Default for FlightConfig {
@@ -264,6 +269,8 @@ impl Default for FlightConfig {
             setpoint_rate_hz: 20.0,
             reach_tolerance_m: 0.05,
             emergency_stop_watchdog: false,
+            model_check_window_s: 1.0,
+            model_check_rms_m: 0.03,
         }
     }
 }
@@ -426,6 +433,22 @@ impl FlightConfig {
             "m",
         );
         check_range(p, "flight.plan_margin_m", self.plan_margin_m, 0.0, 0.5, "m");
+        check_range(
+            p,
+            "flight.model_check_window_s",
+            self.model_check_window_s,
+            0.2,
+            10.0,
+            "s",
+        );
+        check_range(
+            p,
+            "flight.model_check_rms_m",
+            self.model_check_rms_m,
+            0.005,
+            1.0,
+            "m",
+        );
         check_range(p, "flight.height_m", self.height_m, 0.2, 3.0, "m");
         check_range(p, "flight.takeoff_s", self.takeoff_s, 0.5, 20.0, "s");
         check_range(p, "flight.land_s", self.land_s, 0.5, 20.0, "s");

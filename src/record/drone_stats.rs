@@ -1,5 +1,6 @@
 //! Per-drone statistics for [`super::FlightStats`]: path length, target segments and their
-//! tracking error (defined in [`super::summary`]), battery minimum, link quality.
+//! tracking error (defined in [`super::summary`]; on the estimate, and on a virtual drone's
+//! true position where `/<drone>/truth` is logged), battery minimum, link quality.
 //!
 //! Units: metres, seconds (`*_s`), ns log times inside.
 
@@ -19,6 +20,8 @@ struct Segment {
     samples: u64,
     last_ns: Option<Nanos>,
     last_error_m: Option<f64>,
+    /// The last true position's distance from the target (virtual drones only), m.
+    last_true_error_m: Option<f64>,
     settled_since_ns: Option<Nanos>,
     settled_sq_sum: f64,
     settled_n: u64,
@@ -45,6 +48,10 @@ pub(super) struct DroneAcc {
     min_battery_v: Option<f64>,
     touchdown_speed_mps: Option<f64>,
     link: Option<LinkAcc>,
+    /// The live model check: largest RMS seen, m; warnings raised; warning state now.
+    model_rms_max_m: Option<f64>,
+    model_warnings: u64,
+    model_warned: bool,
 }
 
 /// True for targets the drone is sent to fly to (formation, manual, ladder, …), false for
@@ -102,6 +109,27 @@ impl DroneAcc {
                 seg.settled_n = 0;
             }
         }
+    }
+
+    /// A virtual drone's true position (simulator): the current segment's true error.
+    pub(super) fn on_truth(&mut self, p: Vector3) {
+        if !finite3(&p) {
+            return;
+        }
+        if let Some(seg) = self.segments.last_mut() {
+            seg.last_true_error_m = Some(p.distance(&seg.target));
+        }
+    }
+
+    /// A `/prediction` record: the model check's RMS (m) and whether it warns.
+    pub(super) fn on_prediction(&mut self, rms_m: f64, warning: bool) {
+        if let Some(r) = finite(rms_m) {
+            self.model_rms_max_m = Some(self.model_rms_max_m.map_or(r, |m| m.max(r)));
+        }
+        if warning && !self.model_warned {
+            self.model_warnings += 1;
+        }
+        self.model_warned = warning;
     }
 
     /// A target at `t_ns`: starts a new segment unless it is the current target.
@@ -171,6 +199,7 @@ impl DroneAcc {
                 source: s.source.clone(),
                 samples: s.samples,
                 final_error_m: s.last_error_m,
+                true_final_error_m: s.last_true_error_m,
                 reached: s.last_error_m.is_some_and(|e| e <= tol),
                 settle_time_s: settled.map(|t| s_of(t.saturating_sub(s.start_ns))),
                 settled_rms_m: settled.map(|_| (s.settled_sq_sum / s.settled_n as f64).sqrt()),
@@ -203,11 +232,16 @@ impl DroneAcc {
             worst_final_error_m: goals()
                 .filter_map(|s| s.final_error_m)
                 .max_by(f64::total_cmp),
+            worst_true_final_error_m: goals()
+                .filter_map(|s| s.true_final_error_m)
+                .max_by(f64::total_cmp),
             settled_rms_m: (n > 0).then(|| (sq / n as f64).sqrt()),
             segments,
             min_battery_v: d.min_battery_v,
             touchdown_speed_mps: d.touchdown_speed_mps,
             link,
+            model_rms_max_m: d.model_rms_max_m,
+            model_warnings: d.model_warnings,
         }
     }
 }

@@ -1,8 +1,9 @@
 //! Record kinds: each fixes a topic pattern, an MCAP schema name and a JSON Schema; and the
 //! event categories written on `/events`.
 //!
-//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth,log}`
-//! (`log`: the profile's extra firmware log variables)
+//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth,log,prediction}`
+//! (`log`: the profile's extra firmware log variables; `prediction`: the live model check,
+//! measured state against the mode's model)
 //! (`truth`: a virtual drone's true state, from the simulator, never from a real drone); fleet-wide
 //! `/planner`, `/separation`, `/scene`, `/tf`, `/events`, `/ladder`. Schemas are generated
 //! from the serde types in [`super::types`] and [`super::foxglove`] (self-contained, titled
@@ -14,7 +15,7 @@ use schemars::generate::{Contract, SchemaSettings};
 use super::foxglove::{FrameTransforms, Log, PosesInFrame, SceneUpdate, WellKnown};
 use super::types::{
     ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
-    Separation, Setpoint, Target, TruthSample,
+    PredictionCheck, Separation, Setpoint, Target, TruthSample,
 };
 
 /// The kind of a record: fixes its topic pattern and schema.
@@ -37,12 +38,14 @@ pub enum Kind {
     Truth,
     /// The profile's extra firmware log variables.
     Vars,
+    /// The live model check of one drone.
+    Prediction,
     Other,
 }
 
 impl Kind {
     /// Every kind with a schema of its own (all but `Other`).
-    pub const TYPED: [Kind; 15] = [
+    pub const TYPED: [Kind; 16] = [
         Kind::State,
         Kind::Setpoint,
         Kind::Target,
@@ -58,9 +61,10 @@ impl Kind {
         Kind::Ladder,
         Kind::Truth,
         Kind::Vars,
+        Kind::Prediction,
     ];
 
-    /// Index into per-kind counters (0..16).
+    /// Index into per-kind counters (0..17).
     pub fn index(self) -> usize {
         self as usize
     }
@@ -77,6 +81,7 @@ impl Kind {
             Kind::Plan => "plan",
             Kind::Truth => "truth",
             Kind::Vars => "log",
+            Kind::Prediction => "prediction",
             _ => return None,
         })
     }
@@ -112,6 +117,7 @@ impl Kind {
             Kind::Ladder => "cfswarm.LadderSample",
             Kind::Truth => "cfswarm.TruthState",
             Kind::Vars => "cfswarm.LogVariables",
+            Kind::Prediction => "cfswarm.PredictionCheck",
             Kind::Other => "",
         }
     }
@@ -134,6 +140,7 @@ impl Kind {
             Kind::Ladder => schema_of::<LadderSample>(self),
             Kind::Truth => schema_of::<TruthSample>(self),
             Kind::Vars => schema_of::<LogVariables>(self),
+            Kind::Prediction => schema_of::<PredictionCheck>(self),
             Kind::Other => Vec::new(),
         }
     }
@@ -183,11 +190,13 @@ pub enum EventKind {
     Error,
     /// The recorder itself (e.g. records dropped because the queue was full).
     Recorder,
+    /// The live model check: a drone's model no longer describes it (or does again).
+    Model,
     Info,
 }
 
 impl EventKind {
-    pub const ALL: [EventKind; 12] = [
+    pub const ALL: [EventKind; 13] = [
         EventKind::Connect,
         EventKind::Disconnect,
         EventKind::Origin,
@@ -199,6 +208,7 @@ impl EventKind {
         EventKind::Failsafe,
         EventKind::Error,
         EventKind::Recorder,
+        EventKind::Model,
         EventKind::Info,
     ];
 
@@ -216,6 +226,7 @@ impl EventKind {
             EventKind::Failsafe => "failsafe",
             EventKind::Error => "error",
             EventKind::Recorder => "recorder",
+            EventKind::Model => "model",
             EventKind::Info => "info",
         }
     }

@@ -10,7 +10,7 @@ use super::foxglove::{FrameTransforms, Log, LogLevel, PosesInFrame, SceneUpdate,
 pub use super::kind::{EventKind, Kind};
 use super::types::{
     ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
-    Separation, Setpoint, Target, TruthSample,
+    PredictionCheck, Separation, Setpoint, Target, TruthSample,
 };
 use crate::time::Nanos;
 
@@ -84,6 +84,11 @@ pub enum Record {
         drone: String,
         msg: LogVariables,
     },
+    /// `/<drone>/prediction`: the live model check.
+    Prediction {
+        drone: String,
+        msg: PredictionCheck,
+    },
     /// A message this version does not know how to type (foreign topic, or a payload that
     /// did not decode); kept as JSON so nothing read is thrown away.
     Other {
@@ -134,6 +139,7 @@ impl Record {
             Record::Ladder(_) => Kind::Ladder,
             Record::Truth { .. } => Kind::Truth,
             Record::Vars { .. } => Kind::Vars,
+            Record::Prediction { .. } => Kind::Prediction,
             Record::Other { .. } => Kind::Other,
         }
     }
@@ -155,7 +161,8 @@ impl Record {
             | Record::Console { drone, .. }
             | Record::Plan { drone, .. }
             | Record::Truth { drone, .. }
-            | Record::Vars { drone, .. } => Some(drone),
+            | Record::Vars { drone, .. }
+            | Record::Prediction { drone, .. } => Some(drone),
             _ => None,
         }
     }
@@ -199,6 +206,7 @@ impl Record {
             Record::Ladder(m) => serde_json::to_vec(m),
             Record::Truth { msg, .. } => serde_json::to_vec(msg),
             Record::Vars { msg, .. } => serde_json::to_vec(msg),
+            Record::Prediction { msg, .. } => serde_json::to_vec(msg),
             Record::Other { json, .. } => serde_json::to_vec(json),
         }
     }
@@ -224,6 +232,7 @@ impl Record {
             Record::Ladder(m) => v(m),
             Record::Truth { msg, .. } => v(msg),
             Record::Vars { msg, .. } => v(msg),
+            Record::Prediction { msg, .. } => v(msg),
             Record::Other { json, .. } => json.clone(),
         }
     }
@@ -290,6 +299,10 @@ impl Record {
                 msg: de(data)?,
             },
             Kind::Vars => Record::Vars {
+                drone: d(),
+                msg: de(data)?,
+            },
+            Kind::Prediction => Record::Prediction {
                 drone: d(),
                 msg: de(data)?,
             },

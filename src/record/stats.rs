@@ -68,8 +68,15 @@ pub struct FlightStats {
     failsafes: Vec<EventNote>,
     errors: Vec<EventNote>,
     ladder: Vec<LadderStepMetrics>,
+    /// Latest true position of each airborne virtual drone (`None`: on the floor).
+    truth: BTreeMap<String, (Nanos, Option<super::foxglove::Vector3>)>,
+    true_min_m: Option<f64>,
     dropped: u64,
 }
+
+/// Two true samples this close in time count as one instant, ns (the truth is sampled
+/// every control tick, 10 ms).
+const TRUTH_SAME_INSTANT_NS: Nanos = 15_000_000;
 
 impl FlightStats {
     /// Statistics for the run described by `run` (its profile, mode, solver and drones go
@@ -174,11 +181,31 @@ impl FlightStats {
                 }
             }
             Record::Ladder(l) => self.ladder.extend(l.step.clone()),
-            Record::Scene(_)
-            | Record::Tf(_)
-            | Record::Truth { .. }
-            | Record::Vars { .. }
-            | Record::Other { .. } => {}
+            Record::Truth { drone, msg } => {
+                // Only drones of the run (a simulator name that is not one adds nobody).
+                if let Some(d) = self.drones.get_mut(drone) {
+                    d.on_truth(msg.position_m);
+                }
+                let p = (!msg.on_ground).then_some(msg.position_m);
+                if let Some(p) = p {
+                    for (other, (t, q)) in &self.truth {
+                        if other != drone
+                            && let Some(q) = q
+                            && t.abs_diff(t_ns) <= TRUTH_SAME_INSTANT_NS
+                            && let Some(d) = finite(p.distance(q))
+                        {
+                            self.true_min_m = Some(self.true_min_m.map_or(d, |m| m.min(d)));
+                        }
+                    }
+                }
+                self.truth.insert(drone.clone(), (t_ns, p));
+            }
+            Record::Prediction { drone, msg } => {
+                if let Some(d) = self.drones.get_mut(drone) {
+                    d.on_prediction(msg.rms_m, msg.warning);
+                }
+            }
+            Record::Scene(_) | Record::Tf(_) | Record::Vars { .. } | Record::Other { .. } => {}
         }
     }
 
@@ -231,6 +258,7 @@ impl FlightStats {
             reach_tolerance_m: tol,
             drones,
             separation,
+            true_min_separation_m: self.true_min_m,
             alarms: self.alarms.clone(),
             failsafes: self.failsafes.clone(),
             errors: self.errors.clone(),

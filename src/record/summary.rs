@@ -32,6 +32,9 @@ pub struct SegmentSummary {
     pub source: String,
     pub samples: u64,
     pub final_error_m: Option<f64>,
+    /// The same on a virtual drone's true position (simulator only), m.
+    #[serde(default)]
+    pub true_final_error_m: Option<f64>,
     pub reached: bool,
     pub settle_time_s: Option<f64>,
     pub settled_rms_m: Option<f64>,
@@ -63,12 +66,22 @@ pub struct DroneSummary {
     pub targets_reached: u64,
     pub targets_total: u64,
     pub worst_final_error_m: Option<f64>,
+    /// The same on a virtual drone's true positions (simulator only), m.
+    #[serde(default)]
+    pub worst_true_final_error_m: Option<f64>,
     pub settled_rms_m: Option<f64>,
     pub min_battery_v: Option<f64>,
     /// Descent speed at its last confirmed touchdown, m/s (`None`: never confirmed down).
     #[serde(default)]
     pub touchdown_speed_mps: Option<f64>,
     pub link: Option<LinkSummary>,
+    /// The live model check (`/<drone>/prediction`): largest RMS of measured − predicted
+    /// over its window, m, and how many times it warned that the model no longer describes
+    /// the drone.
+    #[serde(default)]
+    pub model_rms_max_m: Option<f64>,
+    #[serde(default)]
+    pub model_warnings: u64,
 }
 
 /// The closest approach of any two drones.
@@ -134,6 +147,9 @@ pub struct FlightSummary {
     pub reach_tolerance_m: f64,
     pub drones: Vec<DroneSummary>,
     pub separation: Option<SeparationSummary>,
+    /// Smallest true distance between two airborne virtual drones (simulator only), m.
+    #[serde(default)]
+    pub true_min_separation_m: Option<f64>,
     pub alarms: Vec<EventNote>,
     pub failsafes: Vec<EventNote>,
     pub errors: Vec<EventNote>,
@@ -194,6 +210,12 @@ impl fmt::Display for FlightSummary {
             )?,
             None => writeln!(f, "Minimum separation: no /separation data")?,
         }
+        if let Some(m) = self.true_min_separation_m {
+            writeln!(
+                f,
+                "True minimum separation (virtual drones, from the simulator): {m:.3} m"
+            )?;
+        }
         writeln!(
             f,
             "Alarms {}{}, failsafes {}{}, errors {}",
@@ -221,29 +243,37 @@ impl fmt::Display for FlightSummary {
         )?;
         writeln!(
             f,
-            "  {:<8} {:>8} {:>9} {:>13} {:>12} {:>9} {:>11} {:>7}",
+            "  {:<8} {:>8} {:>9} {:>13} {:>12} {:>12} {:>9} {:>11} {:>7} {:>14}",
             "drone",
             "path m",
             "reached",
             "worst final m",
+            "(true) m",
             "settled RMS",
             "min batt",
             "touchdown",
-            "states"
+            "states",
+            "model RMS max"
         )?;
         for d in &self.drones {
             writeln!(
                 f,
-                "  {:<8} {:>8.2} {:>9} {:>13} {:>12} {:>9} {:>11} {:>7}",
+                "  {:<8} {:>8.2} {:>9} {:>13} {:>12} {:>12} {:>9} {:>11} {:>7} {:>14}",
                 d.name,
                 d.path_length_m,
                 format!("{}/{}", d.targets_reached, d.targets_total),
                 opt(d.worst_final_error_m, 3),
+                opt(d.worst_true_final_error_m, 3),
                 opt(d.settled_rms_m, 4),
                 opt(d.min_battery_v, 2),
                 d.touchdown_speed_mps
                     .map_or("-".to_string(), |v| format!("{v:.2} m/s")),
-                d.state_samples
+                d.state_samples,
+                match (d.model_rms_max_m, d.model_warnings) {
+                    (None, _) => "-".to_string(),
+                    (Some(r), 0) => format!("{r:.3} m"),
+                    (Some(r), n) => format!("{r:.3} m, {n} warn"),
+                }
             )?;
         }
         match &self.planner {
@@ -287,14 +317,16 @@ impl fmt::Display for FlightSummary {
         for s in &self.ladder_steps {
             writeln!(
                 f,
-                "Ladder step {}: {:.2} → {:.2} m, rise {} s, overshoot {:.1} %, settling {} s, steady-state error {:.3} m",
+                "Ladder step {}: {:.2} → {:.2} m, rise {} s, overshoot {:.1} %, settling {} s, steady-state error {:.3} m, max error after settling {:.3} m (estimate), {} m (true)",
                 s.step_index,
                 s.from_m,
                 s.to_m,
                 opt(s.rise_time_s, 2),
                 s.overshoot_pct,
                 opt(s.settling_time_s, 2),
-                s.steady_state_error_m
+                s.steady_state_error_m,
+                s.max_error_after_settling_m,
+                opt(s.true_max_error_after_settling_m, 3)
             )?;
         }
         let topics: Vec<String> = self

@@ -390,6 +390,7 @@ impl SyntheticFlight {
                         reference_m: targets[0][2],
                         measured_m: pos[0][2],
                         predicted_m: Some(pos[0][2] + 0.001),
+                        true_m: Some(pos[0][2] - 0.0005),
                         step: done.then(|| LadderStepMetrics {
                             step_index,
                             from_m: 1.0,
@@ -400,6 +401,8 @@ impl SyntheticFlight {
                             steady_state_error_m: 0.004,
                             max_error_after_settling_m: 0.004,
                             model_rms_error_m: Some(0.002),
+                            true_max_error_after_settling_m: Some(0.0035),
+                            true_steady_state_error_m: Some(0.0005),
                         }),
                     }),
                 ));

@@ -42,7 +42,7 @@ pub(super) enum Cmd {
 }
 
 pub(super) struct Shared {
-    pub(super) dropped: [AtomicU64; 16],
+    pub(super) dropped: [AtomicU64; 17],
     pub(super) failed: AtomicBool,
 }
 

@@ -46,8 +46,41 @@ pub struct TruthSample {
     pub on_ground: bool,
     /// True if every motor command is zero.
     pub motors_off: bool,
+    /// The motor commands M1..M4 (16-bit; 65535 is saturation).
+    #[serde(default)]
+    pub motor_cmd: [u16; 4],
     /// The firmware supervisor's state (`Locked`, `Flying`, …).
     pub supervisor_state: String,
+}
+
+/// `/<drone>/prediction`: the live model check (`mission::core::model_check`): RMS over the
+/// last `window_s` of the measured state minus what the mode's model predicted for each
+/// instant — the height from the mode's height loop driven by the references sent, x/y from
+/// the plan — and whether the model still describes the drone.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PredictionCheck {
+    pub timestamp: Time,
+    /// Which loop's model: `onboard` or `offboard`.
+    pub model: String,
+    /// RMS of the horizontal residual, m (`None`: no plan drove the drone in the window).
+    pub rms_xy_m: Option<f64>,
+    /// RMS of the height residual, m.
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub rms_z_m: f64,
+    /// RMS of the 3-D residual, m (what the warning is judged on).
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub rms_m: f64,
+    /// The window, s, and the warning threshold, m.
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub window_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub threshold_m: f64,
+    /// The model no longer describes the drone.
+    pub warning: bool,
 }
 
 /// `/<drone>/log`: the profile's extra firmware log variables (`[firmware_logging]`), as the
@@ -361,6 +394,9 @@ pub struct LadderSample {
     pub measured_m: f64,
     /// The linear model's prediction for this instant, m.
     pub predicted_m: Option<f64>,
+    /// A virtual drone's true height at this instant (simulator only), m; `measured_m` is
+    /// the drone's own estimate (`stateEstimateZ`, 1 mm resolution).
+    pub true_m: Option<f64>,
     /// Set on the sample that completes a step.
     pub step: Option<LadderStepMetrics>,
 }
@@ -391,4 +427,8 @@ pub struct LadderStepMetrics {
     pub max_error_after_settling_m: f64,
     /// RMS of measured − predicted over the step, m.
     pub model_rms_error_m: Option<f64>,
+    /// The same largest error on a virtual drone's true height (simulator only), m.
+    pub true_max_error_after_settling_m: Option<f64>,
+    /// Mean true-height error over the step's last second (simulator only), m.
+    pub true_steady_state_error_m: Option<f64>,
 }

@@ -339,6 +339,11 @@ pub struct FaultConfig {
     /// The firmware's log blocks stop sending this long after the drone boots, s (a stuck
     /// log task): the telemetry goes stale while the link, the commands and the acks go on.
     pub log_stop_at_s: Option<f64>,
+    /// A hidden payload: the virtual drone's true mass is the profile's `vehicle.mass_kg`
+    /// times this (inertia unchanged: a compact load at the centre), 0.5 ..= 2. Only the
+    /// simulator knows it — the controllers and the planning models use the profile's mass,
+    /// as they would with a real drone carrying something nobody told them of.
+    pub mass_scale: f64,
 }
 
 impl Default for FaultConfig {
@@ -351,6 +356,7 @@ impl Default for FaultConfig {
             cut_at_s: None,
             battery_sag_ohm: 0.0,
             log_stop_at_s: None,
+            mass_scale: 1.0,
         }
     }
 }
@@ -398,6 +404,7 @@ impl FaultConfig {
             5.0,
             "Ω",
         );
+        check_range(problems, &p("mass_scale"), self.mass_scale, 0.5, 2.0, "");
     }
 
     /// True when no transport fault is configured (the link passes every packet at once).

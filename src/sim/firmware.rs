@@ -89,8 +89,12 @@ impl VirtualCrazyflie {
     /// origin is 0 (set `kalman.initial*` and reset to place it), as after a real boot.
     pub fn new(cfg: VirtualParams) -> Self {
         let sim = &cfg.sim;
+        // A hidden payload (`faults.mass_scale`) is the body's alone: the firmware's
+        // parameters and everything on the host keep the profile's mass.
+        let mut body = cfg.vehicle.clone();
+        body.mass_kg *= cfg.faults.mass_scale;
         let physics = Physics::new(
-            cfg.vehicle.clone(),
+            body,
             [cfg.start_position_m[0], cfg.start_position_m[1]],
             cfg.start_yaw_rad,
             sim.crash_impact_speed_mps,

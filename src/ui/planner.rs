@@ -1,6 +1,8 @@
 //! The planner panel: running or stopped, the last outcome (and a HOLDING flag when a fallback
 //! holds the drones), solve times last / p50 / p99 in ms against the planning period,
-//! iterations, calls, deadline misses and, for the distributed solver, the ADMM residuals.
+//! iterations, calls, deadline misses and, for the distributed solver, the ADMM residuals;
+//! with room, the live model check per airborne drone (RMS of measured − predicted over
+//! its window, in mm; a drone whose model no longer describes it is marked).
 
 use ratatui::buffer::Buffer;
 use ratatui::layout::Rect;
@@ -104,6 +106,27 @@ fn residual_line(p: &PlannerView) -> Option<Line<'static>> {
     ]))
 }
 
+/// The model check line: `model mm cf1 3 cf2 4 cf3 41!` (warned drones in the warning style).
+pub fn model_line(p: &PlannerView) -> Option<Line<'static>> {
+    if p.model.is_empty() {
+        return None;
+    }
+    let mut spans = vec![Span::styled("model mm", theme::dim())];
+    for (name, rms, warned) in &p.model {
+        spans.push(Span::styled(format!(" {name} "), theme::dim()));
+        let text = rms.map_or("-".to_string(), |r| format!("{:.0}", r * 1e3));
+        if *warned {
+            spans.push(Span::styled(
+                format!("{text}!"),
+                Style::new().fg(theme::WARN).add_modifier(Modifier::BOLD),
+            ));
+        } else {
+            spans.push(Span::raw(text));
+        }
+    }
+    Some(Line::from(spans))
+}
+
 pub fn render(area: Rect, buf: &mut Buffer, s: &Snapshot) {
     let p = &s.planner;
     let border = if p.holding {
@@ -144,6 +167,11 @@ pub fn render(area: Rect, buf: &mut Buffer, s: &Snapshot) {
         }
         lines.push(first);
         lines.push(second);
+    }
+    if let Some(m) = model_line(p)
+        && (lines.len() as u16) < inner_h
+    {
+        lines.push(m);
     }
     Paragraph::new(lines).block(block).render(area, buf);
 }

@@ -6,10 +6,12 @@
 //! - [`flight`]: one drone's flight state machine (take-off, flying, landing confirmed by
 //!   telemetry, the firmware's landing when it cannot be);
 //! - [`failsafe`]: battery, stale telemetry, geofence and lost-drone rules;
-//! - [`actions`]: what each operator action does, the mission's phase, when it is over.
+//! - [`actions`]: what each operator action does, the mission's phase, when it is over;
+//! - [`model_check`]: the model checked live — measured state against the mode's model.
 
 pub mod actions;
 pub mod failsafe;
 pub mod flight;
+pub mod model_check;
 
 pub use flight::{DroneFlight, FlightChange, FlightRules, Fresh};

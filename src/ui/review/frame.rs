@@ -272,6 +272,8 @@ impl LogIndex {
             deadline_misses: self.planner_misses.get(pos).copied().unwrap_or(0),
             over_budget: self.planner_over_budget.get(pos).copied().unwrap_or(0),
             period_ms,
+            model: Vec::new(),
+            model_threshold_m: 0.0,
         }
     }
 }
