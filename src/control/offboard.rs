@@ -15,6 +15,11 @@
 //! firmware integrates it into a yaw-angle setpoint. Feed-forward thrust is mg/(cos φ cos θ),
 //! i.e. (4.5) with the tilt's loss of vertical thrust compensated.
 //!
+//! Driven by the planner, the reference is either the plan's state (the mission's default)
+//! or, with `[mpc] offboard_loop_model`, a reference point integrating the planner's velocity
+//! input ([`VelocityReference`]); [`planning_model`] is the planning model of that loop
+//! ([`crate::model::offboard_loop`]).
+//!
 //! LQI (beyond the seed): the state is augmented with ζ = ∫(p − p_ref) dt, which removes
 //! the steady-state error the seed reports in Figure 4.7. Anti-windup: conditional
 //! integration — an axis integrates only while its speed is below `integral_speed_band_mps`

@@ -87,8 +87,8 @@ enum FullLoop {
 /// The planning model of a [`Predictor`].
 #[derive(Clone, Debug)]
 enum Planning {
-    /// (6.9) reduced from (4.9).
-    Onboard(PlanningModel),
+    /// (6.9) reduced from (4.9) (boxed: its reduction records make it the large one).
+    Onboard(Box<PlanningModel>),
     /// The off-board loop's x/y model, reference-point errors included.
     Offboard(OffboardPlanningModel),
 }
@@ -110,7 +110,7 @@ impl Predictor {
         let planning = planning_model(vehicle, gains, t_s)?;
         let onboard = onboard_model(vehicle, gains).discretise(t_s)?;
         Ok(Self {
-            planning: Planning::Onboard(planning),
+            planning: Planning::Onboard(Box::new(planning)),
             full: FullLoop::Onboard(onboard),
         })
     }
@@ -142,7 +142,7 @@ impl Predictor {
     /// The reduced on-board planning model (6.9) used (`None` off board: not reduced).
     pub fn planning(&self) -> Option<&PlanningModel> {
         match &self.planning {
-            Planning::Onboard(m) => Some(m),
+            Planning::Onboard(m) => Some(m.as_ref()),
             Planning::Offboard(_) => None,
         }
     }
@@ -165,7 +165,7 @@ impl Predictor {
                     pitch,
                     yaw,
                 );
-                simulate(m, &s0, &u)?
+                simulate(m.as_ref(), &s0, &u)?
             }
             Planning::Offboard(m) => {
                 let s0 = OffboardPlanningModel::state_from_measurement(

@@ -34,6 +34,8 @@ pub(super) fn parse_drop_total(text: &str) -> Option<u64> {
     rest.strip_suffix(" in total)")?.parse().ok()
 }
 
+// The message is the channel's payload: boxing it would allocate once per record.
+#[allow(clippy::large_enum_variant)]
 pub(super) enum Cmd {
     Msg(Stamped),
     /// Fail as on a write error (test-only fault injection).

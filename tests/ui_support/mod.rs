@@ -131,6 +131,8 @@ pub fn sample() -> Snapshot {
             deadline_misses: 0,
             over_budget: 0,
             period_ms: 100.0,
+            model: Vec::new(),
+            model_threshold_m: 0.03,
         },
         separations: seps,
         events: vec![
