@@ -35,6 +35,8 @@ pub(super) fn parse_drop_total(text: &str) -> Option<u64> {
     rest.strip_suffix(" in total)")?.parse().ok()
 }
 
+// The message is the channel's payload: boxing it would allocate once per record.
+#[allow(clippy::large_enum_variant)]
 pub(super) enum Cmd {
     Msg(Stamped),
     /// Start feeding a live sink (see [`super::live`]).
@@ -45,7 +47,7 @@ pub(super) enum Cmd {
 }
 
 pub(super) struct Shared {
-    pub(super) dropped: [AtomicU64; 16],
+    pub(super) dropped: [AtomicU64; 17],
     pub(super) failed: AtomicBool,
 }
 
