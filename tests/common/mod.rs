@@ -83,12 +83,42 @@ pub fn fly_real_time(profile: Profile, opts: MissionOptions) -> (HeadlessOutcome
     fly_sampled(&rt, profile, opts)
 }
 
+/// Fill [`toc_cache_dir`] once per test process, before the first flight: connect one
+/// fault-free virtual drone of `profile` through the virtual radio with the cache. Faults
+/// are timed from the drone's boot (`cut_at_s`, `log_stop_at_s`), and a cold connect takes
+/// ~3 s longer than a cached one, so without this the first flight on a fresh checkout
+/// would meet its fault in another phase of the mission than every later run does.
+fn warm_toc_cache(rt: &tokio::runtime::Runtime, profile: &Profile) {
+    static WARM: std::sync::Once = std::sync::Once::new();
+    WARM.call_once(|| {
+        let Some(drone) = profile
+            .drones
+            .iter()
+            .find(|d| matches!(d.uri, profile::LinkUri::Sim { .. }))
+        else {
+            return;
+        };
+        let mut one = profile.clone();
+        let mut drone = drone.clone();
+        drone.faults = None;
+        one.drones = vec![drone];
+        rt.block_on(async {
+            let fleet = cfswarm::mission::simfleet::SimFleet::boot(&one);
+            let env = cfswarm::link::LinkEnv::with_sim(fleet.opener()).with_toc_cache(toc_cache());
+            let connected =
+                cfswarm::link::connect(&one.drones[0].uri, &env, Duration::from_secs(60)).await;
+            assert!(connected.is_ok(), "the TOC cache warm-up connects: {:?}", connected.err());
+        });
+    });
+}
+
 fn fly_sampled(
     rt: &tokio::runtime::Runtime,
     profile: Profile,
     mut opts: MissionOptions,
 ) -> (HeadlessOutcome, TruthLog) {
     opts.toc_cache = toc_cache();
+    warm_toc_cache(rt, &profile);
     rt.block_on(async move {
         let truth = Arc::new(Mutex::new(TruthLog {
             min_separation_m: f64::INFINITY,
