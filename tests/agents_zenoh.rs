@@ -357,7 +357,11 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
             let bytes = sample.payload().to_bytes();
             let mut st = s.lock().unwrap();
             st.0 += 1;
-            *st.1.entry(kind.schema_name().to_string()).or_default() += 1;
+            *st.1.entry(format!("{kind:?}")).or_default() += 1;
+            if kind == Kind::Other {
+                st.2.push(format!("{topic}: not a recorded topic"));
+                return;
+            }
             let mut cache = schemas.lock().unwrap();
             let schema = cache.entry(kind.schema_name()).or_insert_with(|| {
                 serde_json::from_slice(&kind.schema_json()).expect("schema JSON")
@@ -430,16 +434,13 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
     // Every call answered within the period: no missed deadline, none over budget.
     let calls = figure_after(&text, "planner:");
     assert!(calls >= 250.0, "{calls} planner calls");
-    assert_eq!(
-        figure_after(&text, "calls, solve p50"),
-        figure_after(&text, "calls, solve p50")
-    );
     let line = text.lines().find(|l| l.starts_with("planner:")).unwrap();
     assert!(
-        line.contains(" 0 missed deadlines, 0 over budget"),
+        line.contains(", 0 missed deadlines, 0 over budget"),
         "{line}"
     );
-    // Every plan came from the drones' own agents: no drone was ever held for silence.
+    // Every call answered by every agent: no drone held for a silent agent.
+    assert!(!text.contains(" silent: "), "an agent's plan came too late");
     assert!(
         !text.contains("no plan from its agent"),
         "a drone held for a silent agent"
@@ -474,12 +475,16 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
         "live messages failing their schemas: {:?}",
         st.2
     );
-    for kind in ["State", "Setpoint", "Plan", "Separation", "Event"] {
-        let n =
-            st.1.iter()
-                .filter(|(k, _)| k.ends_with(kind))
-                .map(|(_, n)| *n)
-                .sum::<u64>();
+    for kind in [
+        "State",
+        "Setpoint",
+        "Plan",
+        "Planner",
+        "Separation",
+        "Events",
+        "Truth",
+    ] {
+        let n = st.1.get(kind).copied().unwrap_or(0);
         assert!(n > 0, "no live {kind} message: {:?}", st.1);
     }
     assert!(st.0 > 5_000, "{} live messages", st.0);
