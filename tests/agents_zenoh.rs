@@ -491,7 +491,6 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
 }
 
 #[test]
-#[ignore = "known failure: the other agents plan without the killed agent's drones (no intent heard: no plane), cf3–cf4 came 0.029 m apart; the fix is to plan around a silent neighbour's last intent"]
 fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
     let _one = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
     let mut f = start("agents-kill");

@@ -38,6 +38,8 @@ struct State {
     /// Refusals already noted (agent, drone, why), so a stream of them is one line.
     refused: BTreeSet<(String, String, &'static str)>,
     refused_count: u64,
+    /// Drones that sent no plan in the last call: obstacles for the others in the next.
+    silent_last: BTreeSet<String>,
 }
 
 struct Shared {
@@ -288,7 +290,25 @@ impl RemoteAgents for ZenohAgents {
             .saturating_duration_since(Instant::now())
             .as_secs_f64()
             * 1e3;
-        let obstacles: Vec<Obstacle> = call.obstacles.iter().map(Obstacle::from).collect();
+        let mut obstacles: Vec<Obstacle> = call.obstacles.iter().map(Obstacle::from).collect();
+        // A drone whose agent was silent last call flies a hold (braking to rest) that no
+        // other agent hears as an intent: it is an obstacle for them, grown by how far it
+        // may still move while braking (its speed times the step, at most 0.3 m).
+        {
+            let st = self.shared.state.lock().unwrap_or_else(|e| e.into_inner());
+            for (i, name) in names.iter().enumerate() {
+                if st.silent_last.contains(name) && call.s0[i].len() >= 4 {
+                    let s = &call.s0[i];
+                    let speed = s[2].hypot(s[3]);
+                    obstacles.push(Obstacle {
+                        centre_m: [s[0], s[1]],
+                        radius_m: (0..=call.horizon)
+                            .map(|k| (speed * call.period_s * k as f64).min(0.3))
+                            .collect(),
+                    });
+                }
+            }
+        }
         for (i, name) in names.iter().enumerate() {
             let req = Request {
                 seq,
@@ -327,6 +347,12 @@ impl RemoteAgents for ZenohAgents {
         let plans: Vec<Option<RemotePlan>> = names
             .iter()
             .map(|n| st.answers.get(n).map(|(_, p)| p.clone()))
+            .collect();
+        st.silent_last = names
+            .iter()
+            .zip(&plans)
+            .filter(|(_, p)| p.is_none())
+            .map(|(n, _)| n.clone())
             .collect();
         // Which agents are silent, and their drones.
         let mut silent: BTreeMap<String, Vec<String>> = BTreeMap::new();

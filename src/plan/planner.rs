@@ -313,6 +313,8 @@ impl Planner {
                     obstacles: req.obstacles.clone(),
                     deadline: std::time::Instant::now()
                         + std::time::Duration::from_secs_f64(wait_s),
+                    horizon: n_h,
+                    period_s: self.config.period_s,
                 };
                 let answers = remote.solve(&call)?;
                 let mut trajectories = Vec::with_capacity(self.agents);

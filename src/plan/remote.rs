@@ -41,6 +41,9 @@ pub struct RemoteCall {
     pub obstacles: Vec<PlanObstacle>,
     /// Plans not back by this instant are silent.
     pub deadline: Instant,
+    /// Horizon N, steps, and period T, s.
+    pub horizon: usize,
+    pub period_s: f64,
 }
 
 /// What an agent's plan said about how it was found.

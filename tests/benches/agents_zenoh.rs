@@ -109,6 +109,8 @@ fn main() {
             delta_m: profile.flight.safety_radius_m + profile.flight.plan_margin_m,
             obstacles: Vec::new(),
             deadline: t0 + Duration::from_secs_f64(mpc.time_budget_ms * 0.9e-3),
+            horizon: mpc.horizon,
+            period_s: mpc.period_s,
         };
         let answers = agents.solve(&call).expect("solve");
         let dt = t0.elapsed().as_secs_f64() * 1e3;
