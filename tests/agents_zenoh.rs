@@ -534,7 +534,6 @@ fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
 }
 
 #[test]
-#[ignore = "known failure: the second agent's liveliness query runs before gossip connects it to the first agent, so it does not see the token; the console still refuses its plans"]
 fn a_second_agent_for_a_drone_is_refused_and_an_unreachable_endpoint_is_named() {
     // Unreachable: an agent with a ticket pointing at a port nobody listens on.
     let dir = common::temp_dir("agents-refuse");

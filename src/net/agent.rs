@@ -85,8 +85,9 @@ pub fn run(
     let session = super::open(&endpoints)?;
     let z = |e: zenoh::Error| NetError::Zenoh(e.to_string());
 
-    // Refuse drones another agent already plans.
-    for d in &opts.drones {
+    // Refuse drones another agent already plans. Gossip connects this session to the other
+    // agents within a moment of joining: ask a few times before taking the drones.
+    for d in opts.drones.iter().cycle().take(opts.drones.len() * 3) {
         let replies = session
             .liveliness()
             .get(flight.agent_key(d, "*"))
