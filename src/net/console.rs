@@ -301,7 +301,7 @@ impl RemoteAgents for ZenohAgents {
                     let s = &call.s0[i];
                     let speed = s[2].hypot(s[3]);
                     obstacles.push(Obstacle {
-                        centre_m: [s[0], s[1]],
+                        centre_m: vec![[s[0], s[1]]; call.horizon + 1],
                         radius_m: (0..=call.horizon)
                             .map(|k| (speed * call.period_s * k as f64).min(0.3))
                             .collect(),
