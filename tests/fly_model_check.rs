@@ -39,6 +39,7 @@ fn fly(mode: FlightMode, within_s: f64, tag: &str) {
     opts.record_dir = dir.clone();
     let (out, _truth) = common::fly_virtual(profile, opts);
     let r = &out.report;
+    common::assert_flight_figures(r);
     let rec = r
         .recording
         .as_ref()

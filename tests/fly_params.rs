@@ -24,6 +24,7 @@ fn fly(profile: Profile, tag: &str) -> (cfswarm::mission::headless::HeadlessOutc
     opts.record = true;
     opts.record_dir = dir.clone();
     let (out, _truth) = common::fly_virtual(profile, opts);
+    common::assert_flight_figures(&out.report);
     let rec = out.report.recording.as_ref().unwrap().as_ref().unwrap();
     let log = record::open(&rec.path).expect("the log opens");
     let events = log
