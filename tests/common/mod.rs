@@ -107,7 +107,11 @@ fn warm_toc_cache(rt: &tokio::runtime::Runtime, profile: &Profile) {
             let env = cfswarm::link::LinkEnv::with_sim(fleet.opener()).with_toc_cache(toc_cache());
             let connected =
                 cfswarm::link::connect(&one.drones[0].uri, &env, Duration::from_secs(60)).await;
-            assert!(connected.is_ok(), "the TOC cache warm-up connects: {:?}", connected.err());
+            assert!(
+                connected.is_ok(),
+                "the TOC cache warm-up connects: {:?}",
+                connected.err()
+            );
         });
     });
 }
