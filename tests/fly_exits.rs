@@ -104,6 +104,36 @@ fn assert_landed_softly(log: &record::FlightLog) {
             "{d} touched down at {touchdown:.2} m/s"
         );
     }
+    // The estimated separation kept Δ to the end, the landing included.
+    if let Some(sep) = &log.summary().separation {
+        assert!(
+            sep.min_distance_m >= sep.delta_m,
+            "estimated separation {:.3} m ({}–{} at {:.1} s) below Δ = {:.3} m",
+            sep.min_distance_m,
+            sep.a,
+            sep.b,
+            sep.t_s,
+            sep.delta_m
+        );
+    }
+}
+
+/// The planner's budget figure of a flight whose planner was not made to fail: up to 2 % of
+/// its calls late or over budget, as every flight test allows (`common::assert_flight_figures`).
+fn assert_planner_in_time(log: &record::FlightLog) {
+    let planner = log.summary().planner.expect("the planner ran");
+    let bad = planner.deadline_misses + planner.over_budget;
+    eprintln!(
+        "planner: {} calls, {} missed deadlines, {} over budget",
+        planner.calls, planner.deadline_misses, planner.over_budget
+    );
+    assert!(
+        bad * 50 <= planner.calls,
+        "planner: {} missed deadlines and {} over budget in {} calls",
+        planner.deadline_misses,
+        planner.over_budget,
+        planner.calls
+    );
 }
 
 fn fly_headless(dir: &std::path::Path, extra: &[&str]) -> Command {
@@ -138,6 +168,7 @@ fn signal_lands_every_drone(sig: &str, name: &str) {
     );
     let log = assert_finished(&the_recording(&dir));
     assert_landed_softly(&log);
+    assert_planner_in_time(&log);
     let _ = std::fs::remove_dir_all(dir);
 }
 
