@@ -203,7 +203,12 @@ mod tests {
         let mut w = Worker::spawn("test-panics", |_: ()| -> u8 { panic!("solver bug") });
         let id = w.submit(());
         assert_eq!(w.wait_for(id, Duration::from_millis(500)), None);
-        std::thread::sleep(Duration::from_millis(50));
+        // The panic hook may still be printing (a backtrace under RUST_BACKTRACE=1 takes a
+        // while to symbolise): the thread is dead once it is done, not at a fixed instant.
+        let until = std::time::Instant::now() + Duration::from_secs(20);
+        while w.is_alive() && std::time::Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(10));
+        }
         assert!(!w.is_alive());
     }
 }
