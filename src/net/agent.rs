@@ -21,7 +21,7 @@ use zenoh::sample::SampleKind;
 use super::wire::{Intent, Plan, Request};
 use super::{Endpoints, Flight, NetError, Ticket};
 use crate::plan::corridor::CorridorMessage;
-use crate::plan::remote::CorridorPeer;
+use crate::plan::remote::{CorridorPeer, RemotePlan, intent_from_plan};
 use crate::plan::{MpcConfig, PlanModel, PlanObstacle};
 
 /// How an agent process runs.
@@ -46,6 +46,8 @@ pub struct AgentOptions {
 enum Incoming {
     Request(Request),
     Intent(Intent),
+    /// Another drone's plan (to the console; agents keep the last one of each drone).
+    Plan(Plan),
     ConsoleGone,
 }
 
@@ -55,6 +57,8 @@ pub struct AgentReport {
     pub periods: u64,
     /// Periods in which some neighbour's intent did not arrive in time.
     pub short_periods: u64,
+    /// Missing intents planned around as the neighbour's last plan shifted one period.
+    pub assumed_intents: u64,
     /// Messages and bytes published.
     pub messages_out: u64,
     pub bytes_out: u64,
@@ -146,6 +150,21 @@ pub fn run(
         })
         .wait()
         .map_err(z)?;
+    // The other drones' plans: a neighbour whose intent does not come is planned around as
+    // its last plan shifted, which is what the console then flies it.
+    let t = tx.clone();
+    let token = flight.token.clone();
+    let _plans = session
+        .declare_subscriber(flight.key("*/agent/plan"))
+        .callback(move |s| {
+            if let Ok(p) = serde_json::from_slice::<Plan>(&s.payload().to_bytes())
+                && p.token == token
+            {
+                let _ = t.send(Incoming::Plan(p));
+            }
+        })
+        .wait()
+        .map_err(z)?;
     let t = tx.clone();
     let _console = session
         .liveliness()
@@ -173,6 +192,9 @@ pub fn run(
         model,
         roster: Vec::new(),
         peers: BTreeMap::new(),
+        heard_plans: HashMap::new(),
+        targets: HashMap::new(),
+        owners: HashMap::new(),
         report: AgentReport::default(),
     };
     agent.serve(&rx, log)?;
@@ -187,10 +209,39 @@ struct Agent<'a> {
     model: &'a PlanModel,
     roster: Vec<String>,
     peers: BTreeMap<String, CorridorPeer>,
+    /// The last plan heard of each other drone: (its period, the plan).
+    heard_plans: HashMap<String, (u64, RemotePlan)>,
+    /// The last target each other drone's intent said, m.
+    targets: HashMap<String, [f64; 2]>,
+    /// The agent whose intents came first for each other drone (its plans are believed).
+    owners: HashMap<String, String>,
     report: AgentReport,
 }
 
 impl Agent<'_> {
+    fn hear_intent(&mut self, i: &Intent) {
+        self.owners
+            .entry(i.drone.clone())
+            .or_insert_with(|| i.agent.clone());
+        if self.owners.get(&i.drone) == Some(&i.agent) {
+            self.targets.insert(i.drone.clone(), i.message.target_m);
+        }
+    }
+
+    fn hear_plan(&mut self, p: Plan) {
+        // Only from the agent whose intents (token-checked) plan the drone.
+        if self.opts.drones.contains(&p.drone) || self.owners.get(&p.drone) != Some(&p.agent) {
+            return;
+        }
+        let newer = self
+            .heard_plans
+            .get(&p.drone)
+            .is_none_or(|(seq, _)| p.seq > *seq);
+        if newer {
+            self.heard_plans.insert(p.drone, (p.seq, p.plan));
+        }
+    }
+
     fn put<T: serde::Serialize>(&mut self, key: String, msg: &T) -> Result<(), NetError> {
         let bytes = serde_json::to_vec(msg).map_err(|e| NetError::Zenoh(e.to_string()))?;
         self.report.messages_out += 1;
@@ -221,8 +272,11 @@ impl Agent<'_> {
             match msg {
                 Some(Incoming::ConsoleGone) => {
                     log(&format!(
-                        "agent {}: the console is gone; {} periods planned, {} with an intent missing",
-                        self.opts.name, self.report.periods, self.report.short_periods
+                        "agent {}: the console is gone; {} periods planned, {} with an intent missing ({} planned around as their last plan)",
+                        self.opts.name,
+                        self.report.periods,
+                        self.report.short_periods,
+                        self.report.assumed_intents
                     ));
                     return Ok(());
                 }
@@ -234,8 +288,10 @@ impl Agent<'_> {
                         .insert(r.drone.clone(), r);
                 }
                 Some(Incoming::Intent(i)) if i.seq > done_seq => {
+                    self.hear_intent(&i);
                     intents.entry(i.seq).or_default().insert(i.drone, i.message);
                 }
+                Some(Incoming::Plan(p)) => self.hear_plan(p),
                 _ => {}
             }
             // A period is ready when every drone of ours in its roster has its request (or
@@ -267,10 +323,11 @@ impl Agent<'_> {
                 && self.report.periods.is_multiple_of(self.opts.report_every)
             {
                 log(&format!(
-                    "agent {}: {} periods, {} with an intent missing, {} messages, {} bytes out",
+                    "agent {}: {} periods, {} with an intent missing ({} planned around as their last plan), {} messages, {} bytes out",
                     self.opts.name,
                     self.report.periods,
                     self.report.short_periods,
+                    self.report.assumed_intents,
                     self.report.messages_out,
                     self.report.bytes_out
                 ));
@@ -340,8 +397,10 @@ impl Agent<'_> {
             }
             match rx.recv_timeout(left) {
                 Ok(Incoming::Intent(i)) if i.seq == seq && roster.contains(&i.drone) => {
+                    self.hear_intent(&i);
                     inbox.insert(i.drone, i.message);
                 }
+                Ok(Incoming::Plan(p)) => self.hear_plan(p),
                 Ok(Incoming::ConsoleGone) => return Ok(()),
                 Ok(_) => {}
                 Err(_) => break,
@@ -351,6 +410,36 @@ impl Agent<'_> {
         if inbox.len() < roster.len() {
             self.report.short_periods += 1;
         }
+        // A neighbour not heard this period, whose plan for the last period was heard: it is
+        // silent (its agent died or is late), and the console flies it that plan shifted one
+        // period — plan around exactly that ([`intent_from_plan`]). Older silence is the
+        // console's: it sends the drone as an obstacle.
+        let mut assumed = 0;
+        for (index, d) in roster.iter().enumerate() {
+            if inbox.contains_key(d) || self.opts.drones.contains(d) {
+                continue;
+            }
+            let Some((last, plan)) = self.heard_plans.get(d) else {
+                continue;
+            };
+            if *last + 1 != seq {
+                continue;
+            }
+            let [ix, iy] = self.model.position_index();
+            let target = self.targets.get(d).copied().unwrap_or_else(|| {
+                plan.states
+                    .last()
+                    .filter(|s| s.len() > ix.max(iy))
+                    .map_or([0.0, 0.0], |s| [s[ix], s[iy]])
+            });
+            if let Some(m) =
+                intent_from_plan(self.model, index, seq, plan, target, self.mpc.horizon)
+            {
+                inbox.insert(d.clone(), m);
+                assumed += 1;
+            }
+        }
+        self.report.assumed_intents += assumed as u64;
         let heard: Vec<CorridorMessage> = inbox.into_values().collect();
         // Phase 2.
         for (d, r) in &reqs {
@@ -358,10 +447,12 @@ impl Agent<'_> {
                 continue;
             };
             let obstacles: Vec<PlanObstacle> = r.obstacles.iter().map(PlanObstacle::from).collect();
-            let plan = match peer.plan(seq, &heard, r.delta_m, &obstacles, roster.len() - 1) {
+            let mut plan = match peer.plan(seq, &heard, r.delta_m, &obstacles, roster.len() - 1) {
                 Ok(p) => p,
                 Err(_) => continue, // the console flies this drone a hold
             };
+            plan.heard = plan.heard.saturating_sub(assumed);
+            plan.assumed = assumed;
             let msg = Plan {
                 token: self.flight.token.clone(),
                 agent: self.opts.name.clone(),

@@ -121,8 +121,13 @@ enum Backend {
     Distributed(AdmmNetwork),
     Corridors(CorridorNetwork),
     /// Corridor agents in other processes ([`super::remote`]): (the door, drone indices in
-    /// agent order, calls made).
-    Remote(std::sync::Arc<dyn RemoteAgents>, Vec<usize>, u64),
+    /// agent order, calls made, agents silent in the last call).
+    Remote(
+        std::sync::Arc<dyn RemoteAgents>,
+        Vec<usize>,
+        u64,
+        Vec<usize>,
+    ),
 }
 
 /// The multi-agent MPC planner.
@@ -201,7 +206,7 @@ impl Planner {
                 self.agents
             )));
         }
-        self.backend = Backend::Remote(remote, drones, 0);
+        self.backend = Backend::Remote(remote, drones, 0, Vec::new());
         Ok(self)
     }
 
@@ -317,7 +322,7 @@ impl Planner {
                 });
                 run.trajectories
             }
-            Backend::Remote(remote, drones, calls) => {
+            Backend::Remote(remote, drones, calls, silent_last) => {
                 *calls += 1;
                 // Back within 90 % of the budget: the answer is flown, not late.
                 let wait_s = (self.config.time_budget_ms * 0.9 * 1e-3
@@ -336,6 +341,13 @@ impl Planner {
                     period_s: self.config.period_s,
                 };
                 let answers = remote.solve(&call)?;
+                // The last call's plans, if that call was usable (what was flown then).
+                let last_usable = self
+                    .previous
+                    .as_ref()
+                    .filter(|p| p.age_calls == 0 && p.trajectories.len() == self.agents)
+                    .map(|p| &p.trajectories);
+                let was_silent = std::mem::take(silent_last);
                 let mut trajectories = Vec::with_capacity(self.agents);
                 let mut failed = Vec::new();
                 let mut relaxed: Option<f64> = None;
@@ -343,13 +355,8 @@ impl Planner {
                 let zero = DVector::zeros(self.model.nu());
                 for (i, s) in s0.iter().enumerate() {
                     let plan = answers.plans.get(i).cloned().flatten();
-                    let ok = plan.as_ref().filter(|p| {
-                        p.states.len() == n_h + 1
-                            && p.inputs.len() == n_h
-                            && p.states.iter().all(|x| x.len() == self.model.nx())
-                            && p.states.iter().flatten().all(|v| v.is_finite())
-                            && p.inputs.iter().flatten().all(|v| v.is_finite())
-                    });
+                    let flown = plan.as_ref().and_then(|p| p.trajectory(&self.model, n_h));
+                    let ok = plan.as_ref().filter(|_| flown.is_some());
                     match (plan.as_ref(), ok) {
                         (_, Some(p)) => {
                             match p.status {
@@ -365,23 +372,25 @@ impl Planner {
                                 compute_ms: p.compute_ms,
                                 waiting_ms: 0.0,
                             });
-                            trajectories.push(Trajectory {
-                                states: p
-                                    .states
-                                    .iter()
-                                    .map(|x| DVector::from_column_slice(x))
-                                    .collect(),
-                                inputs: p
-                                    .inputs
-                                    .iter()
-                                    .map(|u| DVector::from_column_slice(u))
-                                    .collect(),
-                            });
+                            trajectories.push(flown.clone().expect("checked above"));
                         }
                         (Some(p), None) if p.status == RemoteStatus::Failed => failed.push(i),
+                        _ if !was_silent.contains(&i)
+                            && let Some(last) = last_usable.and_then(|t| t.get(i)) =>
+                        {
+                            // Silent for the first period after a usable plan: fly that plan
+                            // shifted one period, which is the intent the agent would have
+                            // sent and what the other agents assume of it when they do not
+                            // hear it (`remote::intent_from_plan`): the planes the others
+                            // keep still hold against where this drone really goes.
+                            outcome.silent_agents.push(i);
+                            outcome.timings.per_agent.push(AgentTimings::default());
+                            trajectories.push(super::corridor::shift_plan(&self.model, last));
+                        }
                         _ => {
-                            // Silent (or a malformed plan): hold — the free response from
-                            // s(0), braking to rest.
+                            // Silent again (or a malformed plan, or no usable plan before):
+                            // hold — the free response from s(0), braking to rest. The console
+                            // makes it an obstacle for the others from the next period on.
                             outcome.silent_agents.push(i);
                             outcome.timings.per_agent.push(AgentTimings::default());
                             let mut states = vec![s.clone()];
@@ -397,6 +406,7 @@ impl Planner {
                     }
                 }
                 outcome.iterations = 1;
+                *silent_last = outcome.silent_agents.clone();
                 outcome.timings.solve_ms =
                     max_over(&outcome.timings.per_agent, |t| t.prediction_ms);
                 if !failed.is_empty() {

@@ -77,6 +77,62 @@ pub struct RemotePlan {
     pub heard: usize,
     /// … of this many.
     pub expected: usize,
+    /// Of the intents it did not hear, this many it planned around as the neighbour's last
+    /// plan shifted one period ([`intent_from_plan`]): what the console flies a drone whose
+    /// agent falls silent.
+    #[serde(default)]
+    pub assumed: usize,
+}
+
+impl RemotePlan {
+    /// The plan as a trajectory, if its shape fits `model` and `horizon` and it is finite.
+    pub(crate) fn trajectory(
+        &self,
+        model: &PlanModel,
+        horizon: usize,
+    ) -> Option<super::horizon::Trajectory> {
+        let fits = self.states.len() == horizon + 1
+            && self.inputs.len() == horizon
+            && self.states.iter().all(|x| x.len() == model.nx())
+            && model.nu() == 2
+            && self.states.iter().flatten().all(|v| v.is_finite())
+            && self.inputs.iter().flatten().all(|v| v.is_finite());
+        fits.then(|| super::horizon::Trajectory {
+            states: self
+                .states
+                .iter()
+                .map(|x| DVector::from_column_slice(x))
+                .collect(),
+            inputs: self
+                .inputs
+                .iter()
+                .map(|u| DVector::from_column_slice(u))
+                .collect(),
+        })
+    }
+}
+
+/// The intent a drone *would* have sent for the period after `plan`'s: its plan shifted one
+/// period (the corridor intent rule, [`super::corridor`]). This is also exactly what the
+/// console flies a drone whose agent is silent in a period after a usable plan
+/// ([`super::Planner`]), so the agents that did not hear the silent drone's intent plan
+/// around where it really goes, and both sides of every plane still agree.
+pub fn intent_from_plan(
+    model: &PlanModel,
+    from: usize,
+    period: u64,
+    plan: &RemotePlan,
+    target_m: [f64; 2],
+    horizon: usize,
+) -> Option<CorridorMessage> {
+    let t = plan.trajectory(model, horizon)?;
+    let shifted = super::corridor::shift_plan(model, &t);
+    Some(CorridorMessage {
+        from,
+        period,
+        intent_m: shifted.states.iter().map(|s| model.position(s)).collect(),
+        target_m,
+    })
 }
 
 /// The answers of one call, in agent order.
@@ -174,6 +230,114 @@ impl CorridorPeer {
             compute_ms: r.compute_s * 1e3,
             heard,
             expected,
+            assumed: 0,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Mutex;
+
+    use super::*;
+    use crate::plan::{AgentRequest, PlanRequest, Planner};
+
+    /// Two corridor peers answering like agent processes would; agent 1 falls silent from
+    /// call `silent_from` on. Keeps every plan it sent (what the other agents hear).
+    struct TwoPeers {
+        peers: Mutex<Vec<CorridorPeer>>,
+        silent_from: u64,
+        sent: Mutex<Vec<Vec<Option<RemotePlan>>>>,
+    }
+
+    impl RemoteAgents for TwoPeers {
+        fn solve(&self, call: &RemoteCall) -> Result<RemoteAnswers, PlanError> {
+            let mut peers = self.peers.lock().unwrap();
+            let mut inbox = Vec::new();
+            for (i, p) in peers.iter_mut().enumerate() {
+                inbox.push(p.intent(call.call, &call.s0[i], call.target_m[i])?);
+            }
+            let mut plans = Vec::new();
+            for (i, p) in peers.iter_mut().enumerate() {
+                let plan = p.plan(call.call, &inbox, call.delta_m, &call.obstacles, 1)?;
+                plans.push((i != 1 || call.call < self.silent_from).then_some(plan));
+            }
+            self.sent.lock().unwrap().push(plans.clone());
+            Ok(RemoteAnswers {
+                plans,
+                silent_reason: Some("agent \"b\" silent: cf2 hold".into()),
+            })
+        }
+    }
+
+    #[test]
+    fn a_silent_agents_drone_flies_exactly_the_intent_the_others_assume_then_holds() {
+        let profile = crate::profile::Profile::embedded_default().unwrap();
+        let (mpc, model) = crate::net::setup::planning(&profile).unwrap();
+        let n_h = mpc.horizon;
+        let peers = (0..2)
+            .map(|i| CorridorPeer::new(i, &model, &mpc).unwrap())
+            .collect();
+        let remote = std::sync::Arc::new(TwoPeers {
+            peers: Mutex::new(peers),
+            silent_from: 3,
+            sent: Mutex::new(Vec::new()),
+        });
+        let mut planner = Planner::new(&mpc, model.clone(), 2)
+            .unwrap()
+            .with_remote(remote.clone(), vec![0, 1])
+            .unwrap();
+        // Two drones flying side by side towards x = 2 m; states from the last plan.
+        let mut states = vec![
+            vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.6, 0.0, 0.0, 0.0, 0.0],
+        ];
+        let mut outcomes = Vec::new();
+        for _ in 0..4 {
+            let req = PlanRequest {
+                agents: (0..2)
+                    .map(|i| AgentRequest {
+                        state: states[i].clone(),
+                        target_m: [2.0, 0.6 * i as f64],
+                        applied_input: [0.0, 0.0],
+                    })
+                    .collect(),
+                delta_m: 0.33,
+                obstacles: Vec::new(),
+            };
+            let out = planner.plan(&req).unwrap();
+            for (i, s) in states.iter_mut().enumerate() {
+                *s = out.agents[i].states[1].clone();
+            }
+            outcomes.push(out);
+        }
+        let sent = remote.sent.lock().unwrap();
+        // Call 3 (index 2): agent 1's first silent period. It flies its call-2 plan shifted,
+        // which is what `intent_from_plan` tells the other agents.
+        assert_eq!(outcomes[2].silent_agents, vec![1]);
+        let last = sent[1][1].as_ref().expect("agent 1 answered call 2");
+        let assumed = intent_from_plan(&model, 1, 3, last, [2.0, 0.6], n_h).unwrap();
+        assert_eq!(assumed.intent_m.len(), n_h + 1);
+        for (k, (flown, told)) in outcomes[2].agents[1]
+            .positions_m
+            .iter()
+            .zip(&assumed.intent_m)
+            .enumerate()
+        {
+            let d = (flown[0] - told[0]).hypot(flown[1] - told[1]);
+            assert!(d < 1e-12, "step {k}: flown {flown:?}, assumed {told:?}");
+        }
+        // It was moving: the shifted plan is not a hold.
+        let moving = outcomes[2].agents[1].inputs[0][0].abs() > 1e-3;
+        assert!(moving, "{:?}", outcomes[2].agents[1].inputs);
+        // Call 4: silent again, so it holds (zero input from s(0)); the others get it as an
+        // obstacle from the console.
+        assert_eq!(outcomes[3].silent_agents, vec![1]);
+        assert!(
+            outcomes[3].agents[1]
+                .inputs
+                .iter()
+                .all(|u| u[0] == 0.0 && u[1] == 0.0)
+        );
     }
 }

@@ -372,7 +372,7 @@ fn slack(model: &PlanModel, t: &Trajectory, planes: &[Plane]) -> f64 {
 
 /// A plan one period on: states s(1..N) and one more step with zero input (plans end at
 /// rest, so that step holds the last position).
-fn shift(model: &PlanModel, t: &Trajectory) -> Trajectory {
+pub(crate) fn shift(model: &PlanModel, t: &Trajectory) -> Trajectory {
     let n_h = t.inputs.len();
     let zero = DVector::zeros(model.nu());
     let mut states: Vec<DVector<f64>> = t.states[1..].to_vec();

@@ -42,8 +42,8 @@ use super::horizon::{Trajectory, total_cost};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus};
 use super::planner::PlanObstacle;
-pub(crate) use agent::CorridorAgent;
 use agent::{AgentResult, AgentStatus};
+pub(crate) use agent::{CorridorAgent, shift as shift_plan};
 pub use messages::CorridorMessage;
 
 /// How one agent's period ended, for agents that run in another process
