@@ -195,6 +195,7 @@ fn validate(
     raw.sim.validate("sim", &mut problems);
     raw.failsafe.validate(&mut problems);
     raw.firmware_logging.validate(&mut problems);
+    raw.agents.validate(&mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -486,6 +487,7 @@ fn validate(
         sim: raw.sim,
         failsafe: raw.failsafe,
         firmware_logging: raw.firmware_logging,
+        agents: raw.agents,
     })
 }
 

@@ -10,6 +10,7 @@
 //! Frames and units: positions are metres in the shared world frame (x forward, y left,
 //! z up; the origin is the lab's chosen floor point); yaw in radians (0 = facing +x).
 
+pub mod agents;
 mod failsafe;
 mod load;
 pub mod params;
@@ -20,6 +21,7 @@ use std::path::PathBuf;
 
 use serde::Deserialize;
 
+pub use agents::{AgentsConfig, AgentsMode};
 pub use failsafe::FailsafeConfig;
 pub use load::{Located, ProfileError, load_file, load_str};
 pub use params::FirmwareParam;
@@ -96,6 +98,8 @@ pub(crate) struct ProfileFile {
     pub sim: SimConfig,
     #[serde(default)]
     pub failsafe: FailsafeConfig,
+    #[serde(default)]
+    pub agents: AgentsConfig,
     /// Firmware parameters for every drone ([`params`]).
     #[serde(default)]
     pub firmware_params: toml::Table,
@@ -391,6 +395,8 @@ pub struct Profile {
     pub sim: SimConfig,
     pub failsafe: FailsafeConfig,
     pub firmware_logging: FirmwareLogging,
+    /// Where the planning agents run (`[agents]`).
+    pub agents: AgentsConfig,
 }
 
 impl Profile {
