@@ -103,6 +103,13 @@ pub enum Command {
     /// already plans, exchanges the corridor planner's messages with the other agents, sends
     /// each drone's plan to the console, and stops when the console goes.
     Agent(AgentArgs),
+    /// Follow a flight live from another process or machine, view only.
+    ///
+    /// Reads the live topics a console flying with `--agents zenoh` publishes
+    /// (`cfswarm/<profile>/<flight id>/…`, the MCAP channels' JSON) and shows them on the
+    /// review screen as they come; without a terminal, or with --summary/--json, prints the
+    /// flight's summary when its console goes. Never publishes anything.
+    Watch(WatchArgs),
     /// Validate profiles without flying; exits non-zero and names file, key and reason on error.
     Check {
         /// Profile files to check.
@@ -139,6 +146,27 @@ pub struct AgentArgs {
     /// Print a progress line every this many periods (0: none).
     #[arg(long, default_value_t = 100)]
     pub report_every: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct WatchArgs {
+    /// `<profile>` (its first flight seen) or `<profile>/<flight id>` (as the console prints).
+    pub flight: String,
+    /// The console's (or a router's) Zenoh endpoint.
+    #[arg(long, value_name = "ENDPOINT", default_value = crate::net::DEFAULT_ENDPOINT)]
+    pub connect: Vec<String>,
+    /// Wait this long for the first message, s.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait_s: f64,
+    /// Print the summary when the flight ends instead of showing the screen.
+    #[arg(long)]
+    pub summary: bool,
+    /// … as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Screen frame rate, Hz.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
 }
 
 #[derive(Debug, Args)]
@@ -193,23 +221,25 @@ pub struct FlyArgs {
     /// `cfswarm keys --help`).
     #[arg(long, value_name = "FILE")]
     pub keys: Option<PathBuf>,
-    /// Who plans: the console's own planner (`inprocess`, default) or `cfswarm agent`
-    /// processes over Zenoh (`zenoh`: corridors, real time; every record is also published
-    /// live on `cfswarm/<profile>/<flight id>/…`).
+    /// Who plans: the console's own planner (`inprocess`) or `cfswarm agent` processes over
+    /// Zenoh (`zenoh`: corridors, real time; every record is also published live on
+    /// `cfswarm/<profile>/<flight id>/…`). Default: the profile's `[agents] mode`.
     #[arg(long, value_parser = ["inprocess", "zenoh"])]
     pub agents: Option<String>,
-    /// Zenoh endpoint the console listens on (default `tcp/127.0.0.1:7447`).
+    /// Zenoh endpoint the console listens on (default: the profile's `[agents] listen`, else
+    /// `tcp/127.0.0.1:7447`).
     #[arg(long, value_name = "ENDPOINT")]
     pub zenoh_listen: Vec<String>,
-    /// Zenoh endpoints to connect to (a router).
+    /// Zenoh endpoints to connect to (a router; default: the profile's `[agents] connect`).
     #[arg(long, value_name = "ENDPOINT")]
     pub zenoh_connect: Vec<String>,
     /// Where the flight's ticket goes (default: `<log dir>/<profile>.flight.json`).
     #[arg(long, value_name = "FILE")]
     pub ticket: Option<PathBuf>,
-    /// Wait this long for an agent per drone before flying, s.
-    #[arg(long, default_value_t = 60.0)]
-    pub agents_wait_s: f64,
+    /// Wait this long for an agent per drone before flying, s (default: the profile's
+    /// `[agents] wait_s`, 60 s).
+    #[arg(long)]
+    pub agents_wait_s: Option<f64>,
     /// Serve the flight live to Foxglove over its WebSocket protocol (publish only), on
     /// ADDR (HOST:PORT; default 127.0.0.1:8765, this machine only; port 0: any free port).
     /// The bound address is in the event log. Same topics and schemas as the MCAP file;
@@ -432,6 +462,24 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Sim(args) => serve_sim(args),
         Command::Agent(args) => agent(args),
+        Command::Watch(a) => {
+            for e in &a.connect {
+                crate::net::check_reachable(e, std::time::Duration::from_secs(3))?;
+            }
+            crate::net::watch::run(&crate::net::watch::WatchOptions {
+                target: a.flight,
+                endpoints: crate::net::Endpoints {
+                    listen: Vec::new(),
+                    connect: a.connect,
+                    multicast_scouting: false,
+                },
+                first_wait: std::time::Duration::from_secs_f64(a.wait_s.max(0.0)),
+                summary: a.summary,
+                json: a.json,
+                frame_rate_hz: a.fps,
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Ladder(args) => ladder(args),
         Command::Plan(args) => plan(args),
     }
@@ -517,7 +565,12 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
     }
     opts.virtual_time = args.fast;
     let mut ticket = None;
-    if args.agents.as_deref() == Some("zenoh") {
+    let agents = &profile.agents;
+    let zenoh = match args.agents.as_deref() {
+        Some(a) => a == "zenoh",
+        None => agents.mode == crate::profile::AgentsMode::Zenoh,
+    };
+    if zenoh {
         if args.fast {
             anyhow::bail!("--agents zenoh flies in real time: the agents keep the wall clock");
         }
@@ -528,12 +581,14 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
         let net = crate::net::setup::console(
             &profile,
             crate::net::Endpoints {
-                listen: args.zenoh_listen.clone(),
-                connect: args.zenoh_connect.clone(),
-                multicast_scouting: false,
+                listen: pick(&args.zenoh_listen, &agents.listen),
+                connect: pick(&args.zenoh_connect, &agents.connect),
+                multicast_scouting: agents.multicast_scouting,
             },
             path,
-            std::time::Duration::from_secs_f64(args.agents_wait_s.max(0.0)),
+            std::time::Duration::from_secs_f64(
+                args.agents_wait_s.unwrap_or(agents.wait_s).max(0.0),
+            ),
             &mut |line: &str| crate::mission::exits::say(line),
         )?;
         opts.solver = crate::plan::SolverKind::Corridors;
@@ -594,6 +649,15 @@ impl Drop for TicketGuard {
     }
 }
 
+/// The flag's values if any were given, else the profile's.
+fn pick(flag: &[String], profile: &[String]) -> Vec<String> {
+    if flag.is_empty() {
+        profile.to_vec()
+    } else {
+        flag.to_vec()
+    }
+}
+
 fn agent(args: AgentArgs) -> anyhow::Result<ExitCode> {
     let profile = load_profile(args.profile.profile.as_deref())?;
     for d in &args.drones {
@@ -623,8 +687,8 @@ fn agent(args: AgentArgs) -> anyhow::Result<ExitCode> {
         ticket_wait: std::time::Duration::from_secs_f64(args.wait_s.max(0.0)),
         endpoints: crate::net::Endpoints {
             listen: args.listen,
-            connect: args.connect,
-            multicast_scouting: false,
+            connect: pick(&args.connect, &profile.agents.connect),
+            multicast_scouting: profile.agents.multicast_scouting,
         },
         intent_share: 0.4,
         report_every: args.report_every,

@@ -402,6 +402,7 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
                 compute_ms: 0.0,
                 heard: 9,
                 expected: 9,
+                assumed: 0,
             },
         };
         std::thread::sleep(Duration::from_secs(8));
@@ -490,11 +491,19 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
     assert!(st.0 > 5_000, "{} live messages", st.0);
 }
 
+/// The first period an agent is silent its drones fly their last plan shifted — the intent
+/// the other agents then plan around without hearing it (`plan::remote::intent_from_plan`) —
+/// and from the next the console sends them as obstacles. A `cfswarm watch` process follows
+/// the flight on the live topics meanwhile and, when the console goes, its summary must tell
+/// the same story as the console's.
 #[test]
-#[ignore = "flaky: minimum separation 0.370 m in one run, 0.299 m (< Δ 0.33 m) in the next; the first period after the kill the others plan without the silent drones"]
 fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
     let _one = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
     let mut f = start("agents-kill");
+    let mut watch = bin();
+    watch.args(["watch", "sim-10", "--json", "--wait-s", "60", "--connect"]);
+    watch.arg(&f.endpoint);
+    let mut watcher = Proc::spawn(watch);
     // In the swap (the formation starts after take-off), kill a2 (cf4, cf5, cf6).
     assert!(
         f.console
@@ -523,6 +532,54 @@ fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
     let down = truths(&text);
     assert_eq!(down.len(), 10);
     assert!(down.values().all(|d| *d), "{down:?}");
+    // The survivors planned around the silent drones' last plans when their intents stopped.
+    for a in [0, 2] {
+        let _ = f.agents[a].finish(Duration::from_secs(20));
+        let said = f.agents[a].text();
+        let assumed = said
+            .lines()
+            .filter_map(|l| l.split(" planned around as their last plan").next())
+            .filter_map(|l| l.rsplit('(').next()?.trim().parse::<u64>().ok())
+            .max()
+            .unwrap_or(0);
+        assert!(
+            assumed >= 1,
+            "agent {a} never planned around a silent neighbour:\n{said}"
+        );
+    }
+    // The watcher saw the same flight.
+    assert_eq!(
+        watcher.finish(Duration::from_secs(30)),
+        Some(true),
+        "{}",
+        watcher.text()
+    );
+    let out = watcher.text();
+    let json = &out[out.find('{').expect("the watcher's JSON")..];
+    let review: serde_json::Value = serde_json::from_str(json).unwrap_or_else(|e| {
+        panic!("the watcher's summary is not JSON ({e}):\n{out}");
+    });
+    let summary = &review["summary"];
+    assert_eq!(
+        summary["drones"].as_array().map(Vec::len),
+        Some(10),
+        "{summary}"
+    );
+    let watched = summary["separation"]["min_distance_m"]
+        .as_f64()
+        .expect("separation");
+    assert!(
+        (sep - 0.0015..=sep + 0.02).contains(&watched),
+        "the watcher saw a minimum separation of {watched} m, the console {sep} m"
+    );
+    assert!(
+        summary["failsafes"]
+            .as_array()
+            .is_some_and(|e| e.iter().any(|e| e["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("no plan from its agent")))),
+        "the watcher did not see the landing failsafes: {summary}"
+    );
     // The others finish: home within 0.05 m.
     let errors = home_errors(&only_mcap(&f.dir));
     for (d, e) in errors

@@ -246,11 +246,20 @@ pub async fn run(
     // Zenoh publisher of `--agents zenoh`.
     let (recorder, live_events) =
         crate::record::foxglove_ws::attach(recorder, opts.foxglove, &profile.record);
-    if let (Some(r), Some(h)) = (&recorder, &opts.remote)
-        && let Some(sink) = h.take_live()
-    {
-        r.add_live(sink);
-    }
+    let recorder = match (recorder, &opts.remote) {
+        (r, Some(h)) => match h.take_live() {
+            Some(sink) => {
+                // With --no-record the live topics still flow: a recorder without a file.
+                let r = r.or_else(|| Recorder::live_only(&profile.record).ok());
+                if let Some(r) = &r {
+                    r.add_live(sink);
+                }
+                r
+            }
+            None => r,
+        },
+        (r, None) => r,
+    };
     let logbook = Logbook::with_stats(
         run,
         recorder,

@@ -1,6 +1,8 @@
 //! Live topics: a [`crate::record::LiveSink`] that publishes every record of the flight on
 //! Zenoh with the MCAP channel's JSON (`/cf1/state` → `cfswarm/<ns>/cf1/state`, see
-//! [`super`]), for a second console, a bridge or a ROS 2 node to watch. The recorder's writer
+//! [`super`]), for a second console (`cfswarm watch`, [`super::watch`]), a bridge or a ROS 2
+//! node to watch. The payload is the JSON alone; the log time (run clock, ns, 8 bytes little
+//! endian) rides in the sample's attachment. The recorder's writer
 //! thread only hands the bytes to a bounded queue (dropping, and counting, when it is full);
 //! a thread of its own puts them on the session.
 //!
@@ -29,7 +31,7 @@ pub struct LiveCounts {
 /// The Zenoh live sink (module docs).
 pub struct ZenohLive {
     flight: Flight,
-    tx: Option<SyncSender<(String, Vec<u8>)>>,
+    tx: Option<SyncSender<(String, Vec<u8>, u64)>>,
     thread: Option<std::thread::JoinHandle<()>>,
     pub counts: Arc<LiveCounts>,
 }
@@ -37,15 +39,18 @@ pub struct ZenohLive {
 impl ZenohLive {
     /// A sink publishing on `session` under `flight`'s namespace.
     pub fn new(session: zenoh::Session, flight: Flight) -> Self {
-        let (tx, rx) = sync_channel::<(String, Vec<u8>)>(QUEUE);
+        let (tx, rx) = sync_channel::<(String, Vec<u8>, u64)>(QUEUE);
         let counts = Arc::new(LiveCounts::default());
         let c = counts.clone();
         let thread = std::thread::Builder::new()
             .name("cfswarm-zenoh-live".into())
             .spawn(move || {
-                while let Ok((key, bytes)) = rx.recv() {
+                while let Ok((key, bytes, log_time_ns)) = rx.recv() {
                     let n = bytes.len() as u64;
-                    if session.put(key, bytes).wait().is_ok() {
+                    let put = session
+                        .put(key, bytes)
+                        .attachment(log_time_ns.to_le_bytes().to_vec());
+                    if put.wait().is_ok() {
                         c.published.fetch_add(1, Ordering::Relaxed);
                         c.bytes.fetch_add(n, Ordering::Relaxed);
                     } else {
@@ -70,7 +75,11 @@ impl LiveSink for ZenohLive {
 
     fn publish(&mut self, message: &LiveMessage<'_>) {
         let Some(tx) = &self.tx else { return };
-        let item = (self.flight.live_key(message.topic), message.json.to_vec());
+        let item = (
+            self.flight.live_key(message.topic),
+            message.json.to_vec(),
+            message.log_time_ns,
+        );
         match tx.try_send(item) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {

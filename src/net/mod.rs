@@ -16,8 +16,9 @@
 //!   go the moment its process dies).
 //! - `cfswarm/<ns>/console` — liveliness token of the console (agents stop when it goes).
 //! - `cfswarm/<ns>/<topic>` — every record of the flight with the MCAP channel's JSON
-//!   (`/cf1/state` → `cfswarm/<ns>/cf1/state`, `/separation`, `/events`, …), attachment-free;
-//!   the schema name is the key's last chunk's [`crate::record::Kind`].
+//!   (`/cf1/state` → `cfswarm/<ns>/cf1/state`, `/separation`, `/events`, …);
+//!   the schema name is the key's last chunk's [`crate::record::Kind`]; the log time rides in
+//!   the attachment. `cfswarm watch` ([`watch`]) reads them.
 //!
 //! **Identity**: the console makes a random flight id and a random 128-bit token per flight
 //! and writes them, with the endpoints to connect to, to a ticket file readable only by the
@@ -36,6 +37,7 @@ pub mod agent;
 pub mod console;
 pub mod live;
 pub mod setup;
+pub mod watch;
 pub mod wire;
 
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};

@@ -122,6 +122,28 @@ impl FlightLog {
         }
     }
 
+    /// A log of records that came live rather than from a file (`cfswarm watch`):
+    /// `complete` once the flight is over.
+    pub fn live(
+        path: PathBuf,
+        run: RunInfo,
+        messages: Vec<Stamped>,
+        warnings: Vec<String>,
+        complete: bool,
+    ) -> Self {
+        Self::from_parts(LogParts {
+            path,
+            run,
+            metadata: Vec::new(),
+            attachments: Vec::new(),
+            messages,
+            warnings,
+            complete,
+            file_bytes: 0,
+            recorder_dropped: None,
+        })
+    }
+
     pub fn path(&self) -> &Path {
         &self.path
     }

@@ -18,7 +18,7 @@ use tokio::sync::{mpsc, watch};
 use crate::record::{self, FlightLog};
 use crate::ui::format;
 
-use super::driver::drive;
+use super::driver::{drive, drive_live};
 use super::player::Player;
 
 /// What `cfswarm review` was asked to do (the CLI's arguments, without clap).
@@ -127,6 +127,38 @@ fn screen(log: FlightLog, frame_rate_hz: f64) -> anyhow::Result<()> {
         let driver = tokio::spawn(drive(player, action_rx, snap_tx, frame_rate_hz));
         let shown = crate::ui::run_review(snap_rx, action_tx, frame_rate_hz).await;
         // The console dropped its action sender, so the driver ends.
+        let _ = driver.await;
+        shown
+    })
+}
+
+/// The review screen over a live flight (`cfswarm watch`): `first` is what has come so far;
+/// `latest` is asked every second for a newer log (`None`: nothing new).
+pub fn live_screen(
+    first: FlightLog,
+    frame_rate_hz: f64,
+    latest: impl FnMut() -> Option<FlightLog> + Send + 'static,
+) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("starting the watch runtime")?;
+    runtime.block_on(async move {
+        let mut player = Player::new(first);
+        let end = player.playback().end_s();
+        player.seek_to(end);
+        let (snap_tx, snap_rx) = watch::channel(player.snapshot());
+        let (action_tx, action_rx) = mpsc::channel(64);
+        let driver = tokio::spawn(drive_live(
+            player,
+            action_rx,
+            snap_tx,
+            frame_rate_hz,
+            1.0,
+            latest,
+        ));
+        let shown = crate::ui::run_review(snap_rx, action_tx, frame_rate_hz).await;
         let _ = driver.await;
         shown
     })

@@ -63,3 +63,53 @@ pub async fn drive(
         }
     }
 }
+
+/// [`drive`] for a live flight (`cfswarm watch`): as [`drive`], and every `refresh_s` the
+/// player takes the newest log from `latest` ([`Player::refresh`]; `None`: nothing new).
+pub async fn drive_live(
+    mut player: Player,
+    mut actions: mpsc::Receiver<ReviewAction>,
+    snapshots: watch::Sender<Snapshot>,
+    frame_rate_hz: f64,
+    refresh_s: f64,
+    mut latest: impl FnMut() -> Option<crate::record::FlightLog> + Send,
+) -> Player {
+    snapshots.send_replace(player.snapshot());
+    let mut ticks = tokio::time::interval(frame_period(frame_rate_hz));
+    ticks.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut refresh =
+        tokio::time::interval(std::time::Duration::from_secs_f64(refresh_s.max(0.05)));
+    refresh.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut last = Instant::now();
+    loop {
+        tokio::select! {
+            action = actions.recv() => {
+                let now = Instant::now();
+                player.advance((now - last).as_secs_f64());
+                last = now;
+                match action {
+                    Some(a) if player.apply(a) => {}
+                    _ => return player,
+                }
+                snapshots.send_replace(player.snapshot());
+            }
+            _ = refresh.tick() => {
+                if let Some(log) = latest() {
+                    player.refresh(log);
+                    snapshots.send_replace(player.snapshot());
+                }
+            }
+            _ = ticks.tick() => {
+                let now = Instant::now();
+                let moved = player.advance((now - last).as_secs_f64());
+                last = now;
+                if moved {
+                    snapshots.send_replace(player.snapshot());
+                }
+            }
+        }
+        if snapshots.is_closed() {
+            return player;
+        }
+    }
+}

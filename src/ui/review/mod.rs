@@ -22,7 +22,7 @@ mod player;
 mod series;
 mod timeline;
 
-pub use command::{ReviewRequest, run_command};
+pub use command::{ReviewRequest, live_screen, run_command};
 pub use describe::command as describe_setpoint;
 pub use driver::drive;
 pub use frame::{HISTORY_POINTS, HISTORY_S, MAX_EVENTS, STALE_S, TRAIL_POINTS, TRAIL_S};

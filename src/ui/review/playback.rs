@@ -39,6 +39,22 @@ impl Playback {
         }
     }
 
+    /// The same position, play state and speed over a longer (or shorter) span: a live
+    /// flight's log grew. Standing at the old end (following the flight), it moves to the
+    /// new end.
+    pub fn respan(&mut self, start_s: f64, end_s: f64) {
+        let following = self.t_s >= self.end_s - 1e-9;
+        let mut next = Playback::new(start_s, end_s);
+        next.playing = self.playing;
+        next.speed = self.speed;
+        next.t_s = if following {
+            next.end_s
+        } else {
+            self.t_s.clamp(next.start_s, next.end_s)
+        };
+        *self = next;
+    }
+
     pub fn t_s(&self) -> f64 {
         self.t_s
     }

@@ -53,6 +53,17 @@ impl Player {
         }
     }
 
+    /// A newer `log` of the same (live) flight: re-indexed, the position kept, or at the
+    /// new end while following ([`Playback::respan`]).
+    pub fn refresh(&mut self, log: FlightLog) {
+        let index = LogIndex::new(&log);
+        self.playback
+            .respan(s_of(index.start_ns), s_of(index.end_ns));
+        self.file = log.path().display().to_string();
+        self.log = log;
+        self.index = index;
+    }
+
     pub fn log(&self) -> &FlightLog {
         &self.log
     }
