@@ -2,18 +2,18 @@
 //! drone 30 % heavier than the profile says (`faults = { mass_scale = 1.3 }`: a payload only
 //! the simulator knows of), once on board and once off board. The console's model check
 //! (measured state against the mode's closed-loop model: the height loop driven by the
-//! references sent, x/y against the plan) must warn for that drone — and only for it; the
-//! warning and the RMS are in the log (`/events` kind `model`, `/<drone>/prediction`) and
-//! in the flight summary. Off board the warning comes within 3 s of the take-off (the
-//! issue's bound; measured 0.9 s). On board it does not: the firmware's z PIDs reject the
-//! weight (its velocity-z integrator takes it up), the take-off is not judged (the linear
-//! (4.9) height loop does not describe the firmware's take-off: nominal drones stray
-//! 30–45 mm from it), and the heavy drone's height strays past 30 mm only later (measured
-//! 5.4 s) — the test asserts that bound as it is. The nominal flights of
+//! references sent, x/y against the plan; and the thrust the controller flies on against
+//! the profile's mass, `core::model_check::ThrustCheck`) must warn for that drone — and only
+//! for it; the warning and the RMS are in the log (`/events` kind `model`,
+//! `/<drone>/prediction`) and in the flight summary; both modes within the 3 s of
+//! the take-off. On board the position residual alone took 5.4 s (the firmware's z PIDs
+//! take the weight up in their integrator, and the take-off is not judged); the logged
+//! `stabilizer.thrust` says it as soon as a window of flight is in. The nominal flights of
 //! `tests/fly_swarm.rs` and `tests/fly_yaw.rs` raise none (checked there too).
 
 mod common;
 
+use cfswarm::mission::core::model_check::MASS_TOLERANCE;
 use cfswarm::mission::runner::MissionOptions;
 use cfswarm::profile::FlightMode;
 use cfswarm::record::{self, EventKind, Record};
@@ -87,6 +87,37 @@ fn fly(mode: FlightMode, within_s: f64, tag: &str) {
         .topic(&format!("/{HEAVY}/prediction"))
         .any(|m| matches!(&m.record, Record::Prediction { msg, .. } if msg.warning));
     assert!(heavy_warned, "{mode}: /{HEAVY}/prediction never warns");
+    // The mass that flies, from the logged thrust (`/<drone>/prediction`'s `mass_ratio`).
+    for d in ["cf1", "cf2", "cf3"] {
+        let ratios: Vec<f64> = log
+            .topic(&format!("/{d}/prediction"))
+            .filter_map(|m| match &m.record {
+                Record::Prediction { msg, .. } => msg.mass_ratio,
+                _ => None,
+            })
+            .collect();
+        let (lo, hi) = ratios
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                (lo.min(*r), hi.max(*r))
+            });
+        eprintln!(
+            "{mode}: {d} mass ratio {lo:.3} … {hi:.3} over {} samples",
+            ratios.len()
+        );
+        assert!(!ratios.is_empty(), "{mode}: {d} logs no mass ratio");
+        // The thrust balance finds the mass that flies: the payload's 1.3, and the nominal
+        // drones' 1 well inside the tolerance (a third of it: measured within ±1 %).
+        let (want, within) = if d == HEAVY {
+            (1.3, 0.05)
+        } else {
+            (1.0, MASS_TOLERANCE / 3.0)
+        };
+        assert!(
+            (lo - want).abs() < within && (hi - want).abs() < within,
+            "{mode}: {d} mass ratio {lo:.3} … {hi:.3}, want {want} ± {within}"
+        );
+    }
     let summary = log.summary();
     for d in &summary.drones {
         let rms = d.model_rms_max_m.expect("model check logged");
@@ -102,8 +133,7 @@ fn fly(mode: FlightMode, within_s: f64, tag: &str) {
 
 #[test]
 fn a_hidden_payload_raises_the_model_warning_on_board() {
-    // Not the 3 s (module docs): the measured 5.4 s with a margin.
-    fly(FlightMode::Onboard, 7.0, "model-heavy-onboard");
+    fly(FlightMode::Onboard, 3.0, "model-heavy-onboard");
 }
 
 #[test]

@@ -177,6 +177,7 @@ impl Mission {
             }
             DroneEvent::Status(i, s) => {
                 self.slots[i].status = Some(s);
+                self.check_thrust(i, now_s, s);
                 self.on_battery(i, s.battery_v, s.battery_state, now_s);
                 self.log_status(i);
             }

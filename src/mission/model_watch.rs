@@ -4,7 +4,9 @@
 //! prediction for this instant; a warning event when the model no longer describes the
 //! drone (and an info when it does again); `/<drone>/prediction` at 10 Hz while judged
 //! (on board from the end of the take-off, off board from its start); the planner panel's
-//! model line reads the checks.
+//! model line reads the checks. The thrust check (`core::model_check::ThrustCheck`) runs on
+//! each status sample (`stabilizer.thrust`, 10 Hz) of an airborne drone, with its newest
+//! estimate's attitude and vertical velocity.
 //!
 //! Units: m, s (mission time); world frame.
 
@@ -13,10 +15,12 @@ use crate::record::types::PredictionCheck;
 use crate::record::{EventKind, Record};
 
 use super::core::DroneFlight;
-use super::core::model_check::{ModelCheck, ModelCheckRules, Verdict};
+use super::core::model_check::{
+    MASS_TOLERANCE, ModelCheck, ModelCheckRules, THRUST_WINDOW_S, Verdict,
+};
 use super::runner::Mission;
 use super::snapshot::EventLevel;
-use super::telemetry::StateSample;
+use super::telemetry::{StateSample, StatusSample};
 use crate::profile::FlightMode;
 
 /// `/<drone>/prediction` period, s.
@@ -82,7 +86,8 @@ impl Mission {
                 .or(state.map(|s| s.position_m[2]))
                 .unwrap_or(0.0)
                 .max(0.0);
-            let mut c = ModelCheck::new(loop_d, rules);
+            let v = &self.profile.vehicle;
+            let mut c = ModelCheck::new(loop_d, rules).with_thrust(v.mass_kg, v.gravity_mps2);
             c.start(now_s, z0);
             self.slots[i].model_check = Some(c);
         }
@@ -105,6 +110,7 @@ impl Mission {
         // Logged (and shown) while judged: an unjudged take-off says nothing of the model.
         let residual = check.residual().filter(|_| check.judging());
         let warned = check.warned();
+        let mass_ratio = check.mass_ratio();
         let log_due = now_s - slot.model_logged_t_s >= LOG_PERIOD_S - 1e-9;
         if let (true, Some(r)) = (log_due, residual) {
             slot.model_logged_t_s = now_s;
@@ -123,16 +129,56 @@ impl Mission {
                         window_s: rules.window_s,
                         threshold_m: rules.threshold_m,
                         warning: warned,
+                        mass_ratio,
                     },
                 },
             );
         }
+        if let Some(v) = verdict {
+            self.model_event(i, v, rules);
+        }
+    }
+
+    /// A status sample of drone `i` at `now_s`: its logged thrust through the thrust check,
+    /// with the newest estimate (if it is fresh: the state block is faster than the status
+    /// block, so the two are at most a telemetry period apart).
+    pub(super) fn check_thrust(&mut self, i: usize, now_s: f64, status: StatusSample) {
+        const FRESH_S: f64 = 0.1;
+        let rules = ModelCheckRules {
+            window_s: self.profile.flight.model_check_window_s,
+            threshold_m: self.profile.flight.model_check_rms_m,
+        };
+        let thrust_n = self.thrust_map.newtons(status.thrust_cmd);
+        let slot = &mut self.slots[i];
+        let (Some(st), Some(check)) = (slot.state, slot.model_check.as_mut()) else {
+            return;
+        };
+        if now_s - slot.state_t_s > FRESH_S {
+            return;
+        }
+        let tilt_cos = st.attitude_rad[0].cos() * st.attitude_rad[1].cos();
+        let verdict = check.observe_thrust(
+            now_s,
+            thrust_n,
+            tilt_cos,
+            st.position_m[2],
+            st.velocity_mps[2],
+        );
+        if let Some(v) = verdict {
+            self.model_event(i, v, rules);
+        }
+    }
+
+    /// The event of a verdict change of drone `i`'s model check.
+    fn model_event(&mut self, i: usize, verdict: Verdict, rules: ModelCheckRules) {
+        let mode = self.mode;
+        let mass_kg = self.profile.vehicle.mass_kg;
         let xy = |r: &super::core::model_check::Residual| {
             r.xy_m
                 .map_or("no plan".to_string(), |v| format!("{:.3} m", v))
         };
         match verdict {
-            Some(Verdict::Diverged(r)) => self.event(
+            Verdict::Diverged(r) => self.event(
                 EventLevel::Warning,
                 EventKind::Model,
                 Some(i),
@@ -146,7 +192,7 @@ impl Mission {
                     rules.threshold_m
                 ),
             ),
-            Some(Verdict::Agrees(r)) => self.event(
+            Verdict::Agrees(r) => self.event(
                 EventLevel::Info,
                 EventKind::Model,
                 Some(i),
@@ -156,7 +202,30 @@ impl Mission {
                     r.total_m
                 ),
             ),
-            None => {}
+            Verdict::ThrustDiverged { mass_ratio } => self.event(
+                EventLevel::Warning,
+                EventKind::Model,
+                Some(i),
+                format!(
+                    "the {} model no longer describes this drone: it flies on the thrust of {:.0} % of the profile's mass ({:.1} g of {:.1} g, over {:.1} s of flight; tolerance ±{:.0} %) — a payload, a worn motor or a wrong thrust map?",
+                    mode_name(mode),
+                    100.0 * mass_ratio,
+                    1e3 * mass_ratio * mass_kg,
+                    1e3 * mass_kg,
+                    THRUST_WINDOW_S,
+                    100.0 * MASS_TOLERANCE
+                ),
+            ),
+            Verdict::ThrustAgrees { mass_ratio } => self.event(
+                EventLevel::Info,
+                EventKind::Model,
+                Some(i),
+                format!(
+                    "the {} model's mass fits this drone again: it flies on the thrust of {:.0} % of it",
+                    mode_name(mode),
+                    100.0 * mass_ratio
+                ),
+            ),
         }
     }
 }

@@ -32,8 +32,17 @@ pub const STATE_VARIABLES: [&str; 10] = [
     "stateEstimateZ.rateYaw",
 ];
 
-/// Variables of the status block (battery, supervisor, ToF range).
-pub const STATUS_VARIABLES: [&str; 4] = ["pm.vbat", "pm.state", "supervisor.info", "range.zrange"];
+/// Variables of the status block (battery, supervisor, ToF range, the controller's thrust):
+/// 13 bytes. `stabilizer.thrust` is the firmware's `control.thrust` (crazyflie-firmware
+/// `src/modules/src/stabilizer.c`, log group `stabilizer`), what the controller asks of the
+/// motors: the live model check compares it with the thrust the profile's mass needs.
+pub const STATUS_VARIABLES: [&str; 5] = [
+    "pm.vbat",
+    "pm.state",
+    "supervisor.info",
+    "range.zrange",
+    "stabilizer.thrust",
+];
 
 /// Variables watched while the Kalman origin converges (cflib's convergence check uses these).
 pub const VARIANCE_VARIABLES: [&str; 3] = ["kalman.varPX", "kalman.varPY", "kalman.varPZ"];
@@ -65,7 +74,14 @@ pub struct StatusSample {
     pub supervisor_bits: u16,
     /// ToF height, m.
     pub range_z_m: f64,
+    /// The controller's collective thrust (`stabilizer.thrust`), 16-bit command units
+    /// (0…65535; newtons through the profile's [`crate::control::ThrustMap`]).
+    pub thrust_cmd: f64,
 }
+
+/// Largest `stabilizer.thrust` accepted: the firmware's controllers clamp `control.thrust`
+/// to the 16-bit motor command range.
+pub const MAX_THRUST_CMD: f64 = 65535.0;
 
 /// Why a log sample is not used.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -206,9 +222,19 @@ pub fn decode_status(
             unit: "m",
         });
     }
+    let thrust_cmd = get(data, v[4])?;
+    if !(0.0..=MAX_THRUST_CMD).contains(&thrust_cmd) {
+        return Err(TelemetryError::Implausible {
+            name: v[4],
+            value: thrust_cmd,
+            limit: MAX_THRUST_CMD,
+            unit: "units",
+        });
+    }
     Ok(StatusSample {
         cf_time_ms,
         battery_v,
+        thrust_cmd,
         battery_state: get_int(data, v[1], i8::MIN as f64, i8::MAX as f64)? as i8,
         supervisor_bits: get_int(data, v[2], 0.0, u16::MAX as f64)? as u16,
         range_z_m,
@@ -352,7 +378,7 @@ mod tests {
             .collect()
     }
 
-    fn status_data(values: [Value; 4]) -> HashMap<String, Value> {
+    fn status_data(values: [Value; 5]) -> HashMap<String, Value> {
         STATUS_VARIABLES
             .iter()
             .zip(values)
@@ -416,19 +442,31 @@ mod tests {
             Value::I8(0),
             Value::U16(0x10),
             Value::U16(500),
+            Value::F32(38000.0),
         ];
         let s = decode_status(7, &status_data(good)).unwrap();
         assert_eq!(
-            (s.battery_v as f32, s.supervisor_bits, s.range_z_m),
-            (3.9, 0x10, 0.5)
+            (
+                s.battery_v as f32,
+                s.supervisor_bits,
+                s.range_z_m,
+                s.thrust_cmd
+            ),
+            (3.9, 0x10, 0.5, 38000.0)
         );
-        let cases: [(usize, Value, &str); 6] = [
+        let cases: [(usize, Value, &str); 8] = [
             (0, Value::F32(f32::NAN), "`pm.vbat` is NaN"),
             (0, Value::F32(12.0), "`pm.vbat` is 12 V, outside"),
             (0, Value::F32(-0.5), "`pm.vbat` is -0.5 V, outside"),
             (1, Value::I32(300), "`pm.state` is 300 (integer)"),
             (2, Value::F32(f32::INFINITY), "`supervisor.info` is inf"),
             (3, Value::F32(-1.0), "`range.zrange` is -0.001 m, outside"),
+            (4, Value::F32(f32::NAN), "`stabilizer.thrust` is NaN"),
+            (
+                4,
+                Value::F32(70000.0),
+                "`stabilizer.thrust` is 70000 units, outside",
+            ),
         ];
         for (i, value, says) in cases {
             let mut v = good;
@@ -486,7 +524,7 @@ mod tests {
         #[test]
         fn decoded_samples_are_finite_and_bounded_whatever_comes_in(
             values in proptest::array::uniform10(any_value()),
-            status in proptest::array::uniform4(any_value()),
+            status in proptest::array::uniform5(any_value()),
         ) {
             if let Ok(s) = decode_state(0, &state_data(values)) {
                 let all = s.position_m.iter().chain(&s.velocity_mps).chain(&s.rates_rad_s)
@@ -499,6 +537,7 @@ mod tests {
             if let Ok(s) = decode_status(0, &status_data(status)) {
                 proptest::prop_assert!((0.0..=MAX_BATTERY_V).contains(&s.battery_v));
                 proptest::prop_assert!(s.range_z_m.is_finite() && s.range_z_m >= 0.0);
+                proptest::prop_assert!((0.0..=MAX_THRUST_CMD).contains(&s.thrust_cmd));
             }
         }
 

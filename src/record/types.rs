@@ -81,6 +81,10 @@ pub struct PredictionCheck {
     pub threshold_m: f64,
     /// The model no longer describes the drone.
     pub warning: bool,
+    /// The mass that flies over the profile's, from the thrust the controller logs
+    /// (`mission::core::model_check::ThrustCheck`; `None`: no full window of flight yet).
+    #[serde(default)]
+    pub mass_ratio: Option<f64>,
 }
 
 /// `/<drone>/log`: the profile's extra firmware log variables (`[firmware_logging]`), as the

@@ -20,7 +20,24 @@
 //! ([`ModelCheck::observe`]'s `judge`): the on-board height loop (4.9) is linear and the
 //! firmware's take-off is not (its z PIDs and thrust limits from the floor: nominal drones
 //! stray 30–45 mm from it on the take-off ramp), so on board only the flight after the
-//! take-off is judged. Pure computation; time is mission seconds.
+//! take-off is judged.
+//!
+//! A third check, on the **thrust** ([`ThrustCheck`]): the position residual is the wrong
+//! signal for an integrating loop — the firmware's velocity-z integrator (4.9) takes up a
+//! payload and the height strays only while it winds up (measured 5.4 s on board for 30 %
+//! more mass) — but the thrust the controller needs to fly says it directly, in either
+//! mode. The vertical component of (4.1)'s thrust balance, m·v̇_z = f·cos φ·cos θ − m·g
+//! (drag neglected: |v_z| ≲ 0.3 m/s), integrated over a window [t₀, t₁] of flight,
+//! gives the mass that flies:
+//!
+//! m̂ = ∫ f·cos φ·cos θ dt / (g·(t₁ − t₀) + v_z(t₁) − v_z(t₀)),
+//!
+//! exact for any manoeuvre in the window (the velocity change carries the acceleration), with
+//! f the controller's logged thrust (`stabilizer.thrust`) in newtons through the profile's
+//! thrust map. The check warns when m̂ differs from the profile's mass by more than
+//! [`MASS_TOLERANCE`] (of it) and clears below half that. Samples count only clear of the
+//! floor (contact forces: [`LIFTED_M`] above the take-off height). Pure computation; time is
+//! mission seconds.
 
 use std::collections::VecDeque;
 
@@ -56,6 +73,127 @@ pub enum Verdict {
     Diverged(Residual),
     /// It does again (below half the threshold).
     Agrees(Residual),
+    /// The thrust the drone flies on is not what the profile's mass needs (the mass that
+    /// flies over the profile's, see [`ThrustCheck`]).
+    ThrustDiverged { mass_ratio: f64 },
+    /// It is again (within half the tolerance).
+    ThrustAgrees { mass_ratio: f64 },
+}
+
+/// Warn when the mass that flies differs from the profile's by more than this share of it.
+/// A 30 % payload (the case) is twice it; a nominal drone's estimate stays within
+/// a few % (module docs; measured in `tests/fly_model_check.rs`).
+pub const MASS_TOLERANCE: f64 = 0.15;
+/// Thrust samples count this far above the take-off height, m (clear of floor contact, and
+/// of most ground effect: for a 23 mm rotor at 5 cm, Cheeseman–Bennett's
+/// T_IGE/T_OGE = 1/(1 − (R/4z)²) is 1.013).
+pub const LIFTED_M: f64 = 0.05;
+/// The thrust check's window of flight, s. Half the position check's second: the balance
+/// needs no settling, and the nominal drones' estimate stays within ±1 % over it with
+/// `stabilizer.thrust` at 10 Hz (`tests/fly_model_check.rs` prints the spread), so the
+/// window sets how soon a payload is seen: [`LIFTED_M`] above the floor plus 80 % of it.
+pub const THRUST_WINDOW_S: f64 = 0.5;
+
+/// The thrust check (module docs): the mass that flies, over a window of flight.
+#[derive(Clone, Debug)]
+pub struct ThrustCheck {
+    mass_kg: f64,
+    gravity_mps2: f64,
+    window_s: f64,
+    /// (t s, vertical thrust N, v_z m/s) over the last `window_s` of flight.
+    samples: VecDeque<(f64, f64, f64)>,
+    warned: bool,
+    /// The latest m̂ / m.
+    mass_ratio: Option<f64>,
+}
+
+impl ThrustCheck {
+    /// A check of a drone of `mass_kg` (the profile's) under `gravity_mps2`, over
+    /// `window_s` of flight.
+    pub fn new(mass_kg: f64, gravity_mps2: f64, window_s: f64) -> Self {
+        Self {
+            mass_kg,
+            gravity_mps2,
+            window_s,
+            samples: VecDeque::new(),
+            warned: false,
+            mass_ratio: None,
+        }
+    }
+
+    /// Forget the window (the drone is on the floor, or a new flight starts).
+    pub fn clear(&mut self) {
+        self.samples.clear();
+    }
+
+    /// A thrust sample at `now_s`: `thrust_n` the controller's collective thrust,
+    /// `tilt_cos` = cos φ·cos θ, `vz_mps` the vertical velocity at that instant. Returns a
+    /// verdict change once the window holds 80 % of `window_s` of flight.
+    pub fn observe(
+        &mut self,
+        now_s: f64,
+        thrust_n: f64,
+        tilt_cos: f64,
+        vz_mps: f64,
+    ) -> Option<Verdict> {
+        if ![now_s, thrust_n, tilt_cos, vz_mps]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return None;
+        }
+        if self.samples.back().is_some_and(|(t, ..)| *t >= now_s) {
+            return None;
+        }
+        self.samples.push_back((now_s, thrust_n * tilt_cos, vz_mps));
+        while self
+            .samples
+            .front()
+            .is_some_and(|(t, ..)| *t < now_s - self.window_s)
+        {
+            self.samples.pop_front();
+        }
+        let ratio = self.estimate()? / self.mass_kg;
+        self.mass_ratio = Some(ratio);
+        let off = (ratio - 1.0).abs();
+        if !self.warned && off > MASS_TOLERANCE {
+            self.warned = true;
+            return Some(Verdict::ThrustDiverged { mass_ratio: ratio });
+        }
+        if self.warned && off < 0.5 * MASS_TOLERANCE {
+            self.warned = false;
+            return Some(Verdict::ThrustAgrees { mass_ratio: ratio });
+        }
+        None
+    }
+
+    /// m̂ over the window (module docs; trapezoid rule for the thrust integral), kg; `None`
+    /// before 80 % of a window of flight.
+    fn estimate(&self) -> Option<f64> {
+        let (&(t0, _, v0), &(t1, _, v1)) = (self.samples.front()?, self.samples.back()?);
+        let span = t1 - t0;
+        if span < 0.8 * self.window_s {
+            return None;
+        }
+        let impulse: f64 = self
+            .samples
+            .iter()
+            .zip(self.samples.iter().skip(1))
+            .map(|(a, b)| 0.5 * (a.1 + b.1) * (b.0 - a.0))
+            .sum();
+        let denominator = self.gravity_mps2 * span + (v1 - v0);
+        (denominator > 0.0).then(|| impulse / denominator)
+    }
+
+    /// The latest m̂ / m (`None` before a full window).
+    pub fn mass_ratio(&self) -> Option<f64> {
+        self.mass_ratio
+    }
+
+    /// The warning is raised.
+    pub fn warned(&self) -> bool {
+        self.warned
+    }
 }
 
 /// See the module docs. One per drone.
@@ -73,6 +211,10 @@ pub struct ModelCheck {
     warned: bool,
     /// Largest RMS (3-D) reported over the flight, m.
     worst_m: Option<f64>,
+    /// The take-off height, m (thrust samples count [`LIFTED_M`] above it).
+    start_z_m: f64,
+    /// The thrust check (`None`: not checked).
+    thrust: Option<ThrustCheck>,
 }
 
 impl ModelCheck {
@@ -89,7 +231,16 @@ impl ModelCheck {
             judged_since_s: None,
             warned: false,
             worst_m: None,
+            start_z_m: 0.0,
+            thrust: None,
         }
+    }
+
+    /// With the thrust check of a drone of `mass_kg` (the profile's), over
+    /// [`THRUST_WINDOW_S`].
+    pub fn with_thrust(mut self, mass_kg: f64, gravity_mps2: f64) -> Self {
+        self.thrust = Some(ThrustCheck::new(mass_kg, gravity_mps2, THRUST_WINDOW_S));
+        self
     }
 
     /// The take-off begins at `now_s` from height `z_m` at rest: the height loop starts there.
@@ -99,7 +250,11 @@ impl ModelCheck {
         self.x = Some(x);
         self.samples.clear();
         self.start_s = now_s;
+        self.start_z_m = z_m;
         self.judged_since_s = None;
+        if let Some(t) = self.thrust.as_mut() {
+            t.clear();
+        }
     }
 
     /// The drone is no longer flown on its loop (landing, landed, stopped): stop checking.
@@ -107,6 +262,36 @@ impl ModelCheck {
     pub fn stop(&mut self) {
         self.x = None;
         self.samples.clear();
+        if let Some(t) = self.thrust.as_mut() {
+            t.clear();
+        }
+    }
+
+    /// A thrust sample at `now_s` ([`ThrustCheck::observe`]) of a drone estimated at height
+    /// `z_m`: counted while running and [`LIFTED_M`] above the take-off height (below it the
+    /// window is forgotten: the floor may carry part of the weight). Judged from the start of
+    /// the take-off in both modes: the balance holds for any controller.
+    pub fn observe_thrust(
+        &mut self,
+        now_s: f64,
+        thrust_n: f64,
+        tilt_cos: f64,
+        z_m: f64,
+        vz_mps: f64,
+    ) -> Option<Verdict> {
+        let lifted = z_m >= self.start_z_m + LIFTED_M;
+        let running = self.running();
+        let t = self.thrust.as_mut()?;
+        if !running || !lifted {
+            t.clear();
+            return None;
+        }
+        t.observe(now_s, thrust_n, tilt_cos, vz_mps)
+    }
+
+    /// The thrust check's latest m̂ / m (`None`: not checked, or no full window yet).
+    pub fn mass_ratio(&self) -> Option<f64> {
+        self.thrust.as_ref().and_then(ThrustCheck::mass_ratio)
     }
 
     /// Running (airborne, between `start` and `stop`).
@@ -209,9 +394,9 @@ impl ModelCheck {
         self.judged_since_s.is_some()
     }
 
-    /// The warning is raised.
+    /// A warning is raised (the position residual's or the thrust's).
     pub fn warned(&self) -> bool {
-        self.warned
+        self.warned || self.thrust.as_ref().is_some_and(ThrustCheck::warned)
     }
 
     /// Largest RMS judged over the flight so far, m.
@@ -288,5 +473,79 @@ mod tests {
         assert!(c.worst_m().unwrap() > 0.09);
         c.stop();
         assert!(!c.running() && c.residual().is_none());
+    }
+    /// A drone of `true_kg` flying v_z(t) = 0.3·sin(2t) tilted 10°, its thrust sampled at
+    /// 10 Hz (± `noise` of it, alternating), checked against a profile of 0.029 kg.
+    fn fly_thrust(true_kg: f64, noise: f64) -> (ModelCheck, Vec<(f64, Verdict)>) {
+        let g = 9.81;
+        let mut c = check().with_thrust(0.029, g);
+        c.start(0.0, 0.0);
+        let tilt = 10f64.to_radians().cos();
+        let mut verdicts = vec![];
+        for k in 0..40 {
+            let t = k as f64 * 0.1;
+            let vz = 0.3 * (2.0 * t).sin();
+            let az = 0.6 * (2.0 * t).cos();
+            let wobble = if k % 2 == 0 { 1.0 + noise } else { 1.0 - noise };
+            let f = true_kg * (g + az) / tilt * wobble;
+            // On the floor for the first 0.3 s: not counted.
+            let z = if t < 0.3 { 0.0 } else { 0.3 };
+            if let Some(v) = c.observe_thrust(t, f, tilt, z, vz) {
+                verdicts.push((t, v));
+            }
+        }
+        (c, verdicts)
+    }
+
+    #[test]
+    fn the_thrust_balance_finds_the_mass_that_flies_whatever_the_manoeuvre() {
+        let (c, verdicts) = fly_thrust(0.029, 0.0);
+        assert!(verdicts.is_empty(), "{verdicts:?}");
+        let r = c.mass_ratio().unwrap();
+        // The trapezoid rule on a 10 Hz sinusoid at 2 rad/s over 0.5 s: under 1 %.
+        assert!((r - 1.0).abs() < 0.01, "{r}");
+        // ± 5 % sample noise does not warn either.
+        let (c, verdicts) = fly_thrust(0.029, 0.05);
+        assert!(verdicts.is_empty() && !c.warned(), "{verdicts:?}");
+    }
+
+    #[test]
+    fn a_hidden_payload_is_seen_in_the_thrust_after_a_window_of_flight() {
+        let (c, verdicts) = fly_thrust(0.029 * 1.3, 0.0);
+        let (t, v) = verdicts[0];
+        let Verdict::ThrustDiverged { mass_ratio } = v else {
+            panic!("{v:?}");
+        };
+        assert!((mass_ratio - 1.3).abs() < 0.013, "{mass_ratio}");
+        // Lifted from 0.3 s; 80 % of the 0.5 s window of flight later.
+        assert!((0.65..0.85).contains(&t), "{t}");
+        assert!(c.warned() && verdicts.len() == 1, "{verdicts:?}");
+        // Not checked while stopped; landed, the window is forgotten.
+        let mut c = c;
+        c.stop();
+        assert_eq!(c.observe_thrust(5.0, 1.0, 1.0, 0.3, 0.0), None);
+    }
+
+    #[test]
+    fn the_thrust_warning_clears_when_the_mass_fits_again() {
+        let g = 9.81;
+        let mut c = check().with_thrust(0.029, g);
+        c.start(0.0, 0.0);
+        let mut seen = vec![];
+        for k in 0..60 {
+            let t = k as f64 * 0.1;
+            let m = if t < 2.0 { 0.029 * 1.3 } else { 0.029 };
+            if let Some(v) = c.observe_thrust(t, m * g, 1.0, 0.5, 0.0) {
+                seen.push(v);
+            }
+        }
+        assert!(
+            matches!(
+                seen[..],
+                [Verdict::ThrustDiverged { .. }, Verdict::ThrustAgrees { .. }]
+            ),
+            "{seen:?}"
+        );
+        assert!(!c.warned());
     }
 }
