@@ -120,8 +120,9 @@ impl LiveFeed {
                 let t_ns = log_time.unwrap_or_else(|| first.elapsed().as_nanos() as u64);
                 match decoded {
                     Ok(record) => {
-                        if let Some(d) = record.drone() {
-                            st.drones.insert(d.to_string());
+                        // Drones are what has a state (a radio has link records too).
+                        if let Record::State { drone, .. } = &record {
+                            st.drones.insert(drone.clone());
                         }
                         st.messages.push(Stamped::new(t_ns, record));
                     }
