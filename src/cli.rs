@@ -916,6 +916,15 @@ fn check(paths: &[PathBuf]) -> ExitCode {
                         fit.flown_period_ms, fit.asked_period_ms
                     );
                 }
+                // Both modes: the mode can be switched on the floor (and by --mode).
+                for mode in [
+                    crate::profile::FlightMode::Onboard,
+                    crate::profile::FlightMode::Offboard,
+                ] {
+                    if let Err(why) = crate::link::budget::mode_fits(&fitted, mode) {
+                        println!("  radio WARNING: no {mode} take-off: {why}");
+                    }
+                }
             }
             Err(e) => {
                 eprintln!("{e}");

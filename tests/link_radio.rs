@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use cfswarm::link::{self, DiskTocCache, LinkEnv, budget};
+use cfswarm::mission::runner::MissionOptions;
 use cfswarm::mission::simfleet::SimFleet;
 use cfswarm::mission::telemetry::{STATE_VARIABLES, STATUS_VARIABLES};
 use cfswarm::profile::Profile;
@@ -304,4 +305,58 @@ fn cfswarm_check_states_the_radio_budget_and_the_fitted_rate() {
             && text.contains("the console will fly telemetry at 20 ms instead of 10 ms"),
         "{text}"
     );
+}
+
+/// Off-board, every drone sends a rate setpoint per control tick (100/s): ten drones on one
+/// radio ask for more than its 1000 transactions/s, and no slower telemetry makes room. The
+/// console refuses that take-off, saying which radio and what would fit, and nothing leaves
+/// the floor (flown anyway, the commands queued 20–45 ms behind each other and every drone
+/// crashed); `cfswarm check` says it before anything connects. On-board the same profile flies.
+#[test]
+fn ten_drones_on_one_radio_are_not_flown_off_board_and_the_console_says_what_fits() {
+    let profile = common::load("profiles/sim-10.toml");
+    let mut opts = MissionOptions::from_profile(&profile);
+    opts.mode = cfswarm::profile::FlightMode::Offboard;
+    opts.record = false;
+    let (out, truth) = common::fly_virtual(profile, opts);
+    let errors: Vec<&str> = out
+        .report
+        .summary
+        .errors
+        .iter()
+        .map(|e| e.message.as_str())
+        .collect();
+    assert!(
+        errors.iter().any(|m| m
+            .contains("take-off refused: virtual radio 0 cannot carry 10 drones off-board")
+            && m.contains("spread them over 2 radios")),
+        "{errors:#?}"
+    );
+    assert!(
+        !out.failures.is_empty(),
+        "a flight that never took off is not a success"
+    );
+    assert_eq!(out.report.planner_calls, 0);
+    let highest = truth
+        .samples
+        .iter()
+        .flat_map(|(_, s)| s.iter().map(|d| d.position_m[2]))
+        .fold(0.0_f64, f64::max);
+    assert!(highest < 0.02, "a drone left the floor: {highest:.3} m");
+    // `cfswarm check` says so before anything connects.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cfswarm"))
+        .arg("check")
+        .arg(common::profile_path("profiles/sim-10.toml"))
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("cfswarm check runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    assert!(
+        text.contains(
+            "radio WARNING: no off-board take-off: virtual radio 0 cannot carry 10 drones off-board"
+        ),
+        "{text}"
+    );
+    assert!(!text.contains("no on-board take-off"), "{text}");
 }

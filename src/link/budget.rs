@@ -235,6 +235,51 @@ pub fn budgets(profile: &Profile) -> Vec<RadioBudget> {
         .collect()
 }
 
+/// Can `profile`'s radios carry a flight in `mode` (telemetry at the profile's — already
+/// fitted — period)? Off-board, every drone sends a setpoint per control tick
+/// ([`OFFBOARD_SETPOINT_HZ`]) and no slower telemetry makes room for that: a radio whose
+/// share is smaller cannot fly its drones off-board — their rate commands would queue behind
+/// each other and arrive tens of ms late, which the host loop does not survive. `Err` says
+/// which radio, by how much, and what would fit.
+pub fn mode_fits(profile: &Profile, mode: FlightMode) -> Result<(), String> {
+    let mut p = profile.clone();
+    p.mode = mode;
+    let over: Vec<String> = budgets(&p)
+        .into_iter()
+        .filter(|b| !b.fits() && b.fitted_period_ms.is_none())
+        .map(|b| {
+            let need = b.demand.transactions_per_s();
+            let usable = UTILISATION_LIMIT * b.capacity_per_s;
+            let per_radio = (usable / need).floor().max(0.0) as usize;
+            let spread = if per_radio == 0 {
+                "no radio carries even one such drone".to_string()
+            } else {
+                format!(
+                    "at most {per_radio} such drone{} per radio: spread them over {} radios \
+                     (sim://NAME?radio=N, radio://N/…)",
+                    if per_radio == 1 { "" } else { "s" },
+                    b.drones.len().div_ceil(per_radio)
+                )
+            };
+            format!(
+                "{} cannot carry {} drones {mode}: each needs {need:.0} transactions/s \
+                 ({:.0}/s of setpoints up) of a {:.0}/s usable share ({:.0} % over); fly \
+                 on-board, or {spread}",
+                b.radio,
+                b.drones.len(),
+                b.demand.uplink_pps,
+                UTILISATION_LIMIT * b.share_per_s(),
+                100.0 * (b.load - 1.0)
+            )
+        })
+        .collect();
+    if over.is_empty() {
+        Ok(())
+    } else {
+        Err(over.join("; "))
+    }
+}
+
 /// What [`fit`] did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitReport {
@@ -296,6 +341,23 @@ mod tests {
             ));
         }
         crate::profile::load_str(&text, "t.toml", None).expect("valid profile")
+    }
+
+    #[test]
+    fn ten_drones_on_one_radio_cannot_fly_off_board_and_it_says_what_fits() {
+        let mut p = profile(10, |_| 0, 20);
+        assert_eq!(mode_fits(&p, FlightMode::Onboard), Ok(()));
+        let why = mode_fits(&p, FlightMode::Offboard).unwrap_err();
+        // 101 setpoints + echo up of an 80/s usable share; 800/101 → 7 per radio.
+        assert!(
+            why.contains("virtual radio 0 cannot carry 10 drones off-board"),
+            "{why}"
+        );
+        assert!(why.contains("at most 7 such drones per radio"), "{why}");
+        assert!(why.contains("over 2 radios"), "{why}");
+        // Spread over two radios of five it fits.
+        p = profile(10, |i| (i % 2) as u8, 20);
+        assert_eq!(mode_fits(&p, FlightMode::Offboard), Ok(()));
     }
 
     #[test]

@@ -98,6 +98,16 @@ pub async fn fly_watched(
     if !report.all_down {
         failures.push("a drone was not down at the end".into());
     }
+    // A take-off the console refused (radio budget, no drone ready) is a failed flight,
+    // not an empty success.
+    for e in report
+        .summary
+        .errors
+        .iter()
+        .filter(|e| e.kind == crate::record::EventKind::Takeoff.as_str())
+    {
+        failures.push(e.message.clone());
+    }
     if let Some(reason) = &report.fatal {
         failures.push(format!("ended early: {reason}"));
     }

@@ -68,7 +68,13 @@ impl Mission {
                 }
             }
             Action::NextFormation => self.next_formation(now_s),
-            Action::ToggleMode => match actions::toggle_mode(self.mode, &self.facts()) {
+            Action::ToggleMode => match actions::toggle_mode(self.mode, &self.facts())
+                .map_err(String::from)
+                .and_then(|m| {
+                    crate::link::budget::mode_fits(&self.profile, m)
+                        .map(|()| m)
+                        .map_err(|why| format!("mode stays {}: {why}", self.mode))
+                }) {
                 Ok(m) => {
                     self.mode = m;
                     // The planner predicts with the new mode's loop from its next plan.
@@ -148,7 +154,10 @@ impl Mission {
         if self.quit {
             return; // ending: nothing takes off any more
         }
-        let ready = match actions::take_off(self.phase, &self.facts()) {
+        // The radios must carry this mode's setpoints (off-board: one per control tick).
+        let carried = crate::link::budget::mode_fits(&self.profile, self.mode)
+            .map_err(|why| format!("take-off refused: {why}"));
+        let ready = match carried.and_then(|()| actions::take_off(self.phase, &self.facts())) {
             Ok(r) => r,
             Err(why) => {
                 let level = if matches!(self.phase, Phase::Ready | Phase::Landed) {

@@ -205,7 +205,9 @@ pub async fn run(
     mut io: MissionIo,
     guard: FleetGuard,
 ) -> MissionReport {
-    // The radio budget: telemetry slowed to what the radios carry, said before take-off.
+    // The radio budget: telemetry slowed to what the radios carry, said before take-off —
+    // for the mode this flight starts in (off-board sends a setpoint per control tick).
+    profile.mode = opts.mode;
     let radio_fit = crate::link::budget::fit(&mut profile);
     let clock = RunClock::start_now();
     let sim = SimFleet::boot(&profile);
