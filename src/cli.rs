@@ -755,6 +755,9 @@ fn serve_sim(args: SimArgs) -> anyhow::Result<ExitCode> {
                 faults,
                 start_position_m: start,
                 start_yaw_rad: yaw,
+                deck: profile.drones.get(i).map_or(Default::default(), |d| {
+                    crate::mission::positioning::sim_deck(d.positioning)
+                }),
             }
         })
         .collect();

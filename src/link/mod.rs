@@ -60,6 +60,8 @@ pub struct LinkEnv {
     radio: Arc<std::sync::OnceLock<LinkContext>>,
     sim: Option<SimOpener>,
     toc_cache: DiskTocCache,
+    /// The run's positioning settings and mocap feed (what a bring-up's origin step needs).
+    positioning: Option<Arc<crate::mission::positioning::PositioningEnv>>,
 }
 
 impl Default for LinkEnv {
@@ -69,6 +71,7 @@ impl Default for LinkEnv {
             radio: Default::default(),
             sim: None,
             toc_cache: DiskTocCache::from_env(),
+            positioning: None,
         }
     }
 }
@@ -90,6 +93,17 @@ impl LinkEnv {
 
     pub fn toc_cache(&self) -> &DiskTocCache {
         &self.toc_cache
+    }
+
+    /// The same environment with the run's positioning settings and mocap feed.
+    pub fn with_positioning(mut self, p: crate::mission::positioning::PositioningEnv) -> Self {
+        self.positioning = Some(Arc::new(p));
+        self
+    }
+
+    /// The run's positioning settings and mocap feed, if given.
+    pub fn positioning(&self) -> Option<&crate::mission::positioning::PositioningEnv> {
+        self.positioning.as_deref()
     }
 
     fn radio(&self) -> &LinkContext {

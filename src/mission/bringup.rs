@@ -48,6 +48,8 @@ pub enum DroneEvent {
     /// A sample of the profile's extra log variables: the drone's timestamp (ms since
     /// boot) and (name, value) in firmware units.
     Vars(usize, u32, Vec<(String, f64)>),
+    /// A motion-capture pose forwarded to the drone.
+    Mocap(usize, super::mocap::ForwardedPose),
 }
 
 /// A drone whose link is up.
@@ -164,15 +166,11 @@ async fn bring_up_inner(
     }
 
     stage("setting origin");
-    let origin_timeout = Duration::from_secs_f64(flight.origin_timeout_s);
-    let converged = tokio::time::timeout(
-        origin_timeout + Duration::from_secs(2),
-        set_origin(index, &cf, drone, origin_timeout, events),
-    )
-    .await
-    .map_err(|_| {
-        "setting the Kalman origin timed out (no answer to parameter writes)".to_string()
-    })??;
+    // By the drone's positioning system: the Flow Deck's origin from the start position
+    // (`set_origin`), the Lighthouse's checks, or the mocap's forwarded poses.
+    let mut positioned =
+        super::positioning::establish(index, &cf, drone, env.positioning(), flight, events).await?;
+    let converged = positioned.converged;
     let _ = events.send(DroneEvent::OriginSet(index, converged));
     if !converged {
         return Err(format!(
@@ -199,6 +197,7 @@ async fn bring_up_inner(
         tokio::spawn(forward_state(index, state_stream, events.clone())),
         tokio::spawn(forward_status(index, status_stream, events.clone())),
     ];
+    tasks.append(&mut positioned.tasks);
     if !drone.log_variables.is_empty() {
         let blocks = plan_blocks(&cf, &drone.log_variables)?;
         let n = blocks.len();
@@ -475,8 +474,9 @@ pub async fn start_block(
 }
 
 /// Write the Kalman origin, reset the estimator, and wait (up to `timeout`) until the
-/// variances settle. Returns whether they converged.
-async fn set_origin(
+/// variances settle. Returns whether they converged. (The Flow Deck's step; the others are
+/// in [`super::positioning`].)
+pub(super) async fn set_origin(
     index: usize,
     cf: &Crazyflie,
     drone: &DroneConfig,

@@ -4,6 +4,7 @@
 //! ([`super::core::failsafe::LostDrone`]); battery readings go through the battery rule.
 
 use crate::control::OffboardLqr;
+use crate::profile::PositioningSystem;
 use crate::record::types::{DroneState, DroneStatus};
 use crate::record::{
     EventKind, Record,
@@ -48,16 +49,16 @@ impl Mission {
             }
             DroneEvent::OriginSet(i, converged) => {
                 let [x, y, z] = self.slots[i].cfg.start_m;
+                let system = self.slots[i].cfg.positioning;
                 if converged {
                     self.slots[i].estimator = EstimatorView::Converged;
-                    self.event(
-                        EventLevel::Info,
-                        EventKind::Origin,
-                        Some(i),
-                        format!(
+                    let text = match system {
+                        PositioningSystem::Flowdeck => format!(
                             "Kalman origin set to ({x:.2}, {y:.2}, {z:.2}) m; estimator converged"
                         ),
-                    );
+                        _ => format!("positioning ({system}) ready; estimator converged"),
+                    };
+                    self.event(EventLevel::Info, EventKind::Origin, Some(i), text);
                 } else {
                     self.slots[i].estimator = EstimatorView::TimedOut;
                     self.event(
@@ -206,6 +207,20 @@ impl Mission {
             }
             DroneEvent::Info(i, text) => {
                 self.event(EventLevel::Info, EventKind::Info, Some(i), text);
+            }
+            DroneEvent::Mocap(i, pose) => {
+                let t = self.t_ns();
+                let drone = self.slots[i].cfg.name.clone();
+                let msg = crate::record::types::MocapPose {
+                    timestamp: Time::from_ns(t),
+                    rigid_body: pose.rigid_body,
+                    position_m: Vector3::from_array(pose.position_m),
+                    orientation: pose
+                        .quat_xyzw
+                        .map(|[x, y, z, w]| crate::record::foxglove::Quaternion { x, y, z, w }),
+                    age_s: pose.age_s,
+                };
+                self.logbook.log(t, Record::Mocap { drone, msg });
             }
             DroneEvent::Vars(i, cf_time_ms, vars) => {
                 let t = self.t_ns();

@@ -112,7 +112,11 @@ pub async fn run(profile: &Profile, opts: &LadderOptions) -> Vec<LadderReport> {
     } else {
         LinkEnv::with_sim(sim.opener())
     }
-    .with_toc_cache(opts.toc_cache.clone());
+    .with_toc_cache(opts.toc_cache.clone())
+    .with_positioning(super::positioning::PositioningEnv {
+        config: profile.positioning.clone(),
+        feed: super::mocap::PoseFeed::start(profile, &sim).await,
+    });
     let mut out: Vec<LadderReport> = Vec::new();
     for mode in modes {
         if opts.exits.as_ref().is_some_and(|x| x.reason().is_some()) {

@@ -217,7 +217,11 @@ pub async fn run(
     } else {
         LinkEnv::with_sim(sim.opener())
     }
-    .with_toc_cache(opts.toc_cache.clone());
+    .with_toc_cache(opts.toc_cache.clone())
+    .with_positioning(super::positioning::PositioningEnv {
+        config: profile.positioning.clone(),
+        feed: super::mocap::PoseFeed::start(&profile, &sim).await,
+    });
     let mut run = RunInfo::new(profile.name.clone(), clock.start_unix_ns());
     run.profile_file = profile
         .path

@@ -41,6 +41,7 @@ impl SimFleet {
                         .unwrap_or_else(|| profile.sim.default_faults.clone()),
                     start_position_m: d.start_m,
                     start_yaw_rad: d.start_yaw_rad,
+                    deck: super::positioning::sim_deck(d.positioning),
                 };
                 let radio = radios.entry(*radio).or_default();
                 drones.insert(name.clone(), spawn_on_radio(params, radio));

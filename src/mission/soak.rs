@@ -44,6 +44,8 @@ pub const SIM_FAULTS: FaultConfig = FaultConfig {
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
     mass_scale: 1.0,
+    lighthouse_lost_at_s: None,
+    misplaced_m: [0.0; 2],
 };
 
 /// The UDP links' faults in the soak.
@@ -56,6 +58,8 @@ pub const UDP_FAULTS: FaultConfig = FaultConfig {
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
     mass_scale: 1.0,
+    lighthouse_lost_at_s: None,
+    misplaced_m: [0.0; 2],
 };
 
 /// Which link the soak flies through.
@@ -326,6 +330,7 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
             faults: UDP_FAULTS,
             start_position_m: d.start_m,
             start_yaw_rad: d.start_yaw_rad,
+            deck: crate::sim::PositioningDeck::Flow,
         };
         servers.push(crate::link::server::SimServer::start("127.0.0.1", 0, vec![params]).await?);
     }

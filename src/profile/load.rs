@@ -195,6 +195,7 @@ fn validate(
     raw.sim.validate("sim", &mut problems);
     raw.failsafe.validate(&mut problems);
     raw.firmware_logging.validate(&mut problems);
+    raw.positioning.validate(&mut problems);
     let delta = raw.flight.safety_radius_m;
 
     if let Some(arena) = &raw.arena {
@@ -332,9 +333,24 @@ fn validate(
                         v
                     }),
                 log_period_ms: raw.firmware_logging.period_ms,
+                positioning: d.positioning.unwrap_or(raw.positioning.system),
+                rigid_body: d.rigid_body.clone().unwrap_or_else(|| d.name.clone()),
             });
         }
     }
+    let placed: Vec<super::positioning::DronePositioning<'_>> = raw
+        .drones
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| d.enabled)
+        .map(|(i, d)| super::positioning::DronePositioning {
+            key: format!("drone[{i}]"),
+            system: d.positioning.unwrap_or(raw.positioning.system),
+            rigid_body: d.rigid_body.as_deref().unwrap_or(&d.name),
+            is_sim: d.uri.starts_with("sim://"),
+        })
+        .collect();
+    super::positioning::check_drones(&raw.positioning, &placed, &mut problems);
     for i in 0..raw.drones.len() {
         for j in 0..i {
             if raw.drones[i].name == raw.drones[j].name {
@@ -486,6 +502,7 @@ fn validate(
         sim: raw.sim,
         failsafe: raw.failsafe,
         firmware_logging: raw.firmware_logging,
+        positioning: raw.positioning,
     })
 }
 

@@ -13,6 +13,7 @@
 mod failsafe;
 mod load;
 pub mod params;
+mod positioning;
 mod uri;
 
 use std::collections::BTreeMap;
@@ -23,6 +24,7 @@ use serde::Deserialize;
 pub use failsafe::FailsafeConfig;
 pub use load::{Located, ProfileError, load_file, load_str};
 pub use params::FirmwareParam;
+pub use positioning::{MocapConfig, MocapSend, MocapSource, PositioningConfig, PositioningSystem};
 pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
@@ -101,6 +103,8 @@ pub(crate) struct ProfileFile {
     pub firmware_params: toml::Table,
     #[serde(default)]
     pub firmware_logging: FirmwareLogging,
+    #[serde(default)]
+    pub positioning: PositioningConfig,
 }
 
 /// `[firmware_logging]`: extra firmware log variables recorded for every drone (to
@@ -192,6 +196,12 @@ pub(crate) struct DroneFile {
     /// Extra log variables of this drone, besides `[firmware_logging] variables`.
     #[serde(default)]
     pub firmware_logging: Vec<String>,
+    /// This drone's positioning system (default: `[positioning] system`).
+    #[serde(default)]
+    pub positioning: Option<PositioningSystem>,
+    /// Its name in the motion-capture stream (mocap only; default: the drone's name).
+    #[serde(default)]
+    pub rigid_body: Option<String>,
 }
 
 fn enabled_by_default() -> bool {
@@ -355,6 +365,10 @@ pub struct DroneConfig {
     pub log_variables: Vec<String>,
     /// Their log period, ms (`[firmware_logging] period_ms`).
     pub log_period_ms: u32,
+    /// Its positioning system (its own `positioning`, else `[positioning] system`).
+    pub positioning: PositioningSystem,
+    /// Its name in the motion-capture stream (mocap; the drone's name unless given).
+    pub rigid_body: String,
 }
 
 /// A set of targets, validated: one `[x, y]` per drone (in drone order), m.
@@ -391,6 +405,7 @@ pub struct Profile {
     pub sim: SimConfig,
     pub failsafe: FailsafeConfig,
     pub firmware_logging: FirmwareLogging,
+    pub positioning: PositioningConfig,
 }
 
 impl Profile {

@@ -1,7 +1,8 @@
 //! Record kinds: each fixes a topic pattern, an MCAP schema name and a JSON Schema; and the
 //! event categories written on `/events`.
 //!
-//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth,log,prediction}`
+//! Topics: per drone `/<name>/{state,setpoint,target,link,status,console,plan,truth,log,prediction,mocap}`
+//! (`mocap`: the motion-capture poses forwarded to the drone)
 //! (`log`: the profile's extra firmware log variables; `prediction`: the live model check,
 //! measured state against the mode's model)
 //! (`truth`: a virtual drone's true state, from the simulator, never from a real drone); fleet-wide
@@ -14,8 +15,8 @@ use schemars::generate::{Contract, SchemaSettings};
 
 use super::foxglove::{FrameTransforms, Log, PosesInFrame, SceneUpdate, WellKnown};
 use super::types::{
-    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
-    PredictionCheck, Separation, Setpoint, Target, TruthSample,
+    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, MocapPose,
+    PlannerCall, PredictionCheck, Separation, Setpoint, Target, TruthSample,
 };
 
 /// The kind of a record: fixes its topic pattern and schema.
@@ -40,12 +41,14 @@ pub enum Kind {
     Vars,
     /// The live model check of one drone.
     Prediction,
+    /// A motion-capture pose forwarded to the drone.
+    Mocap,
     Other,
 }
 
 impl Kind {
     /// Every kind with a schema of its own (all but `Other`).
-    pub const TYPED: [Kind; 16] = [
+    pub const TYPED: [Kind; 17] = [
         Kind::State,
         Kind::Setpoint,
         Kind::Target,
@@ -62,9 +65,10 @@ impl Kind {
         Kind::Truth,
         Kind::Vars,
         Kind::Prediction,
+        Kind::Mocap,
     ];
 
-    /// Index into per-kind counters (0..17).
+    /// Index into per-kind counters (0..18).
     pub fn index(self) -> usize {
         self as usize
     }
@@ -82,6 +86,7 @@ impl Kind {
             Kind::Truth => "truth",
             Kind::Vars => "log",
             Kind::Prediction => "prediction",
+            Kind::Mocap => "mocap",
             _ => return None,
         })
     }
@@ -118,6 +123,7 @@ impl Kind {
             Kind::Truth => "cfswarm.TruthState",
             Kind::Vars => "cfswarm.LogVariables",
             Kind::Prediction => "cfswarm.PredictionCheck",
+            Kind::Mocap => "cfswarm.MocapPose",
             Kind::Other => "",
         }
     }
@@ -141,6 +147,7 @@ impl Kind {
             Kind::Truth => schema_of::<TruthSample>(self),
             Kind::Vars => schema_of::<LogVariables>(self),
             Kind::Prediction => schema_of::<PredictionCheck>(self),
+            Kind::Mocap => schema_of::<MocapPose>(self),
             Kind::Other => Vec::new(),
         }
     }

@@ -9,8 +9,8 @@ use serde::de::DeserializeOwned;
 use super::foxglove::{FrameTransforms, Log, LogLevel, PosesInFrame, SceneUpdate, Time};
 pub use super::kind::{EventKind, Kind};
 use super::types::{
-    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, PlannerCall,
-    PredictionCheck, Separation, Setpoint, Target, TruthSample,
+    ConsoleLine, DroneState, DroneStatus, LadderSample, LinkStats, LogVariables, MocapPose,
+    PlannerCall, PredictionCheck, Separation, Setpoint, Target, TruthSample,
 };
 use crate::time::Nanos;
 
@@ -89,6 +89,11 @@ pub enum Record {
         drone: String,
         msg: PredictionCheck,
     },
+    /// `/<drone>/mocap`: a motion-capture pose forwarded to the drone.
+    Mocap {
+        drone: String,
+        msg: MocapPose,
+    },
     /// A message this version does not know how to type (foreign topic, or a payload that
     /// did not decode); kept as JSON so nothing read is thrown away.
     Other {
@@ -140,6 +145,7 @@ impl Record {
             Record::Truth { .. } => Kind::Truth,
             Record::Vars { .. } => Kind::Vars,
             Record::Prediction { .. } => Kind::Prediction,
+            Record::Mocap { .. } => Kind::Mocap,
             Record::Other { .. } => Kind::Other,
         }
     }
@@ -162,7 +168,8 @@ impl Record {
             | Record::Plan { drone, .. }
             | Record::Truth { drone, .. }
             | Record::Vars { drone, .. }
-            | Record::Prediction { drone, .. } => Some(drone),
+            | Record::Prediction { drone, .. }
+            | Record::Mocap { drone, .. } => Some(drone),
             _ => None,
         }
     }
@@ -207,6 +214,7 @@ impl Record {
             Record::Truth { msg, .. } => serde_json::to_vec(msg),
             Record::Vars { msg, .. } => serde_json::to_vec(msg),
             Record::Prediction { msg, .. } => serde_json::to_vec(msg),
+            Record::Mocap { msg, .. } => serde_json::to_vec(msg),
             Record::Other { json, .. } => serde_json::to_vec(json),
         }
     }
@@ -233,6 +241,7 @@ impl Record {
             Record::Truth { msg, .. } => v(msg),
             Record::Vars { msg, .. } => v(msg),
             Record::Prediction { msg, .. } => v(msg),
+            Record::Mocap { msg, .. } => v(msg),
             Record::Other { json, .. } => json.clone(),
         }
     }
@@ -303,6 +312,10 @@ impl Record {
                 msg: de(data)?,
             },
             Kind::Prediction => Record::Prediction {
+                drone: d(),
+                msg: de(data)?,
+            },
+            Kind::Mocap => Record::Mocap {
                 drone: d(),
                 msg: de(data)?,
             },

@@ -205,7 +205,11 @@ impl FlightStats {
                     d.on_prediction(msg.rms_m, msg.warning);
                 }
             }
-            Record::Scene(_) | Record::Tf(_) | Record::Vars { .. } | Record::Other { .. } => {}
+            Record::Scene(_)
+            | Record::Tf(_)
+            | Record::Vars { .. }
+            | Record::Mocap { .. }
+            | Record::Other { .. } => {}
         }
     }
 

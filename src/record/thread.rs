@@ -47,7 +47,7 @@ pub(super) enum Cmd {
 }
 
 pub(super) struct Shared {
-    pub(super) dropped: [AtomicU64; 17],
+    pub(super) dropped: [AtomicU64; 18],
     pub(super) failed: AtomicBool,
 }
 

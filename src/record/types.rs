@@ -11,7 +11,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use super::foxglove::{Time, Vector3, nan_if_null, nan_if_null_f32};
+use super::foxglove::{Quaternion, Time, Vector3, nan_if_null, nan_if_null_f32};
 
 /// `/<drone>/state`: the state estimate as received from the Crazyflie.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -81,6 +81,23 @@ pub struct PredictionCheck {
     pub threshold_m: f64,
     /// The model no longer describes the drone.
     pub warning: bool,
+}
+
+/// `/<drone>/mocap`: a motion-capture pose the console forwarded to the drone (CRTP
+/// localization: external pose, or external position when `orientation` is absent), in the
+/// mocap's frame (= the world frame), m.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct MocapPose {
+    pub timestamp: Time,
+    /// The rigid body's name in the stream.
+    pub rigid_body: String,
+    pub position_m: Vector3,
+    /// Body → world attitude sent with it (external pose), if any.
+    pub orientation: Option<Quaternion>,
+    /// Age of the pose when it was sent, s.
+    #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
+    pub age_s: f64,
 }
 
 /// `/<drone>/log`: the profile's extra firmware log variables (`[firmware_logging]`), as the

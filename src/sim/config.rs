@@ -31,6 +31,8 @@ pub struct SimConfig {
     pub default_faults: FaultConfig,
     /// The virtual Crazyradios of `sim://` links (`[sim.radio]`).
     pub radio: RadioConfig,
+    /// The virtual Lighthouse system (`[sim.lighthouse]`), for drones with a Lighthouse deck.
+    pub lighthouse: LighthouseConfig,
 }
 
 impl Default for SimConfig {
@@ -43,6 +45,7 @@ impl Default for SimConfig {
             battery: BatteryConfig::default(),
             default_faults: FaultConfig::default(),
             radio: RadioConfig::default(),
+            lighthouse: LighthouseConfig::default(),
         }
     }
 }
@@ -71,6 +74,78 @@ impl SimConfig {
         self.default_faults
             .validate(&format!("{prefix}.default_faults"), problems);
         self.radio.validate(&format!("{prefix}.radio"), problems);
+        self.lighthouse
+            .validate(&format!("{prefix}.lighthouse"), problems);
+    }
+}
+
+/// The positioning deck of a virtual Crazyflie (what `deck.bc*` reports and which sensors
+/// feed its estimator).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PositioningDeck {
+    /// Flow Deck v2: optical flow and ToF ranger, a relative estimate (`deck.bcFlow2`).
+    #[default]
+    Flow,
+    /// Lighthouse deck: sweeps of the base stations, an absolute estimate
+    /// (`deck.bcLighthouse4`).
+    Lighthouse,
+    /// No positioning deck (motion-capture markers only): the estimator has the IMU and
+    /// whatever external poses the host sends.
+    Markers,
+}
+
+/// `[sim.lighthouse]`: the lab's virtual base stations, seen by every Lighthouse drone
+/// (unless its `faults.lighthouse_lost_at_s` hides them). Their frame is the world frame.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LighthouseConfig {
+    /// Base stations (channels 1..=n) with geometry and calibration, 1..=16.
+    pub base_stations: u8,
+    /// White noise of one Lighthouse position fix, m (1σ per axis; the firmware fuses the
+    /// sweeps at ~100 Hz, here one fix each 10 ms).
+    pub position_std_m: f64,
+    /// White noise of the yaw the sweeps give, rad (1σ).
+    pub yaw_std_rad: f64,
+}
+
+impl Default for LighthouseConfig {
+    fn default() -> Self {
+        Self {
+            base_stations: 2,
+            position_std_m: 0.003,
+            yaw_std_rad: 0.005,
+        }
+    }
+}
+
+impl LighthouseConfig {
+    /// Range checks, reported under `prefix` (e.g. `sim.lighthouse`).
+    pub fn validate(&self, prefix: &str, problems: &mut Vec<ConfigProblem>) {
+        let p = |k: &str| format!("{prefix}.{k}");
+        check_range(
+            problems,
+            &p("base_stations"),
+            self.base_stations as f64,
+            1.0,
+            16.0,
+            "",
+        );
+        check_range(
+            problems,
+            &p("position_std_m"),
+            self.position_std_m,
+            0.0,
+            0.5,
+            "m",
+        );
+        check_range(
+            problems,
+            &p("yaw_std_rad"),
+            self.yaw_std_rad,
+            0.0,
+            0.5,
+            "rad",
+        );
     }
 }
 
@@ -103,6 +178,9 @@ pub struct NoiseConfig {
     pub gyro_std_dps: f64,
     /// Accelerometer noise, g (1σ).
     pub acc_std_g: f64,
+    /// Random walk of the IMU-integrated velocity, m/s/√s: how fast the estimate of a drone
+    /// without a Flow Deck drifts when no absolute fix (Lighthouse, external pose) arrives.
+    pub imu_velocity_drift_mps_per_sqrt_s: f64,
 }
 
 impl Default for NoiseConfig {
@@ -119,6 +197,7 @@ impl Default for NoiseConfig {
             attitude_std_rad: 0.001,
             gyro_std_dps: 0.2,
             acc_std_g: 0.005,
+            imu_velocity_drift_mps_per_sqrt_s: 0.05,
         }
     }
 }
@@ -138,12 +217,13 @@ impl NoiseConfig {
             attitude_std_rad: 0.0,
             gyro_std_dps: 0.0,
             acc_std_g: 0.0,
+            imu_velocity_drift_mps_per_sqrt_s: 0.0,
         }
     }
 
     /// Range checks, reported under `prefix` (e.g. `sim.noise`).
     pub fn validate(&self, prefix: &str, problems: &mut Vec<ConfigProblem>) {
-        let items: [(&str, f64, f64, &str); 11] = [
+        let items: [(&str, f64, f64, &str); 12] = [
             ("position_std_m", self.position_std_m, 0.5, "m"),
             ("velocity_std_mps", self.velocity_std_mps, 1.0, "m/s"),
             (
@@ -165,6 +245,12 @@ impl NoiseConfig {
             ("attitude_std_rad", self.attitude_std_rad, 0.2, "rad"),
             ("gyro_std_dps", self.gyro_std_dps, 50.0, "deg/s"),
             ("acc_std_g", self.acc_std_g, 1.0, "g"),
+            (
+                "imu_velocity_drift_mps_per_sqrt_s",
+                self.imu_velocity_drift_mps_per_sqrt_s,
+                1.0,
+                "m/s/√s",
+            ),
         ];
         for (key, value, hi, unit) in items {
             check_range(problems, &format!("{prefix}.{key}"), value, 0.0, hi, unit);
@@ -344,6 +430,14 @@ pub struct FaultConfig {
     /// simulator knows it — the controllers and the planning models use the profile's mass,
     /// as they would with a real drone carrying something nobody told them of.
     pub mass_scale: f64,
+    /// Lighthouse drones: the base stations are out of sight from this long after boot, s
+    /// (0: never seen). `lighthouse.status` drops to 0, `bsReceive`/`bsActive` to 0, and the
+    /// estimator has no absolute fix any more (IMU only: it drifts).
+    pub lighthouse_lost_at_s: Option<f64>,
+    /// The drone was put down this far from its profile start, `[dx, dy]` m: it truly boots
+    /// there. A Flow Deck cannot tell (its origin is the profile's start); an absolute system
+    /// (Lighthouse, mocap) sees it and the console refuses the drone.
+    pub misplaced_m: [f64; 2],
 }
 
 impl Default for FaultConfig {
@@ -357,6 +451,8 @@ impl Default for FaultConfig {
             battery_sag_ohm: 0.0,
             log_stop_at_s: None,
             mass_scale: 1.0,
+            lighthouse_lost_at_s: None,
+            misplaced_m: [0.0; 2],
         }
     }
 }
@@ -395,6 +491,19 @@ impl FaultConfig {
         }
         if let Some(t) = self.log_stop_at_s {
             check_range(problems, &p("log_stop_at_s"), t, 0.0, 1e6, "s");
+        }
+        for (i, v) in self.misplaced_m.iter().enumerate() {
+            check_range(
+                problems,
+                &format!("{}[{i}]", p("misplaced_m")),
+                *v,
+                -5.0,
+                5.0,
+                "m",
+            );
+        }
+        if let Some(t) = self.lighthouse_lost_at_s {
+            check_range(problems, &p("lighthouse_lost_at_s"), t, 0.0, 1e6, "s");
         }
         check_range(
             problems,

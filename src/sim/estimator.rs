@@ -1,21 +1,37 @@
-//! Sensors and the Kalman-estimator emulation of a Crazyflie with a Flow Deck v2.
+//! Sensors and the Kalman-estimator emulation of a Crazyflie with a Flow Deck v2, a
+//! Lighthouse deck, or motion-capture markers only ([`PositioningDeck`]).
 //!
-//! The estimate is dead-reckoned like the Flow Deck's: after a reset (`kalman.resetEstimation`)
-//! it starts at `kalman.initialX/Y/Z/Yaw`; from then on it is that origin plus the true
-//! motion since the reset, rotated by the heading difference, plus a slow seeded random-walk
-//! drift while airborne and white noise on position and velocity. The height comes from the
-//! ToF ranger, so it is absolute (above the floor), with extra noise and a bias below 20 cm
-//! (seed Section 4.3.1). External position messages pull the estimate towards them with a
-//! Kalman gain. Variances jump up at a reset and converge within ~1.5 s. With
-//! [`NoiseConfig::zero`] and the origin set to the true start pose, the estimate equals the
-//! true state.
+//! Flow Deck: the estimate is dead-reckoned like the Flow Deck's: after a reset
+//! (`kalman.resetEstimation`) it starts at `kalman.initialX/Y/Z/Yaw`; from then on it is that
+//! origin plus the true motion since the reset, rotated by the heading difference, plus a slow
+//! seeded random-walk drift while airborne and white noise on position and velocity. The
+//! height comes from the ToF ranger, so it is absolute (above the floor), with extra noise and
+//! a bias below 20 cm (seed Section 4.3.1). With [`NoiseConfig::zero`] and the origin set to
+//! the true start pose, the estimate equals the true state.
 //!
-//! Frames: true world (physics) vs estimator frame (what the host sees); m, m/s, rad;
-//! accelerations in g; gyro in deg/s. Time: ms since boot.
+//! Lighthouse deck and markers only ("absolute" decks): the estimate is the truth plus an
+//! error that the IMU integration grows (a random walk of the velocity error,
+//! `imu_velocity_drift_mps_per_sqrt_s`, and of the yaw) and that absolute fixes shrink. A
+//! reset puts the estimate at `kalman.initial*` (the error becomes initial − truth). The
+//! Lighthouse deck gives a fix every 10 ms while its base stations are in view (the firmware
+//! fuses sweeps at about that rate, `lighthouse_position_est.c`); a markers-only drone gets
+//! fixes only from the host's external position / pose packets. Without fixes the Kalman only
+//! predicts: the estimate drifts and the position variances grow (`kalman_core.c` bounds them
+//! at 100; `kalman_supervisor.c` resets beyond 100 m or 10 m/s). The motion itself is not
+//! rotated by a yaw error here (the drone's yaw is corrected within a second by the fixes).
+//!
+//! Every fix (Lighthouse or external) is a scalar Kalman update per axis with gain
+//! var / (var + σ²); an external pose also corrects the yaw towards its quaternion's, with the
+//! attitude variance and `locSrv.extQuatStdDev` (`kalmanCoreUpdateWithPose`). Variances jump
+//! up at a reset and converge within ~1.5 s.
+//!
+//! Frames: true world (physics) vs estimator frame (what the host sees; for the absolute
+//! decks, the base stations' or the mocap's frame, which is the world frame here); m, m/s,
+//! rad; accelerations in g; gyro in deg/s. Time: ms since boot.
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
-use super::config::NoiseConfig;
+use super::config::{NoiseConfig, PositioningDeck};
 use super::physics::Physics;
 use super::rng::SimRng;
 
@@ -30,6 +46,11 @@ const FLOW_THETA_RAD: f64 = 0.716_74;
 /// Variances at a reset and where they settle: x/y, z, velocity, attitude error.
 const VAR_START: [f64; 4] = [1e4, 1.0, 1e-2, 1e-4];
 const VAR_SETTLED: [f64; 4] = [1e-4, 1e-5, 1e-5, 1e-6];
+/// Position-variance growth of an absolute-deck drone without fixes, m²/s (plus the IMU
+/// drift's square): the Kalman's prediction without measurements.
+const VAR_GROWTH_NO_FIX: f64 = 0.01;
+/// `kalman_core.c` `MAX_COVARIANCE`.
+const MAX_COVARIANCE: f64 = 100.0;
 
 /// Sensor readings of one tick.
 #[derive(Clone, Copy, Debug, Default)]
@@ -77,6 +98,18 @@ pub struct Estimator {
     tof_fresh: bool,
     reset_ms: u64,
     var_proc: [f64; 3],
+    deck: PositioningDeck,
+    /// Absolute decks: estimate − truth (position), and of the yaw.
+    abs_offset: Vector3<f64>,
+    abs_yaw_off: f64,
+    /// Absolute decks: the IMU-integrated velocity's error, m/s.
+    vel_err: Vector3<f64>,
+    /// A Lighthouse fix drawn at the last 100 Hz sample, applied after the next update:
+    /// (position m, yaw rad, position σ m, yaw σ rad).
+    lh_fix: Option<([f64; 3], f64, f64, f64)>,
+    /// Lighthouse: base stations in view, and the fix noise (position σ m, yaw σ rad).
+    lh_visible: bool,
+    lh_std: [f64; 2],
     pub out: Estimate,
 }
 
@@ -85,8 +118,14 @@ fn settle(start: f64, settled: f64, t_s: f64) -> f64 {
 }
 
 impl Estimator {
-    /// An estimator reset at boot with origin 0 (the firmware's defaults).
+    /// An estimator reset at boot with origin 0 (the firmware's defaults), Flow Deck fitted.
+    #[cfg(test)]
     pub fn new(noise: NoiseConfig, ph: &Physics) -> Self {
+        Self::with_deck(noise, ph, PositioningDeck::Flow)
+    }
+
+    /// [`Self::new`] with the positioning deck `deck`.
+    pub fn with_deck(noise: NoiseConfig, ph: &Physics, deck: PositioningDeck) -> Self {
         let mut e = Self {
             noise,
             initial: [0.0; 4],
@@ -103,6 +142,13 @@ impl Estimator {
             tof_fresh: false,
             reset_ms: 0,
             var_proc: [0.0; 3],
+            deck,
+            abs_offset: Vector3::zeros(),
+            abs_yaw_off: 0.0,
+            vel_err: Vector3::zeros(),
+            lh_fix: None,
+            lh_visible: false,
+            lh_std: [0.0; 2],
             out: Estimate::default(),
         };
         e.reset(0, ph, [0.0; 4]);
@@ -120,6 +166,23 @@ impl Estimator {
         self.z_est = initial[2];
         self.reset_ms = now_ms;
         self.var_proc = [0.0; 3];
+        self.abs_offset = Vector3::new(initial[0], initial[1], initial[2]) - ph.body.p;
+        self.abs_yaw_off = wrap_pi(initial[3] - self.ref_yaw);
+        self.vel_err = Vector3::zeros();
+        self.lh_fix = None;
+    }
+
+    /// Whether the estimator's frame is absolute (Lighthouse, markers) rather than the Flow
+    /// Deck's dead reckoning from the origin.
+    fn absolute(&self) -> bool {
+        self.deck != PositioningDeck::Flow
+    }
+
+    /// Lighthouse: whether the base stations are in view now, and the noise of a fix
+    /// (position σ m, yaw σ rad). Set by the firmware every tick.
+    pub fn set_lighthouse(&mut self, visible: bool, position_std_m: f64, yaw_std_rad: f64) {
+        self.lh_visible = visible;
+        self.lh_std = [position_std_m, yaw_std_rad];
     }
 
     /// Read the sensors (gyro and accelerometer every tick; ToF and flow at 100 Hz).
@@ -146,19 +209,23 @@ impl Estimator {
             let bias = n.low_height_bias_m * low;
             let std = n.height_std_m + n.low_height_std_m * low;
             let measured = h + bias + rng.normal(std);
-            let in_range = cos_tilt > 0.5 && measured <= TOF_MAX_RANGE_M;
+            let flow = self.deck == PositioningDeck::Flow;
+            let in_range = flow && cos_tilt > 0.5 && measured <= TOF_MAX_RANGE_M;
             s.tof_height_m = in_range.then_some(measured.max(0.0));
             s.zrange_mm = if in_range {
                 (measured.max(0.0) / cos_tilt * 1000.0).min(TOF_MAX_RANGE_M * 1000.0)
-            } else {
+            } else if flow {
                 TOF_MAX_RANGE_M * 1000.0
+            } else {
+                0.0 // no ranger fitted: the variable logs 0
             };
             // Optical flow over one 10 ms sample, pixels.
             let vb = b.q.inverse() * b.v;
             let k = 0.01 * FLOW_NPIX / FLOW_THETA_RAD;
             let hh = h.max(0.1);
-            s.flow_dx = k * (vb.x / hh - b.w.y);
-            s.flow_dy = k * (vb.y / hh + b.w.x);
+            let on = if flow { 1.0 } else { 0.0 };
+            s.flow_dx = on * k * (vb.x / hh - b.w.y);
+            s.flow_dy = on * k * (vb.y / hh + b.w.x);
             s.flow_squal = if h < 0.08 || !in_range { 0.0 } else { 80.0 };
             for v in &mut self.pos_noise {
                 *v = rng.normal(n.position_std_m);
@@ -169,12 +236,27 @@ impl Estimator {
             for v in &mut self.att_noise {
                 *v = rng.normal(n.attitude_std_rad);
             }
-            if h > AIRBORNE_M {
-                let sq = 0.01f64.sqrt();
+            let sq = 0.01f64.sqrt();
+            if h > AIRBORNE_M && flow {
                 for d in &mut self.drift_xy {
                     *d += rng.normal(n.xy_drift_m_per_sqrt_s * sq);
                 }
                 self.yaw_drift += rng.normal(n.yaw_drift_rad_per_sqrt_s * sq);
+            }
+            if !flow {
+                // The IMU integration's error, with no flow to bound the velocity.
+                for i in 0..3 {
+                    self.vel_err[i] += rng.normal(n.imu_velocity_drift_mps_per_sqrt_s * sq);
+                }
+                if h > AIRBORNE_M {
+                    self.abs_yaw_off += rng.normal(n.yaw_drift_rad_per_sqrt_s * sq);
+                }
+            }
+            if self.deck == PositioningDeck::Lighthouse && self.lh_visible {
+                let [ps, ys] = self.lh_std;
+                let fix = [0, 1, 2].map(|i| b.p[i] + rng.normal(ps));
+                let yaw = b.q.euler_angles().2 + rng.normal(ys);
+                self.lh_fix = Some((fix, yaw, ps, ys));
             }
             self.tof_meas = s.tof_height_m;
             self.tof_fresh = true;
@@ -196,24 +278,43 @@ impl Estimator {
             let alpha = 1.0 - (-TOF_PERIOD_S / HEIGHT_FILTER_TAU_S).exp();
             self.z_est += alpha * (h - self.z_est);
         }
-        let q_proc = self.noise.xy_drift_m_per_sqrt_s.powi(2) + 1e-6;
+        let absolute = self.absolute();
+        let q_proc = if absolute {
+            VAR_GROWTH_NO_FIX + self.noise.imu_velocity_drift_mps_per_sqrt_s.powi(2)
+        } else {
+            self.noise.xy_drift_m_per_sqrt_s.powi(2) + 1e-6
+        };
         for var in &mut self.var_proc {
-            *var += q_proc * dt_s;
+            *var = (*var + q_proc * dt_s).min(MAX_COVARIANCE);
+        }
+        if absolute {
+            self.abs_offset += self.vel_err * dt_s;
         }
         let o = &mut self.out;
-        o.position_m = [
-            self.initial[0] + dp.x + self.drift_xy[0] + self.offset.x + self.pos_noise[0],
-            self.initial[1] + dp.y + self.drift_xy[1] + self.offset.y + self.pos_noise[1],
-            self.z_est,
-        ];
-        o.velocity_mps = [
-            v.x + self.vel_noise[0],
-            v.y + self.vel_noise[1],
-            v.z + self.vel_noise[2],
-        ];
-        let a = rot * b.a / ph.gravity_mps2();
+        let (yaw_e, a) = if absolute {
+            let p = b.p + self.abs_offset;
+            o.position_m = [p.x + self.pos_noise[0], p.y + self.pos_noise[1], p.z];
+            let v = b.v + self.vel_err;
+            o.velocity_mps = [
+                v.x + self.vel_noise[0],
+                v.y + self.vel_noise[1],
+                v.z + self.vel_noise[2],
+            ];
+            (wrap_pi(yaw + self.abs_yaw_off), b.a / ph.gravity_mps2())
+        } else {
+            o.position_m = [
+                self.initial[0] + dp.x + self.drift_xy[0] + self.offset.x + self.pos_noise[0],
+                self.initial[1] + dp.y + self.drift_xy[1] + self.offset.y + self.pos_noise[1],
+                self.z_est,
+            ];
+            o.velocity_mps = [
+                v.x + self.vel_noise[0],
+                v.y + self.vel_noise[1],
+                v.z + self.vel_noise[2],
+            ];
+            (wrap_pi(yaw + yaw_off), rot * b.a / ph.gravity_mps2())
+        };
         o.acc_g = [a.x, a.y, a.z];
-        let yaw_e = wrap_pi(yaw + yaw_off);
         o.rpy_rad = [roll + self.att_noise[0], pitch + self.att_noise[1], yaw_e];
         let q = UnitQuaternion::from_euler_angles(o.rpy_rad[0], o.rpy_rad[1], yaw_e);
         o.quat = [q.i, q.j, q.k, q.w];
@@ -232,6 +333,24 @@ impl Estimator {
             conv(3),
             conv(3),
         ];
+        if let Some((fix, fix_yaw, ps, ys)) = self.lh_fix.take() {
+            self.external_position(fix, ps);
+            self.external_yaw(fix_yaw, ys);
+        }
+    }
+
+    /// Fuse an external attitude's yaw (rad, estimator frame) with std-dev `std_rad`: the
+    /// yaw part of `kalmanCoreUpdateWithPose` (the quaternion's other angles are observable
+    /// from the accelerometer anyway). Absolute decks only; the Flow Deck's yaw is its own.
+    pub fn external_yaw(&mut self, meas_rad: f64, std_rad: f64) {
+        if !meas_rad.is_finite() || !self.absolute() {
+            return;
+        }
+        let var = self.out.variance[8];
+        let k = var / (var + std_rad.max(1e-4).powi(2));
+        let innovation = wrap_pi(meas_rad - self.out.rpy_rad[2]);
+        self.abs_yaw_off = wrap_pi(self.abs_yaw_off + k * innovation);
+        self.out.rpy_rad[2] = wrap_pi(self.out.rpy_rad[2] + k * innovation);
     }
 
     /// Fuse an external position measurement (m, estimator frame) with std-dev `std_m`.
@@ -244,14 +363,20 @@ impl Estimator {
             let var = self.out.variance[i.min(2)];
             let k = var / (var + r);
             let innovation = m - self.out.position_m[i];
-            if i == 2 {
+            if self.absolute() {
+                self.abs_offset[i] += k * innovation;
+                self.out.position_m[i] += k * innovation;
+                self.vel_err[i] *= 1.0 - k;
+            } else if i == 2 {
                 self.z_est += k * innovation;
                 self.out.position_m[2] = self.z_est;
             } else {
                 self.offset[i] += k * innovation;
                 self.out.position_m[i] += k * innovation;
             }
-            self.var_proc[i] = ((1.0 - k) * var - (var - self.var_proc[i])).max(0.0);
+            let settling = var - self.var_proc[i];
+            self.var_proc[i] = (self.var_proc[i] - k * var).max(0.0);
+            self.out.variance[i] = settling + self.var_proc[i];
         }
     }
 }
@@ -333,6 +458,79 @@ mod tests {
         assert!(
             (est.out.position_m[0] - 0.3).abs() < 0.01,
             "offset persists"
+        );
+    }
+
+    /// Hover (on the spot, airborne) for `ms` milliseconds from `t0`, with `fix` called every
+    /// 20 ms (an external pose at 50 Hz) if given.
+    fn hover(
+        est: &mut Estimator,
+        ph: &mut Physics,
+        rng: &mut SimRng,
+        t0: u64,
+        ms: u64,
+        fix: Option<&dyn Fn(&mut Estimator, &Physics)>,
+    ) {
+        ph.body.on_ground = false;
+        ph.body.p.z = 0.5;
+        let mut s = Sensors::default();
+        for k in t0..t0 + ms {
+            s = est.sense(k, ph, rng, &s);
+            est.update(k, 1e-3, ph);
+            if let (Some(f), true) = (fix, k % 20 == 0) {
+                f(est, ph);
+            }
+        }
+    }
+
+    fn error_m(est: &Estimator, ph: &Physics) -> f64 {
+        (0..3)
+            .map(|i| (est.out.position_m[i] - ph.body.p[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    #[test]
+    fn lighthouse_is_absolute_and_drifts_once_the_base_stations_are_gone() {
+        let mut ph = physics_at(0.4, -0.3, 0.0);
+        let mut est =
+            Estimator::with_deck(NoiseConfig::default(), &ph, PositioningDeck::Lighthouse);
+        let mut rng = SimRng::new(3, "cf", "noise");
+        // No origin written: the estimate starts at 0 and the fixes bring it to the truth.
+        est.set_lighthouse(true, 0.003, 0.005);
+        hover(&mut est, &mut ph, &mut rng, 0, 30_000, None);
+        let e = error_m(&est, &ph);
+        assert!(e < 0.01, "with base stations in view after 30 s: {e:.4} m");
+        assert!(est.out.variance[0] < 1e-3, "{:?}", est.out.variance);
+        est.set_lighthouse(false, 0.003, 0.005);
+        hover(&mut est, &mut ph, &mut rng, 30_000, 5_000, None);
+        let e = error_m(&est, &ph);
+        assert!(e > 0.02, "5 s without fixes drifts: {e:.4} m");
+        assert!(est.out.variance[0] > 0.04, "{:?}", est.out.variance);
+    }
+
+    #[test]
+    fn markers_only_follow_external_poses_and_drift_without_them() {
+        let mut ph = physics_at(-0.7, 0.2, 0.3);
+        let mut est = Estimator::with_deck(NoiseConfig::default(), &ph, PositioningDeck::Markers);
+        let mut rng = SimRng::new(4, "cf", "noise");
+        let pose = |e: &mut Estimator, ph: &Physics| {
+            let p = ph.body.p;
+            e.external_position([p.x, p.y, p.z], 0.01);
+            e.external_yaw(ph.body.q.euler_angles().2, 4.5e-3);
+        };
+        hover(&mut est, &mut ph, &mut rng, 0, 20_000, Some(&pose));
+        let e = error_m(&est, &ph);
+        assert!(e < 0.01, "at 50 Hz of poses: {e:.4} m");
+        assert!(
+            (est.out.rpy_rad[2] - 0.3).abs() < 0.01,
+            "yaw from the quaternion"
+        );
+        hover(&mut est, &mut ph, &mut rng, 20_000, 5_000, None);
+        let e = error_m(&est, &ph);
+        assert!(
+            e > 0.02,
+            "stale poses: the estimate only predicts: {e:.4} m"
         );
     }
 }

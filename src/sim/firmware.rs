@@ -18,6 +18,7 @@ use std::collections::VecDeque;
 use crazyflie_lib::crazyflie_link::Packet;
 
 use super::battery::Battery;
+use super::config::PositioningDeck;
 use super::estimator::{Estimator, Sensors};
 use super::filter::{ACC_LPF_CUTOFF_HZ, GYRO_LPF_CUTOFF_HZ, IMU_SAMPLE_HZ, Lpf2p3};
 use super::log::LogServer;
@@ -95,11 +96,14 @@ impl VirtualCrazyflie {
         body.mass_kg *= cfg.faults.mass_scale;
         let physics = Physics::new(
             body,
-            [cfg.start_position_m[0], cfg.start_position_m[1]],
+            [
+                cfg.start_position_m[0] + cfg.faults.misplaced_m[0],
+                cfg.start_position_m[1] + cfg.faults.misplaced_m[1],
+            ],
             cfg.start_yaw_rad,
             sim.crash_impact_speed_mps,
         );
-        let estimator = Estimator::new(sim.noise.clone(), &physics);
+        let estimator = Estimator::with_deck(sim.noise.clone(), &physics, cfg.deck);
         let battery = Battery::new(&sim.battery, cfg.faults.battery_sag_ohm);
         let step_us = sim.physics_step_us.clamp(1, 1000);
         let mut cf = Self {
@@ -130,6 +134,15 @@ impl VirtualCrazyflie {
             tick_ms: 0,
             cfg,
         };
+        // `deck.bc*` are the deck drivers' read-only flags (`deck_core.c`).
+        cf.params.set(
+            P::DeckFlow2,
+            (cf.cfg.deck == PositioningDeck::Flow) as u8 as f64,
+        );
+        cf.params.set(
+            P::DeckLighthouse4,
+            (cf.cfg.deck == PositioningDeck::Lighthouse) as u8 as f64,
+        );
         for line in [
             "SYS: ----------------------------".to_string(),
             "SYS: Crazyflie 2.1 is up and running!".to_string(),
@@ -138,8 +151,15 @@ impl VirtualCrazyflie {
                 "SYS: Firmware {} (virtual)",
                 super::server::FIRMWARE_VERSION
             ),
-            "DECK_CORE: 1 deck(s) found".to_string(),
-            "DECK_CORE: Deck 0 is: bcFlow2".to_string(),
+            match cf.cfg.deck {
+                PositioningDeck::Markers => "DECK_CORE: 0 deck(s) found".to_string(),
+                _ => "DECK_CORE: 1 deck(s) found".to_string(),
+            },
+            match cf.cfg.deck {
+                PositioningDeck::Flow => "DECK_CORE: Deck 0 is: bcFlow2".to_string(),
+                PositioningDeck::Lighthouse => "DECK_CORE: Deck 0 is: bcLighthouse4".to_string(),
+                PositioningDeck::Markers => "DECK_CORE: no positioning deck".to_string(),
+            },
             "ESTKALMAN: Kalman estimator ready".to_string(),
             "SUP: Ready to fly (auto-armed)".to_string(),
         ] {
@@ -277,6 +297,12 @@ impl VirtualCrazyflie {
         sensors.acc_g = self.acc_lpf.apply(sensors.acc_g);
         self.sensors = sensors;
         self.apply_controller_and_estimator_types();
+        let seen = self.lighthouse_in_view();
+        let (lh_pos_std, lh_yaw_std) = (
+            self.cfg.sim.lighthouse.position_std_m,
+            self.cfg.sim.lighthouse.yaw_std_rad,
+        );
+        self.estimator.set_lighthouse(seen, lh_pos_std, lh_yaw_std);
         if self.params.f(P::KReset) != 0.0 {
             let initial = [P::KInitX, P::KInitY, P::KInitZ, P::KInitYaw].map(|p| self.params.f(p));
             self.estimator.reset(k, &self.physics, initial);
@@ -410,6 +436,7 @@ impl VirtualCrazyflie {
         let s = self.sensors;
         let now = self.tick_ms;
         let info = self.supervisor_info();
+        let lh = self.lighthouse_logs();
         let t = &mut self.tm;
         t.est_pos_m = e.position_m;
         t.est_vel_mps = e.velocity_mps;
@@ -443,6 +470,37 @@ impl VirtualCrazyflie {
             .last_uplink_ms
             .is_some_and(|t| now.saturating_sub(t) < RADIO_ACTIVITY_MS);
         t.supervisor_info = info;
+        t.lighthouse = lh;
+    }
+
+    /// Whether a Lighthouse drone sees its base stations now (fault `lighthouse_lost_at_s`).
+    fn lighthouse_in_view(&self) -> bool {
+        self.cfg.deck == PositioningDeck::Lighthouse
+            && self
+                .cfg
+                .faults
+                .lighthouse_lost_at_s
+                .is_none_or(|t| (self.tick_ms as f64) * 1e-3 < t)
+    }
+
+    /// The Lighthouse log bitfields (`lighthouse_core.c`, `lighthouse_position_est.c`): every
+    /// configured base station has geometry and calibration (stored on the drone); while in
+    /// view all are received and active, and the status is 2 ("data to the estimator");
+    /// out of view nothing is received (status 0). A drone without the deck logs zeros.
+    fn lighthouse_logs(&self) -> super::logvars::LighthouseLogs {
+        if self.cfg.deck != PositioningDeck::Lighthouse {
+            return Default::default();
+        }
+        let n = self.cfg.sim.lighthouse.base_stations.clamp(1, 16) as u32;
+        let all = ((1u32 << n) - 1) as u16;
+        let seen = self.lighthouse_in_view();
+        super::logvars::LighthouseLogs {
+            status: if seen { 2 } else { 0 },
+            received: if seen { all } else { 0 },
+            active: if seen { all } else { 0 },
+            geometry_valid: all,
+            calibration_valid: all,
+        }
     }
 
     /// The true state (for tests and the console's "sim truth" view).

@@ -135,6 +135,25 @@ pub struct Telemetry {
     pub is_tumbled: bool,
     pub rssi: f64,
     pub radio_connected: bool,
+    pub lighthouse: LighthouseLogs,
+    /// The last external position / pose received (`locSrv.x..z`, `qx..qw`).
+    pub ext_pose: [f64; 7],
+}
+
+/// The Lighthouse system's log values (bitfields: lowest bit = base station channel 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LighthouseLogs {
+    /// `lighthouse.status`: 0 nothing received, 1 received but geometry or calibration
+    /// missing, 2 data sent to the estimator.
+    pub status: u8,
+    /// `lighthouse.bsReceive`.
+    pub received: u16,
+    /// `lighthouse.bsActive`: received, with geometry and calibration.
+    pub active: u16,
+    /// `lighthouse.bsGeoVal`.
+    pub geometry_valid: u16,
+    /// `lighthouse.bsCalVal`.
+    pub calibration_valid: u16,
 }
 
 /// The whole log TOC: `group.name type` per line, firmware order.
@@ -306,6 +325,12 @@ log_table! {
     MotionSqual = "motion"."squal": U8,
     SysCanFly = "sys"."canfly": U8, SysIsFlying = "sys"."isFlying": U8,
     SysIsTumbled = "sys"."isTumbled": U8,
+    LhStatus = "lighthouse"."status": U8, LhReceive = "lighthouse"."bsReceive": U16,
+    LhActive = "lighthouse"."bsActive": U16, LhGeoVal = "lighthouse"."bsGeoVal": U16,
+    LhCalVal = "lighthouse"."bsCalVal": U16, LhCalCon = "lighthouse"."bsCalCon": U16,
+    LocX = "locSrv"."x": F32, LocY = "locSrv"."y": F32, LocZ = "locSrv"."z": F32,
+    LocQx = "locSrv"."qx": F32, LocQy = "locSrv"."qy": F32, LocQz = "locSrv"."qz": F32,
+    LocQw = "locSrv"."qw": F32,
 }
 
 const G_MPS2: f64 = 9.81;
@@ -410,6 +435,20 @@ pub fn value(var: L, t: &Telemetry) -> f64 {
         L::SysCanFly => b(t.can_fly),
         L::SysIsFlying => b(t.is_flying),
         L::SysIsTumbled => b(t.is_tumbled),
+        L::LhStatus => t.lighthouse.status as f64,
+        L::LhReceive => t.lighthouse.received as f64,
+        L::LhActive => t.lighthouse.active as f64,
+        L::LhGeoVal => t.lighthouse.geometry_valid as f64,
+        L::LhCalVal => t.lighthouse.calibration_valid as f64,
+        // Confirmed over the air: the calibration the base stations broadcast matches.
+        L::LhCalCon => t.lighthouse.calibration_valid as f64,
+        L::LocX => t.ext_pose[0],
+        L::LocY => t.ext_pose[1],
+        L::LocZ => t.ext_pose[2],
+        L::LocQx => t.ext_pose[3],
+        L::LocQy => t.ext_pose[4],
+        L::LocQz => t.ext_pose[5],
+        L::LocQw => t.ext_pose[6],
     }
 }
 

@@ -1,4 +1,5 @@
-//! The virtual Crazyflie: a Crazyflie 2.1 with a Flow Deck v2 running stock firmware,
+//! The virtual Crazyflie: a Crazyflie 2.1 with a Flow Deck v2 (or a Lighthouse deck, or
+//! motion-capture markers only: [`PositioningDeck`]) running stock firmware,
 //! emulated at the CRTP packet level so that `crazyflie_lib::Crazyflie` and every subsystem
 //! the console uses work against it unchanged.
 //!
@@ -30,7 +31,7 @@ mod pid;
 mod planner;
 mod pvalue;
 pub mod radio;
-mod rng;
+pub(crate) mod rng;
 mod runner;
 mod server;
 mod setpoint;
@@ -44,7 +45,10 @@ use serde::Serialize;
 use crate::config::{ConfigProblem, check_range};
 use crate::vehicle::{FirmwareGains, VehicleParams};
 
-pub use config::{BatteryConfig, FaultConfig, NoiseConfig, RadioConfig, SimConfig};
+pub use config::{
+    BatteryConfig, FaultConfig, LighthouseConfig, NoiseConfig, PositioningDeck, RadioConfig,
+    SimConfig,
+};
 pub use firmware::VirtualCrazyflie;
 pub use radio::{RadioCounters, VirtualRadio};
 pub use runner::{LinkStats, SimControl, VirtualHandle, spawn, spawn_on_radio};
@@ -72,6 +76,8 @@ pub struct VirtualParams {
     pub start_position_m: [f64; 3],
     /// Its true heading at boot, rad (0 faces +x).
     pub start_yaw_rad: f64,
+    /// Its positioning deck (Flow Deck v2 unless the profile says otherwise).
+    pub deck: PositioningDeck,
 }
 
 impl VirtualParams {
@@ -85,6 +91,7 @@ impl VirtualParams {
             faults: FaultConfig::default(),
             start_position_m,
             start_yaw_rad,
+            deck: PositioningDeck::Flow,
         }
     }
 

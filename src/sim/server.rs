@@ -114,9 +114,28 @@ impl VirtualCrazyflie {
                 self.commander.relax_priority();
             }
             Uplink::HighLevel { command, raw } => self.high_level(&command, &raw),
-            Uplink::ExternalPosition(p) | Uplink::ExternalPose { position: p, .. } => {
+            Uplink::ExternalPosition(p) => {
                 let std = self.params.f(P::LocExtPosStdDev);
                 self.estimator.external_position(p.map(f64::from), std);
+                self.tm.ext_pose[..3].copy_from_slice(&p.map(f64::from));
+            }
+            // `crtp_localization_service.c` EXT_POSE → `estimatorEnqueuePose`: position with
+            // `locSrv.extPosStdDev`, attitude with `locSrv.extQuatStdDev`.
+            Uplink::ExternalPose { position, quat } => {
+                let std = self.params.f(P::LocExtPosStdDev);
+                self.estimator
+                    .external_position(position.map(f64::from), std);
+                let [x, y, z, w] = quat.map(f64::from);
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    w, x, y, z,
+                ));
+                if q.coords.iter().all(|c| c.is_finite()) {
+                    let yaw = q.euler_angles().2;
+                    let std_q = self.params.f(P::LocExtQuatStdDev);
+                    self.estimator.external_yaw(yaw, std_q);
+                }
+                self.tm.ext_pose[..3].copy_from_slice(&position.map(f64::from));
+                self.tm.ext_pose[3..].copy_from_slice(&[x, y, z, w]);
             }
             Uplink::SupervisorInfo(cmd) => {
                 let bits = self.supervisor_info();
