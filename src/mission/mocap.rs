@@ -89,9 +89,12 @@ struct DatagramBody {
     quat_xyzw: Option<[f64; 4]>,
 }
 
-/// Parse one datagram into (rigid body, position, attitude) triples; non-finite values and a
-/// zero quaternion are errors (a source's bug must not reach a drone).
-pub fn parse_datagram(data: &[u8]) -> Result<Vec<(String, [f64; 3], Option<[f64; 4]>)>, String> {
+/// One body of a datagram: (rigid body, position m, attitude (x, y, z, w) if given).
+pub type DatagramPose = (String, [f64; 3], Option<[f64; 4]>);
+
+/// Parse one datagram into its bodies' poses; non-finite values and a zero quaternion are
+/// errors (a source's bug must not reach a drone).
+pub fn parse_datagram(data: &[u8]) -> Result<Vec<DatagramPose>, String> {
     let d: Datagram = serde_json::from_slice(data).map_err(|e| e.to_string())?;
     d.bodies
         .into_iter()

@@ -461,6 +461,8 @@ mod tests {
         );
     }
 
+    type Fix<'a> = dyn Fn(&mut Estimator, &Physics) + 'a;
+
     /// Hover (on the spot, airborne) for `ms` milliseconds from `t0`, with `fix` called every
     /// 20 ms (an external pose at 50 Hz) if given.
     fn hover(
@@ -469,7 +471,7 @@ mod tests {
         rng: &mut SimRng,
         t0: u64,
         ms: u64,
-        fix: Option<&dyn Fn(&mut Estimator, &Physics)>,
+        fix: Option<&Fix<'_>>,
     ) {
         ph.body.on_ground = false;
         ph.body.p.z = 0.5;
