@@ -11,8 +11,10 @@
 //! - a drone that leaves the geofence lands, the others fly on;
 //! - a drone whose telemetry stops while its link stays up is held and then handed to the
 //!   firmware's landing, the others plan around it;
-//! - a planner whose results come back late: the fallback (hold) is flown for those periods,
-//!   each counted as a missed deadline, the event logged, the others safe;
+//! - a planner whose results come back late for seconds (30 slowed solves in the middle of
+//!   the crossing, three horizons' worth): the last plan's checked continuation is flown for
+//!   those periods (to its end, then slowing down along its paths to rest), each counted as
+//!   a missed deadline, the event logged with how long it carries the swarm, Δ kept;
 //! - the firmware's high-level landing, the hand-over for a drone that cannot be confirmed
 //!   down, finishes on board when the link is gone.
 
@@ -475,6 +477,27 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
     assert!(!events(&log, EventKind::Info, "injected fault: the planner's next").is_empty());
     let late = events(&log, EventKind::Failsafe, "planner missed its");
     assert!(!late.is_empty(), "{:?}", log.alarms());
+    // What is flown is the last plan's continuation, checked to rest: it carries the swarm
+    // for as long as the planner is late, and no drone lands for it.
+    assert!(
+        late.iter()
+            .all(|(_, m)| m.contains("flying the last plan") && m.contains("keeps Δ to rest")),
+        "{late:#?}"
+    );
+    let longest = late
+        .iter()
+        .filter_map(|(_, m)| {
+            let at = m.find(" period(s) without a plan")?;
+            m[..at].rsplit(' ').next()?.parse::<u32>().ok()
+        })
+        .max()
+        .unwrap_or(0);
+    println!("longest run without a plan: {longest} periods");
+    assert!(
+        longest as u64 >= cfswarm::mission::inject::LATE_SOLVES as u64,
+        "a run of {longest} late periods"
+    );
+    assert!(events(&log, EventKind::Failsafe, "can carry it no further").is_empty());
     // Each late result is a missed deadline: the fallback flown, counted.
     let r = &out.report;
     println!(
@@ -492,9 +515,15 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
     assert!(r.over_budget <= injected, "{}", r.over_budget);
     let summary = log.summary();
     println!("summary: {:?}", summary.planner);
-    // The flight went on: every drone reached its targets and landed.
+    // The flight went on once the planner was back: every drone reached home and landed
+    // (the swap's 9 s hold lost the seconds the swarm stood still).
     for d in &summary.drones {
-        assert!(d.targets_reached >= 2, "{}: {:?}", d.name, d.segments);
+        let home = d
+            .segments
+            .iter()
+            .rfind(|s| s.source == "formation")
+            .expect("formation segments");
+        assert!(home.reached, "{}: {:?}", d.name, d.segments);
         let real = true_touchdown_speed(&truth, &d.name);
         println!("{}: true touchdown {real:.2} m/s", d.name);
         assert!(real <= 0.5);

@@ -162,6 +162,7 @@ impl Mission {
                 let slot = &mut self.slots[i];
                 slot.state = Some(s);
                 slot.state_t_s = now_s;
+                slot.clock.observe(s.cf_time_ms, now_s);
                 let name = slot.cfg.name.clone();
                 let t = self.t_ns();
                 let msg = DroneState {

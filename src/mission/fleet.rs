@@ -32,6 +32,8 @@ pub struct DroneSlot {
     pub state: Option<StateSample>,
     /// Mission time of the latest state, s.
     pub state_t_s: f64,
+    /// The drone's log clock mapped to mission time (how old its estimates are).
+    pub clock: super::latency::LinkClock,
     pub status: Option<StatusSample>,
     /// Recent echo results (round trip ms, or `None` when lost), newest last.
     pub pings: VecDeque<Option<f64>>,
@@ -93,6 +95,7 @@ impl DroneSlot {
             estimator: EstimatorView::Unknown,
             state: None,
             state_t_s: f64::NEG_INFINITY,
+            clock: Default::default(),
             status: None,
             pings: VecDeque::new(),
             counters_at: (0.0, 0, 0),
@@ -149,6 +152,15 @@ impl DroneSlot {
         }
         (!self.pings.is_empty()).then(|| {
             self.pings.iter().filter(|p| p.is_some()).count() as f64 / self.pings.len() as f64
+        })
+    }
+
+    /// How far ahead of its latest estimate the planner should take the drone at `now_s`:
+    /// the estimate's age plus its setpoints' delay, s ([`super::latency`]); zero without
+    /// an estimate.
+    pub fn lead_s(&self, now_s: f64) -> f64 {
+        self.state.map_or(0.0, |s| {
+            super::latency::lead_s(&self.clock, s.cf_time_ms, now_s, self.pings.iter().copied())
         })
     }
 

@@ -9,7 +9,9 @@
 //!   dropped, the file still gets its summary and index when the flight ends;
 //! - `planner-late`: the planner's next [`LATE_SOLVES`] solves take [`LATE_EXTRA_MS`] longer
 //!   (slept on its thread in real time, charged to the virtual clock in `--fast`), so their
-//!   results miss their deadline: the drones fly the fallback (hold) for those periods.
+//!   results miss their deadline — a run of late calls several seconds long, as an
+//!   overloaded solver's: the drones fly the last plan's checked continuation
+//!   ([`crate::plan::continuation`]) for those periods.
 
 /// The environment variable.
 pub const ENV_VAR: &str = "CFSWARM_INJECT_FAULT";
@@ -22,8 +24,9 @@ pub enum FaultKind {
     PlannerLate,
 }
 
-/// `planner-late`: how many solves are slowed …
-pub const LATE_SOLVES: u32 = 10;
+/// `planner-late`: how many solves are slowed (three times the horizon of the default
+/// profiles: longer than any plan lasts, so the fallback must go on beyond it) …
+pub const LATE_SOLVES: u32 = 30;
 /// … and by how much each, ms (more than a period of 100 ms).
 pub const LATE_EXTRA_MS: f64 = 150.0;
 

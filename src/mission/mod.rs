@@ -17,6 +17,7 @@ pub mod guard;
 pub mod headless;
 pub mod inject;
 pub mod ladder;
+pub mod latency;
 mod logging;
 mod model_watch;
 mod operator;

@@ -25,17 +25,27 @@ impl Mission {
                     return None;
                 }
                 let st = s.fresh_state(now_s)?;
+                // Where the drone will be when this request's first command reaches it:
+                // its estimate predicted over the estimate's age and the setpoint's delay
+                // (`latency`); the delay compensation adds the period.
+                let lead = if self.profile.mpc.latency_compensation {
+                    s.lead_s(now_s)
+                } else {
+                    0.0
+                };
+                let position_m =
+                    super::latency::predict_position(st.position_m, st.velocity_mps, lead);
                 // The mode's planning state: off board the reference-point errors too.
                 let x = if offboard_model {
                     crate::model::OffboardPlanningModel::state_from_measurement(
-                        st.position_m,
+                        position_m,
                         st.velocity_mps,
                         st.attitude_rad,
                         s.velocity_ref.position_m(),
                     )
                 } else {
                     crate::model::PlanningModel::state_from_measurement(
-                        st.position_m,
+                        position_m,
                         st.velocity_mps,
                         st.attitude_rad[0],
                         st.attitude_rad[1],
@@ -70,6 +80,16 @@ impl Mission {
         }
         let period_ms = self.planner.period_s() * 1e3;
         let t = self.t_ns();
+        // No usable plan this period: the drones fly the last plan's checked continuation
+        // (`plan::continuation`); off board the LQR follows its predicted states.
+        let flying_on = result.fallback.as_ref().map(describe_fallback);
+        if let Some(f) = &result.fallback {
+            for (i, rows) in &f.states {
+                if let Some(slot) = self.slots.get_mut(*i) {
+                    slot.plan_states = rows.clone();
+                }
+            }
+        }
         if let Some(o) = &result.outcome {
             let usable = o.is_usable();
             let t0 = now_s; // p(0) of this plan is the state at the request time + T = now
@@ -85,7 +105,7 @@ impl Mission {
                         slot.plan_states = a.states.clone();
                         slot.plan_t0_s = t0;
                     }
-                } else if hold {
+                } else if hold && result.fallback.is_none() {
                     slot.plan_m.clear();
                     slot.plan_states.clear();
                     if let Some(p) = slot.position() {
@@ -115,11 +135,14 @@ impl Mission {
             let holding = !usable;
             if holding && !self.last_plan_holding {
                 let why = o.reason.clone().unwrap_or_default();
+                let flown = flying_on
+                    .clone()
+                    .unwrap_or_else(|| o.fallback.reason.clone());
                 self.event(
                     EventLevel::Warning,
                     EventKind::Failsafe,
                     None,
-                    format!("planner {}: {} ({why})", o.status, o.fallback.reason),
+                    format!("planner {}: {flown} ({why})", o.status),
                 );
             }
             self.last_plan_holding = holding;
@@ -175,13 +198,20 @@ impl Mission {
                 }),
             );
         } else if result.deadline_missed {
-            self.last_plan_status = "late (holding)".into();
             self.last_plan_holding = true;
+            let flown = flying_on
+                .clone()
+                .unwrap_or_else(|| "no plan yet: holding this period".into());
+            self.last_plan_status = if result.fallback.is_some() {
+                "late (last plan's continuation)".into()
+            } else {
+                "late (holding)".into()
+            };
             self.event(
                 EventLevel::Warning,
                 EventKind::Failsafe,
                 None,
-                format!("planner missed its {period_ms:.0} ms deadline; holding this period"),
+                format!("planner missed its {period_ms:.0} ms deadline; {flown}"),
             );
             self.logbook.log(
                 t,
@@ -225,7 +255,49 @@ impl Mission {
             self.begin_landing(i, now_s);
         }
         if result.planner_died {
+            let flown = flying_on
+                .clone()
+                .unwrap_or_else(|| "no plan to continue".into());
+            self.event(
+                EventLevel::Error,
+                EventKind::Failsafe,
+                None,
+                format!("the planner thread panicked; {flown}; landing once it is over"),
+            );
+        }
+        // A dead planner lands the swarm once its continuation has it at rest (or cannot
+        // carry it further); a late one once the continuation is used up.
+        let f = result.fallback.as_ref();
+        if result.planner_dead && f.is_none_or(|f| f.at_rest || f.exhausted) {
             self.end_early("the planner thread panicked".into(), now_s);
+        } else if let Some(f) = f.filter(|f| f.exhausted) {
+            self.end_early(
+                format!(
+                    "no usable plan for {} periods: the last plan's checked continuation carried the swarm {:.1} s and can carry it no further",
+                    f.periods,
+                    f.carry_s.unwrap_or(0.0)
+                ),
+                now_s,
+            );
         }
     }
+}
+
+/// The continuation flown, in words with its figures: which one, where in it, and how long
+/// it carries the swarm.
+fn describe_fallback(f: &super::planning::FallbackFlown) -> String {
+    let carry = match f.carry_s {
+        None => format!(
+            "keeps Δ to rest at {:.1} s, then holds for as long as needed",
+            f.rest_s
+        ),
+        Some(c) => format!("keeps Δ for {c:.1} s only, then the drones land"),
+    };
+    let sep = f.min_separation_m.map_or(String::new(), |m| {
+        format!(", predicted separation ≥ {m:.3} m")
+    });
+    format!(
+        "flying {} (step {}, {} period(s) without a plan; {carry}{sep})",
+        f.kind, f.step, f.periods
+    )
 }

@@ -31,6 +31,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Duration;
 
+use crate::plan::continuation::{Continuation, ContinuationKind};
 use crate::plan::{
     AgentRequest, MpcConfig, PlanError, PlanModel, PlanObstacle, PlanOutcome, PlanRequest, Planner,
     SolverKind,
@@ -148,6 +149,35 @@ pub struct TickResult {
     pub land: Vec<usize>,
     /// Remote agents: what the event log should show (refused plans, an agent gone).
     pub notes: Vec<String>,
+    /// The period had no usable plan and the drones fly the last plan's checked
+    /// continuation ([`crate::plan::continuation`]): where in it, and how long it carries.
+    pub fallback: Option<FallbackFlown>,
+    /// The planner thread is dead (this tick or before): only the continuation flies.
+    pub planner_dead: bool,
+}
+
+/// What the drones fly in a period without a usable plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FallbackFlown {
+    /// Steps since the last usable plan's p(0) (1 = the first period without one).
+    pub step: usize,
+    /// Periods in a row without a usable plan (this one included).
+    pub periods: u32,
+    pub kind: ContinuationKind,
+    /// How long the continuation carries the swarm from the plan's p(0), s (`None`: to rest
+    /// and for as long as needed).
+    pub carry_s: Option<f64>,
+    /// When the swarm is at rest on it, s from the plan's p(0).
+    pub rest_s: f64,
+    /// The smallest pairwise separation it predicts, m.
+    pub min_separation_m: Option<f64>,
+    /// At rest: the swarm holds where the continuation stopped it.
+    pub at_rest: bool,
+    /// Beyond what it keeps safe: the drones must land.
+    pub exhausted: bool,
+    /// Per drone flown (drone index), its predicted states k = 0.. (from the plan's p(0)),
+    /// for the off-board reference.
+    pub states: Vec<(usize, Vec<Vec<f64>>)>,
 }
 
 /// The planner, its thread and its bookkeeping.
@@ -178,6 +208,13 @@ pub struct PlannerLink {
     remote: Option<Arc<dyn crate::plan::remote::RemoteAgents>>,
     /// Remote agents: since when (virtual-clock instant) each silent drone is silent.
     silent_since: std::collections::HashMap<usize, tokio::time::Instant>,
+    /// The last usable plan's checked continuation, the drones it was made for (agent
+    /// order) and the steps flown since its p(0).
+    flown: Option<(Continuation, Vec<usize>, usize)>,
+    /// Periods in a row without a usable plan.
+    late_run: u32,
+    /// The planner thread died: no new planner is built, the continuation flies.
+    dead: bool,
 }
 
 impl PlannerLink {
@@ -200,6 +237,9 @@ impl PlannerLink {
             virtual_time,
             remote: None,
             silent_since: Default::default(),
+            flown: None,
+            late_run: 0,
+            dead: false,
         }
     }
 
@@ -262,6 +302,9 @@ impl PlannerLink {
         self.pending = None;
         self.busy_until = None;
         self.applied.clear();
+        self.flown = None;
+        self.late_run = 0;
+        self.dead = false;
     }
 
     /// Test-only fault injection: make the planner's next solve panic on its thread.
@@ -323,6 +366,21 @@ impl PlannerLink {
     ) -> TickResult {
         let drones: Vec<usize> = inputs.iter().map(|a| a.drone).collect();
         let mut error = None;
+        if self.dead {
+            // Nothing plans any more: the last plan's continuation flies (module docs).
+            let (commands, fallback) = self.continue_flown(inputs, &drones);
+            return TickResult {
+                commands: drones.iter().copied().zip(commands).collect(),
+                outcome: None,
+                deadline_missed: false,
+                planner_died: false,
+                error: None,
+                land: Vec::new(),
+                notes: Vec::new(),
+                fallback,
+                planner_dead: true,
+            };
+        }
         if drones != self.agents || self.worker.is_none() {
             // New agent set: a fresh planner (its shape depends on the number of agents).
             self.stop();
@@ -376,6 +434,8 @@ impl PlannerLink {
                         error: Some(e.to_string()),
                         land: Vec::new(),
                         notes: Vec::new(),
+                        fallback: None,
+                        planner_dead: false,
                     };
                 }
             }
@@ -418,21 +478,37 @@ impl PlannerLink {
             }
             self.calls += 1;
         }
-        let commands: Vec<[f64; 2]> = match &outcome {
-            Some(o) => {
-                self.solve_ms.push(o.timings.total_ms);
-                if o.status == crate::plan::PlanStatus::TimeBudgetExceeded {
-                    self.over_budget += 1;
-                }
-                let c = o.commands();
-                if c.len() == self.agents.len() {
-                    c
-                } else {
-                    vec![[0.0; 2]; self.agents.len()]
-                }
+        if let Some(o) = &outcome {
+            self.solve_ms.push(o.timings.total_ms);
+            if o.status == crate::plan::PlanStatus::TimeBudgetExceeded {
+                self.over_budget += 1;
             }
-            // First tick (nothing pending yet) or a late result: hold this period.
-            None => vec![[0.0; 2]; self.agents.len()],
+        }
+        let usable = outcome
+            .as_ref()
+            .filter(|o| o.is_usable() && o.agents.len() == self.agents.len());
+        let mut fallback = None;
+        let commands: Vec<[f64; 2]> = if let Some(o) = usable {
+            // A usable plan: flown, and its continuation checked for the periods to come.
+            self.flown = Some((
+                Continuation::build(&self.model, &o.agents, delta_m),
+                self.agents.clone(),
+                0,
+            ));
+            self.late_run = 0;
+            o.commands()
+        } else if self.flown.is_some() {
+            let (c, f) = self.continue_flown(inputs, &drones);
+            fallback = f;
+            c
+        } else {
+            // No plan flown yet (the first tick, or nothing usable since the planner
+            // started): its own fallback if it sent one, else hold.
+            self.late_run += 1;
+            match &outcome {
+                Some(o) if o.fallback.commands.len() == self.agents.len() => o.commands(),
+                _ => vec![[0.0; 2]; self.agents.len()],
+            }
         };
         if missed {
             self.deadline_misses += 1;
@@ -459,9 +535,13 @@ impl PlannerLink {
             if w.is_alive() {
                 self.pending = Some((w.submit(req), now));
             } else {
-                error = Some("the planner thread stopped (a solver panic); holding".into());
+                error = Some(
+                    "the planner thread stopped (a solver panic); flying its last plan's checked continuation"
+                        .into(),
+                );
                 planner_died = true;
                 self.worker = None;
+                self.dead = true;
             }
         }
         // Remote agents: a drone silent for long enough lands (it held until now).
@@ -492,6 +572,51 @@ impl PlannerLink {
             error,
             land,
             notes,
+            fallback,
+            planner_dead: self.dead,
         }
+    }
+
+    /// One period without a usable plan: every drone flies its step of the last plan's
+    /// continuation, with the position feedback that keeps it on the predicted path
+    /// ([`Continuation::command_with_feedback`]); a drone the plan did not have holds.
+    fn continue_flown(
+        &mut self,
+        inputs: &[AgentInput],
+        drones: &[usize],
+    ) -> (Vec<[f64; 2]>, Option<FallbackFlown>) {
+        self.late_run += 1;
+        let Some((c, planned, k)) = self.flown.as_mut() else {
+            return (vec![[0.0; 2]; drones.len()], None);
+        };
+        *k += 1;
+        let pi = self.model.position_index();
+        let mut states = Vec::new();
+        let commands = inputs
+            .iter()
+            .map(|a| match planned.iter().position(|d| *d == a.drone) {
+                Some(j) => {
+                    let p = [
+                        a.state.get(pi[0]).copied().unwrap_or(0.0),
+                        a.state.get(pi[1]).copied().unwrap_or(0.0),
+                    ];
+                    states.push((a.drone, c.state_rows(j)));
+                    c.command_with_feedback(&self.model, j, *k, p)
+                }
+                None => [0.0; 2],
+            })
+            .collect();
+        let fallback = FallbackFlown {
+            step: *k,
+            periods: self.late_run,
+            kind: c.kind,
+            carry_s: c.carry_s(),
+            rest_s: c.rest_s(),
+            min_separation_m: c.min_separation_m,
+            at_rest: *k >= c.rest_step,
+            exhausted: c.exhausted_at(*k),
+            states,
+        };
+        (commands, Some(fallback))
     }
 }

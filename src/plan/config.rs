@@ -130,6 +130,10 @@ pub struct MpcConfig {
     /// Plan from the state predicted one period ahead with the input already committed for
     /// the coming period (seed Section 9.1). On by default.
     pub delay_compensation: bool,
+    /// Live flights: start each drone's plan where it will be when the plan's first command
+    /// reaches it — its estimate predicted over the estimate's age and the setpoint's delay,
+    /// measured on its link (`mission::latency`). On by default.
+    pub latency_compensation: bool,
     /// A call that runs longer than this is late: its plan is not used and the fallback is,
     /// ms (80 ms of the 100 ms period).
     pub time_budget_ms: f64,
@@ -166,6 +170,7 @@ impl Default for MpcConfig {
             admm_dual_tol: 0.2,
             neighbour_range_m: 3.0,
             delay_compensation: true,
+            latency_compensation: true,
             time_budget_ms: 80.0,
             fallback_max_deviation_m: 0.1,
             arena: None,

@@ -37,6 +37,7 @@ mod central;
 mod collision;
 mod condensed;
 pub mod config;
+pub mod continuation;
 pub mod corridor;
 mod cputime;
 mod csc;
