@@ -15,6 +15,8 @@
 //!   the crossing, three horizons' worth): the last plan's checked continuation is flown for
 //!   those periods (to its end, then slowing down along its paths to rest), each counted as
 //!   a missed deadline, the event logged with how long it carries the swarm, Δ kept;
+//! - a planner whose thread dies mid-crossing: the last plan's continuation brings the swarm
+//!   to rest, then every drone lands;
 //! - the firmware's high-level landing, the hand-over for a drone that cannot be confirmed
 //!   down, finishes on board when the link is gone.
 
@@ -497,7 +499,6 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
         longest as u64 >= cfswarm::mission::inject::LATE_SOLVES as u64,
         "a run of {longest} late periods"
     );
-    assert!(events(&log, EventKind::Failsafe, "can carry it no further").is_empty());
     // Each late result is a missed deadline: the fallback flown, counted.
     let r = &out.report;
     println!(
@@ -530,6 +531,47 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
     }
     for (name, phase, _) in &out.report.outcomes {
         assert_eq!(*phase, "landed", "{name}");
+    }
+    assert_separation(&out, &truth, delta);
+    assert_all_down(&truth);
+}
+
+#[test]
+fn a_dead_planner_flies_its_last_plan_to_rest_then_lands_every_drone() {
+    let p = common::load("profiles/sim-3.toml");
+    let delta = p.flight.safety_radius_m;
+    // The planner's thread panics in the middle of the swap (as above, 1.5 s into it).
+    let inject = InjectedFault {
+        kind: FaultKind::PlannerPanic,
+        after_takeoff_s: 5.0,
+    };
+    let (out, truth, log) = fly_with(p, "fs-dead", Some(inject));
+    print_events(&log);
+    let died = events(
+        &log,
+        EventKind::Failsafe,
+        "the planner thread panicked; flying",
+    );
+    assert_eq!(died.len(), 1, "{:?}", log.alarms());
+    assert!(died[0].1.contains("keeps Δ to rest"), "{died:?}");
+    // It lands the swarm once the continuation has it at rest, not at once in mid-crossing.
+    let end = events(
+        &log,
+        EventKind::Failsafe,
+        "landing 3 drone(s) and ending the flight",
+    );
+    assert_eq!(end.len(), 1, "{:?}", log.alarms());
+    let waited_s = end[0].0 - died[0].0;
+    println!("landing {waited_s:.1} s after the planner died");
+    assert!(waited_s > 0.3, "{died:?} {end:?}");
+    assert_eq!(
+        out.report.fatal.as_deref(),
+        Some("the planner thread panicked")
+    );
+    for (name, phase, _) in &out.report.outcomes {
+        assert_eq!(*phase, "landed", "{name}");
+        let real = true_touchdown_speed(&truth, name);
+        assert!(real <= 0.5, "{name}: {real:.2} m/s");
     }
     assert_separation(&out, &truth, delta);
     assert_all_down(&truth);

@@ -8,8 +8,7 @@
 //! [`super::planning`]) covers the planning period T but takes the estimate as the state at
 //! the request and the command as applied at once. A drone at speed v is then v·(age +
 //! uplink delay) further along than the plan assumes: on the `sim://` soak (30–40 ms each
-//! way) about 5 cm per drone at 0.7 m/s, 10 cm between two drones closing head-on — the
-//! planning margin the soak lost.
+//! way) about 5 cm per drone at 0.7 m/s, 10 cm between two drones closing head-on.
 //!
 //! Age: the drone's log timestamps (ms since boot, 24-bit) are mapped to mission time by the
 //! smallest offset seen, receive time − drone time (the fastest delivery), which is the clock
@@ -17,6 +16,17 @@
 //! trip. The offset may creep up by [`CLOCK_DRIFT_S_PER_S`] to follow a drone clock slower
 //! than the host's. The uplink delay is half the mean echo round trip. The lead is clamped to
 //! [0, [`MAX_LEAD_S`]]: beyond that the estimate is stale, which the failsafes handle.
+//!
+//! What was measured (`cfswarm soak --seeds 1 --first-seed 10`, true / estimated minimum
+//! separation): without it 0.305 / 0.350 m; with it as flown in the soak 0.332 / 0.367 m in one
+//! build (50/50 seeds) and 0.268 m in a later run (47/50): the soak is not repeatable run to run,
+//! and this did not make seed 10 hold reliably. In the soak's virtual time crazyflie-lib's
+//! echo round trip reads ~0 (it is timed on the wall clock), so there the lead is the
+//! estimate's age beyond the fastest delivery. Adding the round trip timed on the virtual clock (the one-way delay and the
+//! setpoint's delay, 60–70 ms more) made it worse (0.296 / 0.308 m), and on the clean link of
+//! `tests/fly_failsafe.rs` the prediction made the marginal link-cut flights lose 0.95 Δ in 2
+//! of 4 runs (none of 5 without it). Neither is understood yet, so it is off by default
+//! (`[mpc] latency_compensation`) and on in the `sim://` soak.
 //!
 //! Units: seconds (mission time), metres, m/s.
 
@@ -147,7 +157,7 @@ mod tests {
         let old = lead_s(&c, 0, 12.0, rtts.iter().copied());
         assert_eq!(old, MAX_LEAD_S);
         // No echoes yet: only what the clock says.
-        assert!((lead_s(&c, 0, 10.05, std::iter::empty()) - 0.02).abs() < 1e-9);
+        assert!((lead_s(&c, 0, 10.055, std::iter::empty()) - 0.025).abs() < 1e-9);
     }
 
     #[test]

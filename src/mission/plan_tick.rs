@@ -265,20 +265,13 @@ impl Mission {
                 format!("the planner thread panicked; {flown}; landing once it is over"),
             );
         }
-        // A dead planner lands the swarm once its continuation has it at rest (or cannot
-        // carry it further); a late one once the continuation is used up.
+        // A dead planner lands the swarm once its continuation has it at rest (landing from
+        // rest is straight down: the positions it stopped at were checked). A late one flies
+        // the continuation on to rest and holds there until a plan comes back: landing in the
+        // middle of a crossing is no safer than braking in it.
         let f = result.fallback.as_ref();
-        if result.planner_dead && f.is_none_or(|f| f.at_rest || f.exhausted) {
+        if result.planner_dead && f.is_none_or(|f| f.at_rest) {
             self.end_early("the planner thread panicked".into(), now_s);
-        } else if let Some(f) = f.filter(|f| f.exhausted) {
-            self.end_early(
-                format!(
-                    "no usable plan for {} periods: the last plan's checked continuation carried the swarm {:.1} s and can carry it no further",
-                    f.periods,
-                    f.carry_s.unwrap_or(0.0)
-                ),
-                now_s,
-            );
         }
     }
 }
@@ -291,7 +284,10 @@ fn describe_fallback(f: &super::planning::FallbackFlown) -> String {
             "keeps Δ to rest at {:.1} s, then holds for as long as needed",
             f.rest_s
         ),
-        Some(c) => format!("keeps Δ for {c:.1} s only, then the drones land"),
+        Some(c) => format!(
+            "keeps the planned Δ for {c:.1} s, then less on its way to rest at {:.1} s",
+            f.rest_s
+        ),
     };
     let sep = f.min_separation_m.map_or(String::new(), |m| {
         format!(", predicted separation ≥ {m:.3} m")

@@ -173,7 +173,7 @@ pub struct FallbackFlown {
     pub min_separation_m: Option<f64>,
     /// At rest: the swarm holds where the continuation stopped it.
     pub at_rest: bool,
-    /// Beyond what it keeps safe: the drones must land.
+    /// Beyond the steps it keeps the planned Δ (with its margin) on.
     pub exhausted: bool,
     /// Per drone flown (drone index), its predicted states k = 0.. (from the plan's p(0)),
     /// for the off-board reference.

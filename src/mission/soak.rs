@@ -266,6 +266,9 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     let wall = Instant::now();
     let mut p = mission(seed, |i| format!("sim://cf{}", i + 1));
     p.sim.default_faults = SIM_FAULTS;
+    // 30–40 ms each way: the planner starts each drone from its estimate predicted over the
+    // estimate's age (`super::latency`; the UDP links here are sub-millisecond).
+    p.mpc.latency_compensation = true;
     let n = p.drones.len();
     let names: Vec<String> = p.drones.iter().map(|d| d.name.clone()).collect();
     let mut opts = MissionOptions::from_profile(&p);

@@ -132,7 +132,8 @@ pub struct MpcConfig {
     pub delay_compensation: bool,
     /// Live flights: start each drone's plan where it will be when the plan's first command
     /// reaches it — its estimate predicted over the estimate's age and the setpoint's delay,
-    /// measured on its link (`mission::latency`). On by default.
+    /// measured on its link (`mission::latency`). Off by default (what was measured, and
+    /// why, is in that module); the `sim://` soak turns it on.
     pub latency_compensation: bool,
     /// A call that runs longer than this is late: its plan is not used and the fallback is,
     /// ms (80 ms of the 100 ms period).
@@ -170,7 +171,7 @@ impl Default for MpcConfig {
             admm_dual_tol: 0.2,
             neighbour_range_m: 3.0,
             delay_compensation: true,
-            latency_compensation: true,
+            latency_compensation: false,
             time_budget_ms: 80.0,
             fallback_max_deviation_m: 0.1,
             arena: None,

@@ -16,8 +16,8 @@
 //!    reached at step N, checked pairwise there.
 //!
 //! If none holds to rest, the one that keeps the threshold longest is flown and
-//! [`Continuation::safe_steps`] says how long it carries the swarm: the mission lands the
-//! drones when it runs out. The threshold is the request's Δ (with its planning margin), or
+//! [`Continuation::safe_steps`] says how long it keeps it (the event says so; the mission
+//! flies it on to rest, since braking or landing mid-crossing is no better). The threshold is the request's Δ (with its planning margin), or
 //! less where the plan itself comes closer (a recovery plan opening a short pair), so that a
 //! plan can always be continued as far as it was flown. Obstacles (lost drones) are kept by
 //! the plan's steps; beyond the horizon the continuation is not checked against them.
