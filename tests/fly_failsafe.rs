@@ -11,8 +11,12 @@
 //! - a drone that leaves the geofence lands, the others fly on;
 //! - a drone whose telemetry stops while its link stays up is held and then handed to the
 //!   firmware's landing, the others plan around it;
-//! - a planner whose results come back late: the fallback (hold) is flown for those periods,
-//!   each counted as a missed deadline, the event logged, the others safe;
+//! - a planner whose results come back late for seconds (30 slowed solves in the middle of
+//!   the crossing, three horizons' worth): the last plan's checked continuation is flown for
+//!   those periods (to its end, then slowing down along its paths to rest), each counted as
+//!   a missed deadline, the event logged with how long it carries the swarm, Δ kept;
+//! - a planner whose thread dies mid-crossing: the last plan's continuation brings the swarm
+//!   to rest, then every drone lands;
 //! - the firmware's high-level landing, the hand-over for a drone that cannot be confirmed
 //!   down, finishes on board when the link is gone.
 
@@ -475,6 +479,26 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
     assert!(!events(&log, EventKind::Info, "injected fault: the planner's next").is_empty());
     let late = events(&log, EventKind::Failsafe, "planner missed its");
     assert!(!late.is_empty(), "{:?}", log.alarms());
+    // What is flown is the last plan's continuation, checked to rest: it carries the swarm
+    // for as long as the planner is late, and no drone lands for it.
+    assert!(
+        late.iter()
+            .all(|(_, m)| m.contains("flying the last plan") && m.contains("keeps Δ to rest")),
+        "{late:#?}"
+    );
+    let longest = late
+        .iter()
+        .filter_map(|(_, m)| {
+            let at = m.find(" period(s) without a plan")?;
+            m[..at].rsplit(' ').next()?.parse::<u32>().ok()
+        })
+        .max()
+        .unwrap_or(0);
+    println!("longest run without a plan: {longest} periods");
+    assert!(
+        longest as u64 >= cfswarm::mission::inject::LATE_SOLVES as u64,
+        "a run of {longest} late periods"
+    );
     // Each late result is a missed deadline: the fallback flown, counted.
     let r = &out.report;
     println!(
@@ -492,15 +516,62 @@ fn a_late_planner_is_flown_as_its_fallback_counted_and_logged() {
     assert!(r.over_budget <= injected, "{}", r.over_budget);
     let summary = log.summary();
     println!("summary: {:?}", summary.planner);
-    // The flight went on: every drone reached its targets and landed.
+    // The flight went on once the planner was back: every drone reached home and landed
+    // (the swap's 9 s hold lost the seconds the swarm stood still).
     for d in &summary.drones {
-        assert!(d.targets_reached >= 2, "{}: {:?}", d.name, d.segments);
+        let home = d
+            .segments
+            .iter()
+            .rfind(|s| s.source == "formation")
+            .expect("formation segments");
+        assert!(home.reached, "{}: {:?}", d.name, d.segments);
         let real = true_touchdown_speed(&truth, &d.name);
         println!("{}: true touchdown {real:.2} m/s", d.name);
         assert!(real <= 0.5);
     }
     for (name, phase, _) in &out.report.outcomes {
         assert_eq!(*phase, "landed", "{name}");
+    }
+    assert_separation(&out, &truth, delta);
+    assert_all_down(&truth);
+}
+
+#[test]
+fn a_dead_planner_flies_its_last_plan_to_rest_then_lands_every_drone() {
+    let p = common::load("profiles/sim-3.toml");
+    let delta = p.flight.safety_radius_m;
+    // The planner's thread panics in the middle of the swap (as above, 1.5 s into it).
+    let inject = InjectedFault {
+        kind: FaultKind::PlannerPanic,
+        after_takeoff_s: 5.0,
+    };
+    let (out, truth, log) = fly_with(p, "fs-dead", Some(inject));
+    print_events(&log);
+    let died = events(
+        &log,
+        EventKind::Failsafe,
+        "the planner thread panicked; flying",
+    );
+    assert_eq!(died.len(), 1, "{:?}", log.alarms());
+    assert!(died[0].1.contains("keeps Δ to rest"), "{died:?}");
+    // It lands the swarm once the continuation has it at rest, not at once in mid-crossing.
+    let end = events(
+        &log,
+        EventKind::Failsafe,
+        "landing 3 drone(s) and ending the flight",
+    );
+    assert_eq!(end.len(), 1, "{:?}", log.alarms());
+    let waited_s = end[0].0 - died[0].0;
+    println!("landing {waited_s:.1} s after the planner died");
+    assert!(waited_s > 0.3, "{died:?} {end:?}");
+    assert_eq!(
+        out.report.fatal.as_deref(),
+        Some("the planner thread panicked")
+    );
+    for (name, phase, _) in &out.report.outcomes {
+        assert_eq!(*phase, "landed", "{name}");
+        let real = true_touchdown_speed(&truth, name);
+        assert!(real <= 0.5, "{name}: {real:.2} m/s");
     }
     assert_separation(&out, &truth, delta);
     assert_all_down(&truth);
