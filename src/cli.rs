@@ -108,6 +108,12 @@ pub enum Command {
         /// Profile files to check.
         #[arg(required = true)]
         profiles: Vec<PathBuf>,
+        /// Also connect to every drone (virtual ones are booted) and run the connect-time
+        /// checks: firmware and CRTP protocol version, decks, battery, supervisor. Nothing
+        /// is armed or written; exits non-zero when a drone cannot connect or would be
+        /// refused take-off.
+        #[arg(long)]
+        connect: bool,
     },
 }
 
@@ -370,7 +376,7 @@ pub fn main() -> ExitCode {
 
 fn run(command: Command) -> anyhow::Result<ExitCode> {
     match command {
-        Command::Check { profiles } => Ok(check(&profiles)),
+        Command::Check { profiles, connect } => Ok(check(&profiles, connect)),
         Command::Keys { keys } => {
             let tables = crate::ui::keymap::resolve(keys.as_deref())?;
             out(&match tables.source {
@@ -819,7 +825,55 @@ fn soak(a: &SoakArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-fn check(paths: &[PathBuf]) -> ExitCode {
+/// `check --connect`: connect to every drone of `profile` and print its checks; false when
+/// one cannot connect or would be refused.
+fn check_connect(profile: &crate::profile::Profile) -> bool {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            crate::mission::exits::say(&format!("cfswarm: cannot start the runtime: {e}"));
+            return false;
+        }
+    };
+    let checks = runtime.block_on(async {
+        let sim = crate::mission::simfleet::SimFleet::boot(profile);
+        let env = if sim.is_empty() {
+            crate::link::LinkEnv::default()
+        } else {
+            crate::link::LinkEnv::with_sim(sim.opener())
+        };
+        let checks = crate::mission::preflight::check_fleet(profile, &env).await;
+        sim.shutdown();
+        checks
+    });
+    runtime.shutdown_timeout(std::time::Duration::from_secs(1));
+    let mut ok = true;
+    for c in &checks {
+        ok &= c.passed();
+        match &c.result {
+            Ok(r) => {
+                out(&format!("  {} ({}): {}", c.name, c.uri, r.summary));
+                for (_, line) in r.lines().iter().skip(1) {
+                    out(&format!("    {line}"));
+                }
+            }
+            Err(e) => out(&format!("  {} ({}): cannot connect: {e}", c.name, c.uri)),
+        }
+    }
+    let passed = checks.iter().filter(|c| c.passed()).count();
+    out(&format!(
+        "  connect-time checks: {passed}/{} drone{} may fly",
+        checks.len(),
+        if checks.len() == 1 { "" } else { "s" }
+    ));
+    ok
+}
+
+fn check(paths: &[PathBuf], connect: bool) -> ExitCode {
     let mut ok = true;
     for path in paths {
         match load_named(path) {
@@ -851,6 +905,9 @@ fn check(paths: &[PathBuf]) -> ExitCode {
                         "  the console will fly telemetry at {} ms instead of {} ms",
                         fit.flown_period_ms, fit.asked_period_ms
                     );
+                }
+                if connect {
+                    ok &= check_connect(&p);
                 }
             }
             Err(e) => {

@@ -1,4 +1,5 @@
-//! Bringing one drone up: open its link, run crazyflie-lib's connect sequence, set its Kalman
+//! Bringing one drone up: open its link, run crazyflie-lib's connect sequence, run the
+//! connect-time checks ([`super::preflight`]), set its Kalman
 //! origin from the profile's start position and wait for the estimator to converge, then
 //! start telemetry. Each step reports progress as a [`DroneEvent`]; every step is bounded by
 //! a timeout, so a silent drone fails with a reason instead of hanging the swarm.
@@ -14,6 +15,7 @@ use crazyflie_lib::subsystems::log::{LogData, LogPeriod, LogStream};
 use futures::StreamExt;
 use tokio::sync::mpsc;
 
+use super::preflight;
 use super::telemetry::{
     self, STATE_VARIABLES, STATUS_VARIABLES, SampleScreen, StateSample, StatusSample,
     TelemetryError, VARIANCE_VARIABLES,
@@ -45,6 +47,10 @@ pub enum DroneEvent {
     Warning(usize, String),
     /// Something done at bring-up worth an event line (parameters set and read back).
     Info(usize, String),
+    /// The connect-time checks' readings and verdict (before the origin is set).
+    Preflight(usize, Box<preflight::PreflightReport>),
+    /// The outcome of a crash-recovery request (the operator's key).
+    Recovery(usize, preflight::RecoverOutcome),
     /// A sample of the profile's extra log variables: the drone's timestamp (ms since
     /// boot) and (name, value) in firmware units.
     Vars(usize, u32, Vec<(String, f64)>),
@@ -86,9 +92,10 @@ pub async fn bring_up(
     drone: DroneConfig,
     env: LinkEnv,
     flight: FlightConfig,
+    checks: preflight::PreflightRulesBase,
     events: mpsc::UnboundedSender<DroneEvent>,
 ) {
-    let result = bring_up_inner(index, &drone, &env, &flight, &events).await;
+    let result = bring_up_inner(index, &drone, &env, &flight, &checks, &events).await;
     match result {
         Ok(link) => {
             let _ = events.send(DroneEvent::Ready(index, Box::new(link)));
@@ -104,6 +111,7 @@ async fn bring_up_inner(
     drone: &DroneConfig,
     env: &LinkEnv,
     flight: &FlightConfig,
+    checks: &preflight::PreflightRulesBase,
     events: &mpsc::UnboundedSender<DroneEvent>,
 ) -> Result<DroneLink, String> {
     let stage = |s: &str| {
@@ -130,27 +138,17 @@ async fn bring_up_inner(
     progress.abort();
     let cf = Arc::new(connected.map_err(|e| e.to_string())?);
 
-    stage("checking decks");
-    // Every request below waits for the drone's answer: each is bounded, so a reply that
-    // never comes fails this drone with the stage it was at, never hangs the swarm.
-    let deck = tokio::time::timeout(connect_timeout, cf.param.get_lossy("deck.bcFlow2"))
-        .await
-        .map_err(|_| "checking the Flow Deck (deck.bcFlow2) timed out".to_string())?;
-    match deck {
-        Ok(v) if v >= 1.0 => {}
-        Ok(_) => {
-            let _ = events.send(DroneEvent::Warning(
-                index,
-                "no Flow Deck v2 detected (deck.bcFlow2 = 0): position estimates will drift".into(),
-            ));
-        }
-        Err(_) => {
-            let _ = events.send(DroneEvent::Warning(
-                index,
-                "firmware has no deck.bcFlow2 parameter; cannot check the Flow Deck".into(),
-            ));
-        }
-    }
+    stage("pre-flight checks");
+    // Firmware, protocol, decks, battery and supervisor: bounded readings; a blocking
+    // finding fails this drone only (`mission::preflight`).
+    preflight::run_checks(
+        index,
+        &cf,
+        &checks.for_drone(drone),
+        connect_timeout,
+        events,
+    )
+    .await?;
 
     if !drone.firmware_params.is_empty() {
         stage("setting parameters");

@@ -13,9 +13,12 @@ use crate::record::{
 use super::bringup::{self, DroneEvent};
 use super::control;
 use super::core::failsafe::{BatteryLevel, LostDrone, PM_LOW_POWER};
+use super::core::preflight::Severity;
 use super::fleet::{DroneFlight, battery_name, supervisor_name};
+use super::preflight::RecoverOutcome;
 use super::runner::Mission;
 use super::snapshot::{EstimatorView, EventLevel, LinkState};
+use crate::profile::FlightMode;
 
 impl Mission {
     pub(super) fn start_bring_up(&mut self, i: usize) {
@@ -32,6 +35,7 @@ impl Mission {
             slot.cfg.clone(),
             self.env.clone(),
             self.profile.flight.clone(),
+            super::preflight::rules_of(&self.profile),
             self.drone_tx.clone(),
         ));
     }
@@ -207,6 +211,34 @@ impl Mission {
             DroneEvent::Info(i, text) => {
                 self.event(EventLevel::Info, EventKind::Info, Some(i), text);
             }
+            DroneEvent::Recovery(i, outcome) => {
+                let (level, text) = match outcome {
+                    RecoverOutcome::Recovered => (
+                        EventLevel::Info,
+                        "crash recovery done: no longer crashed".to_string(),
+                    ),
+                    RecoverOutcome::NotCrashed => {
+                        (EventLevel::Info, "crash recovery: not crashed".to_string())
+                    }
+                    RecoverOutcome::Refused(why) => (
+                        EventLevel::Warning,
+                        format!("crash recovery refused: {why}"),
+                    ),
+                };
+                self.event(level, EventKind::Preflight, Some(i), text);
+            }
+            DroneEvent::Preflight(i, report) => {
+                for (severity, line) in report.lines() {
+                    let level = match severity {
+                        Severity::Block => EventLevel::Error,
+                        Severity::Warn => EventLevel::Warning,
+                        Severity::Note => EventLevel::Info,
+                    };
+                    self.event(level, EventKind::Preflight, Some(i), line);
+                }
+                self.slots[i].checks = report.summary;
+                self.slots[i].needs_arming = report.verdict.needs_arming;
+            }
             DroneEvent::Vars(i, cf_time_ms, vars) => {
                 let t = self.t_ns();
                 let drone = self.slots[i].cfg.name.clone();
@@ -231,12 +263,23 @@ impl Mission {
         }
     }
 
-    /// A drone finished switching to (or from) rate mode for off-board flight.
+    /// A drone finished preparing for take-off: arming (a drone without auto-arming) and,
+    /// off-board, switching to rate mode.
     pub(super) async fn on_prepared(&mut self, i: usize, r: Result<(), String>, now_s: f64) {
         if self.slots[i].flight != DroneFlight::Preparing {
             return;
         }
         match r {
+            Ok(()) if self.mode == FlightMode::Onboard => {
+                // Armed (on-board flight needs no rate mode).
+                self.event(
+                    EventLevel::Info,
+                    EventKind::Preflight,
+                    Some(i),
+                    "armed: the supervisor lets it fly",
+                );
+                self.begin_takeoff(i, now_s);
+            }
             Ok(()) => {
                 let Some(cf) = self.slots[i].link.as_ref().map(|l| l.cf.clone()) else {
                     return;
@@ -264,7 +307,7 @@ impl Mission {
                     EventLevel::Error,
                     EventKind::Takeoff,
                     Some(i),
-                    format!("cannot enter rate mode: {e}"),
+                    format!("stays on the floor: {e}"),
                 );
             }
         }

@@ -79,6 +79,11 @@ pub struct DroneSlot {
     pub stale: StaleWatch,
     /// Vertical speed at the last confirmed touchdown, m/s.
     pub touchdown_speed_mps: Option<f64>,
+    /// The connect-time checks in one line (empty before they ran).
+    pub checks: String,
+    /// The connect-time checks found that it arms only on request (used at take-off until
+    /// the status telemetry has its supervisor bits).
+    pub needs_arming: bool,
 }
 
 impl DroneSlot {
@@ -119,6 +124,8 @@ impl DroneSlot {
             battery: BatteryWatch::default(),
             stale: StaleWatch::default(),
             touchdown_speed_mps: None,
+            checks: String::new(),
+            needs_arming: false,
         }
     }
 
@@ -174,6 +181,9 @@ pub fn supervisor_name(bits: u16) -> &'static str {
         "ready"
     } else if bit(1) {
         "armed"
+    } else if !bit(2) && bit(0) {
+        // Auto-arming off (a Crazyflie 2.1 Brushless): waits for an arming request.
+        "disarmed"
     } else {
         "not ready"
     }

@@ -202,6 +202,7 @@ async fn run_one(
         drone.clone(),
         env.clone(),
         profile.flight.clone(),
+        super::preflight::rules_of(profile),
         tx,
     ));
     let link: DroneLink = loop {
@@ -229,6 +230,16 @@ async fn run_one(
     };
     event(&mut book, LogLevel::Info, EventKind::Connect, "connected");
     let cf = link.cf.clone();
+    // A drone without auto-arming (Crazyflie 2.1 Brushless) is armed before the run.
+    match super::preflight::arm_if_needed(&cf).await {
+        Ok(true) => event(&mut book, LogLevel::Info, EventKind::Preflight, "armed"),
+        Ok(false) => {}
+        Err(e) => {
+            event(&mut book, LogLevel::Error, EventKind::Preflight, &e);
+            report.failures.push(format!("{}: {e}", drone.name));
+            return report;
+        }
+    }
 
     let mut lqr = None;
     if mode == FlightMode::Offboard {

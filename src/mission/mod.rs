@@ -23,6 +23,7 @@ mod operator;
 mod plan_tick;
 pub mod planning;
 pub mod predict;
+pub mod preflight;
 pub mod radios;
 pub mod remote;
 pub mod runner;

@@ -6,13 +6,75 @@
 use crate::profile::FlightMode;
 use crate::record::EventKind;
 
+use super::bringup::DroneEvent;
 use super::control;
 use super::core::actions::{self, DroneFacts, PhaseEvent};
+use super::core::preflight::{self, Recovery};
 use super::fleet::DroneFlight;
 use super::runner::Mission;
 use super::snapshot::{Action, EstimatorView, EventLevel, LinkState, Phase};
 
+/// Before a take-off that cannot start at once: arm (`arm`), then switch to rate mode
+/// (`offboard`). The error says which step failed.
+async fn prepare(cf: &crazyflie_lib::Crazyflie, arm: bool, offboard: bool) -> Result<(), String> {
+    if arm {
+        super::preflight::arm_if_needed(cf).await?;
+    }
+    if offboard {
+        control::set_rate_mode(cf, true)
+            .await
+            .map_err(|e| format!("cannot enter rate mode: {e}"))?;
+    }
+    Ok(())
+}
+
 impl Mission {
+    /// Crash recovery (one key): every connected drone on the floor whose supervisor
+    /// reports "crashed" gets a recovery request; the outcome comes back as an event.
+    pub(super) fn recover_crashed(&mut self) {
+        let mut asked = 0;
+        for i in 0..self.slots.len() {
+            let slot = &self.slots[i];
+            let (Some(link), Some(status)) = (slot.link.as_ref(), slot.status) else {
+                continue;
+            };
+            let bits = status.supervisor_bits;
+            if preflight::recovery(bits) == Recovery::NotCrashed {
+                continue;
+            }
+            asked += 1;
+            let cf = link.cf.clone();
+            if slot.flight.airborne() {
+                self.event(
+                    EventLevel::Warning,
+                    EventKind::Preflight,
+                    Some(i),
+                    "crash recovery refused: the console still counts it airborne",
+                );
+                continue;
+            }
+            self.event(
+                EventLevel::Info,
+                EventKind::Preflight,
+                Some(i),
+                "crash recovery requested by the operator",
+            );
+            let tx = self.drone_tx.clone();
+            tokio::spawn(async move {
+                let outcome = super::preflight::recover(&cf).await;
+                let _ = tx.send(DroneEvent::Recovery(i, outcome));
+            });
+        }
+        if asked == 0 {
+            self.event(
+                EventLevel::Info,
+                EventKind::Preflight,
+                None,
+                "crash recovery: no drone reports a crash",
+            );
+        }
+    }
+
     /// The facts the core's rules read, one per drone.
     pub(super) fn facts(&self) -> Vec<DroneFacts> {
         self.slots
@@ -60,6 +122,7 @@ impl Mission {
                 }
             }
             Action::StopAll => self.stop_all("the operator's STOP ALL key").await,
+            Action::RecoverCrashed => self.recover_crashed(),
             Action::TogglePlanner => {
                 if self.planner_on {
                     self.stop_planner(now_s, "planner stopped by the operator; holding position");
@@ -174,16 +237,36 @@ impl Mission {
         );
         self.formation = None;
         for i in ready {
-            match self.mode {
-                FlightMode::Onboard => self.begin_takeoff(i, now_s),
-                FlightMode::Offboard => {
+            let bits = self.slots[i].status.map(|s| s.supervisor_bits);
+            if let Some(why) = bits.and_then(preflight::takeoff_blocker) {
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Takeoff,
+                    Some(i),
+                    format!("stays on the floor: {why}"),
+                );
+                continue;
+            }
+            // A drone without auto-arming (Crazyflie 2.1 Brushless) is armed first.
+            let arm = bits.map_or(self.slots[i].needs_arming, preflight::needs_arming);
+            match (self.mode, arm) {
+                (FlightMode::Onboard, false) => self.begin_takeoff(i, now_s),
+                (mode, _) => {
                     let Some(cf) = self.slots[i].link.as_ref().map(|l| l.cf.clone()) else {
                         continue;
                     };
+                    if arm {
+                        self.event(
+                            EventLevel::Info,
+                            EventKind::Preflight,
+                            Some(i),
+                            "arming (auto-arming off)",
+                        );
+                    }
                     self.slots[i].flight = DroneFlight::Preparing;
                     let tx = self.prep_tx.clone();
                     tokio::spawn(async move {
-                        let r = control::set_rate_mode(&cf, true).await;
+                        let r = prepare(&cf, arm, mode == FlightMode::Offboard).await;
                         let _ = tx.send((i, r));
                     });
                 }

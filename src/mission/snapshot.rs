@@ -130,6 +130,8 @@ pub struct DroneView {
     pub command: String,
     /// The drone's own phase when it differs from the mission's (e.g. `landed` early).
     pub note: String,
+    /// The connect-time checks in one line (`fw 2026.08 · CRTP 12 · decks bcFlow2 · 4.18 V`).
+    pub checks: String,
 }
 
 /// Which formation is being flown.
@@ -255,6 +257,8 @@ pub enum Action {
     Land,
     /// Emergency: cut every drone's motors at once.
     StopAll,
+    /// Send a crash recovery to every drone on the floor whose supervisor reports a crash.
+    RecoverCrashed,
     /// Land (if flying) and quit.
     Quit,
 }

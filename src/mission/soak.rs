@@ -44,6 +44,8 @@ pub const SIM_FAULTS: FaultConfig = FaultConfig {
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
     mass_scale: 1.0,
+    requires_arming: false,
+    battery_start_percent: None,
 };
 
 /// The UDP links' faults in the soak.
@@ -56,6 +58,8 @@ pub const UDP_FAULTS: FaultConfig = FaultConfig {
     battery_sag_ohm: 0.0,
     log_stop_at_s: None,
     mass_scale: 1.0,
+    requires_arming: false,
+    battery_start_percent: None,
 };
 
 /// Which link the soak flies through.

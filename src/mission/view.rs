@@ -50,6 +50,7 @@ impl Mission {
                         String::new()
                     },
                     note,
+                    checks: s.checks.clone(),
                 }
             })
             .collect();

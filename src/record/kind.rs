@@ -192,11 +192,14 @@ pub enum EventKind {
     Recorder,
     /// The live model check: a drone's model no longer describes it (or does again).
     Model,
+    /// The connect-time checks (firmware, decks, battery, supervisor), arming and crash
+    /// recovery.
+    Preflight,
     Info,
 }
 
 impl EventKind {
-    pub const ALL: [EventKind; 13] = [
+    pub const ALL: [EventKind; 14] = [
         EventKind::Connect,
         EventKind::Disconnect,
         EventKind::Origin,
@@ -209,6 +212,7 @@ impl EventKind {
         EventKind::Error,
         EventKind::Recorder,
         EventKind::Model,
+        EventKind::Preflight,
         EventKind::Info,
     ];
 
@@ -227,6 +231,7 @@ impl EventKind {
             EventKind::Error => "error",
             EventKind::Recorder => "recorder",
             EventKind::Model => "model",
+            EventKind::Preflight => "preflight",
             EventKind::Info => "info",
         }
     }

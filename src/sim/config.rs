@@ -344,6 +344,14 @@ pub struct FaultConfig {
     /// simulator knows it — the controllers and the planning models use the profile's mass,
     /// as they would with a real drone carrying something nobody told them of.
     pub mass_scale: f64,
+    /// The drone arms only on request, as a Crazyflie 2.1 Brushless does (firmware
+    /// `CONFIG_MOTORS_REQUIRE_ARMING`, `configs/cf21bl_defconfig`): it boots disarmed in
+    /// "pre-flight checks passed", refuses thrust until a client arms it, and disarms
+    /// again whenever its supervisor leaves the flying states. Read at boot.
+    pub requires_arming: bool,
+    /// State of charge at boot, percent, for this drone instead of `[sim.battery]
+    /// start_percent` (a flat battery: 10 % rests at 3.6 V). Read at boot.
+    pub battery_start_percent: Option<f64>,
 }
 
 impl Default for FaultConfig {
@@ -357,6 +365,8 @@ impl Default for FaultConfig {
             battery_sag_ohm: 0.0,
             log_stop_at_s: None,
             mass_scale: 1.0,
+            requires_arming: false,
+            battery_start_percent: None,
         }
     }
 }
@@ -405,6 +415,9 @@ impl FaultConfig {
             "Ω",
         );
         check_range(problems, &p("mass_scale"), self.mass_scale, 0.5, 2.0, "");
+        if let Some(pct) = self.battery_start_percent {
+            check_range(problems, &p("battery_start_percent"), pct, 0.0, 100.0, "%");
+        }
     }
 
     /// True when no transport fault is configured (the link passes every packet at once).

@@ -100,7 +100,11 @@ impl VirtualCrazyflie {
             sim.crash_impact_speed_mps,
         );
         let estimator = Estimator::new(sim.noise.clone(), &physics);
-        let battery = Battery::new(&sim.battery, cfg.faults.battery_sag_ohm);
+        let mut battery_cfg = sim.battery.clone();
+        if let Some(pct) = cfg.faults.battery_start_percent {
+            battery_cfg.start_percent = pct;
+        }
+        let battery = Battery::new(&battery_cfg, cfg.faults.battery_sag_ohm);
         let step_us = sim.physics_step_us.clamp(1, 1000);
         let mut cf = Self {
             rng: SimRng::new(sim.seed, &cfg.name, "sensors"),
@@ -113,7 +117,7 @@ impl VirtualCrazyflie {
             commander: Commander::default(),
             planner: Planner::default(),
             trajectories: Trajectories::default(),
-            supervisor: Supervisor::default(),
+            supervisor: Supervisor::new(!cfg.faults.requires_arming),
             pid: PidController::default(),
             vbat_measured_v: battery.voltage_v(),
             battery,
@@ -141,12 +145,37 @@ impl VirtualCrazyflie {
             "DECK_CORE: 1 deck(s) found".to_string(),
             "DECK_CORE: Deck 0 is: bcFlow2".to_string(),
             "ESTKALMAN: Kalman estimator ready".to_string(),
-            "SUP: Ready to fly (auto-armed)".to_string(),
+            if cf.cfg.faults.requires_arming {
+                "SUP: Pre-flight checks passed: arming required".to_string()
+            } else {
+                "SUP: Ready to fly (auto-armed)".to_string()
+            },
         ] {
             cf.console(&line);
         }
         cf.refresh_telemetry();
         cf
+    }
+
+    /// The device type the platform port reports: a drone that needs arming is a
+    /// Crazyflie 2.1 Brushless.
+    pub(super) fn device_type(&self) -> &'static str {
+        if self.cfg.faults.requires_arming {
+            super::server::DEVICE_TYPE_BRUSHLESS
+        } else {
+            super::server::DEVICE_TYPE
+        }
+    }
+
+    /// Knock the drone down (a collision, or a test's hand): it lies on its back on the
+    /// floor below where it is; the supervisor then sees it tumbled (crashed if flying).
+    pub fn knock_over(&mut self) {
+        self.physics.knock_over();
+    }
+
+    /// Pick the drone up and set it upright on the floor below where it is.
+    pub fn set_upright(&mut self) {
+        self.physics.set_upright();
     }
 
     /// The drone's name.

@@ -182,6 +182,30 @@ impl Physics {
         b.a = (b.v - v_old) / dt_s;
     }
 
+    /// Knock the body down: on its back (roll π, yaw kept), at rest on the floor below
+    /// where it is. (Flipped in the air, the accelerometer would still read the thrust
+    /// along body z and the attitude loop would right it.)
+    pub fn knock_over(&mut self) {
+        let b = &mut self.body;
+        b.q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw_of(&b.q));
+        b.p.z = 0.0;
+        b.v = Vector3::zeros();
+        b.w = Vector3::zeros();
+        b.a = Vector3::zeros();
+        b.on_ground = true;
+    }
+
+    /// Set the body upright and at rest on the floor below where it is.
+    pub fn set_upright(&mut self) {
+        let b = &mut self.body;
+        b.q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_of(&b.q));
+        b.p.z = 0.0;
+        b.v = Vector3::zeros();
+        b.w = Vector3::zeros();
+        b.a = Vector3::zeros();
+        b.on_ground = true;
+    }
+
     /// What the accelerometer measures: body-frame specific force, g.
     pub fn specific_force_g(&self) -> Vector3<f64> {
         let g = self.vp.gravity_mps2;

@@ -37,6 +37,10 @@ pub enum SimControl {
     CutLink,
     /// A host link was opened (`true`) or closed: the radio polls only open links.
     LinkOpen(bool),
+    /// Knock the drone over ([`VirtualCrazyflie::knock_over`]).
+    KnockOver,
+    /// Set it upright on the floor ([`VirtualCrazyflie::set_upright`]).
+    SetUpright,
     /// End the task.
     Shutdown,
 }
@@ -211,6 +215,16 @@ impl VirtualHandle {
         let _ = self.inner.control.send(SimControl::CutLink);
     }
 
+    /// Knock the drone down: it lies on its back on the floor below where it is.
+    pub fn knock_over(&self) {
+        let _ = self.inner.control.send(SimControl::KnockOver);
+    }
+
+    /// Pick the drone up and set it upright on the floor.
+    pub fn set_upright(&self) {
+        let _ = self.inner.control.send(SimControl::SetUpright);
+    }
+
     /// End the virtual Crazyflie's task.
     pub fn shutdown(&self) {
         let _ = self.inner.control.send(SimControl::Shutdown);
@@ -280,6 +294,8 @@ impl Task {
                         self.transport.set_faults(f);
                     }
                     Some(SimControl::CutLink) => self.transport.cut(),
+                    Some(SimControl::KnockOver) => self.cf.knock_over(),
+                    Some(SimControl::SetUpright) => self.cf.set_upright(),
                     Some(SimControl::LinkOpen(open)) => {
                         let now = self.now_ns();
                         if let Some(r) = &mut self.radio {

@@ -21,6 +21,8 @@ pub const PROTOCOL_VERSION: u8 = 12;
 pub const FIRMWARE_VERSION: &str = "2026.08";
 /// Device type string (platform version channel, command 2).
 pub const DEVICE_TYPE: &str = "Crazyflie 2.1";
+/// The device type of a virtual drone that needs arming (`faults.requires_arming`).
+pub const DEVICE_TYPE_BRUSHLESS: &str = "Crazyflie 2.1 Brushless";
 const SOURCE_BANNER: &[u8] = b"Bitcraze Crazyflie";
 /// Payload prefix of the echo packets `cfswarm sim` uses as reply-route markers.
 pub const ROUTE_MARKER_TAG: &[u8; 8] = b"cfswarm\x01";
@@ -60,7 +62,7 @@ impl VirtualCrazyflie {
                         v
                     }
                     1 => [&[1u8][..], FIRMWARE_VERSION.as_bytes()].concat(),
-                    2 => [&[2u8][..], DEVICE_TYPE.as_bytes()].concat(),
+                    2 => [&[2u8][..], self.device_type().as_bytes()].concat(),
                     _ => return,
                 };
                 self.send(13, 1, reply);

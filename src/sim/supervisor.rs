@@ -8,8 +8,9 @@
 //! 500 ms while flying → level out; older than 2000 ms → free fall → locked until reboot;
 //! from level-out the only ways are back to Flying or on to Locked), tumble detection
 //! (body-z specific force < 0.5 g for 1 s, or < −0.2 g for 0.1 s, free fall exempt), the
-//! emergency stop and its watchdog, arming (auto-armed), landing and pre-flight timeouts,
-//! and crash recovery.
+//! emergency stop and its watchdog, arming (auto-armed, or on request only as on a
+//! Crazyflie 2.1 Brushless: [`Supervisor::new`]), landing and pre-flight timeouts, and
+//! crash recovery.
 //!
 //! Time: ms since boot. Accelerations in g.
 
@@ -145,6 +146,8 @@ pub fn next_state(state: SupervisorState, c: &Conditions) -> SupervisorState {
 #[derive(Clone, Debug)]
 pub struct Supervisor {
     state: SupervisorState,
+    /// `AUTO_ARMING` (off with `CONFIG_MOTORS_REQUIRE_ARMING`, e.g. the 2.1 Brushless).
+    auto_arm: bool,
     armed: bool,
     crashed: bool,
     tumbled: bool,
@@ -161,6 +164,7 @@ impl Default for Supervisor {
     fn default() -> Self {
         Self {
             state: SupervisorState::ReadyToFly,
+            auto_arm: true,
             armed: true,
             crashed: false,
             tumbled: false,
@@ -175,6 +179,20 @@ impl Default for Supervisor {
 }
 
 impl Supervisor {
+    /// Booted and calibrated: auto-armed and ReadyToFly ([`Default`]), or, without
+    /// auto-arming, disarmed in PreFlightChecksPassed until a client arms it.
+    pub fn new(auto_arm: bool) -> Self {
+        if auto_arm {
+            return Self::default();
+        }
+        Self {
+            state: SupervisorState::PreFlightChecksPassed,
+            auto_arm: false,
+            armed: false,
+            ..Self::default()
+        }
+    }
+
     pub fn state(&self) -> SupervisorState {
         self.state
     }
@@ -308,7 +326,7 @@ impl Supervisor {
             self.armed = false;
         }
         // AUTO_ARMING (no CONFIG_MOTORS_REQUIRE_ARMING on a brushed CF2.1).
-        if self.state == S::PreFlightChecksPassed {
+        if self.auto_arm && self.state == S::PreFlightChecksPassed {
             self.armed = true;
         }
     }
@@ -335,7 +353,7 @@ impl Supervisor {
         };
         set(0, self.state == SupervisorState::PreFlightChecksPassed);
         set(1, self.armed);
-        set(2, true);
+        set(2, self.auto_arm);
         set(3, self.can_fly());
         set(4, self.is_flying());
         set(5, self.tumbled);
@@ -685,6 +703,27 @@ mod tests {
         s.arm_request(false);
         assert_eq!(s.step(&input(40, true, 0), &P), Some(S::Reset));
         assert!(!s.motors_allowed());
+    }
+
+    #[test]
+    fn without_auto_arming_it_waits_for_a_request_and_disarms_for_good() {
+        let mut s = Supervisor::new(false);
+        assert_eq!(s.state(), S::PreFlightChecksPassed);
+        assert_eq!(s.info_bits() & 0b1111, 0b0001, "can be armed, nothing else");
+        assert!(!s.motors_allowed());
+        assert!(run(&mut s, 0, 2000, |t| input(t, false, 0)).is_empty());
+        assert_eq!(s.arm_request(true), (true, true));
+        let path = run(&mut s, 2000, 2100, |t| input(t, false, 0));
+        assert_eq!(path, vec![(2000, S::Arming), (2040, S::ReadyToFly)]);
+        assert!(s.can_fly() && s.info_bits() & 0b1111 == 0b1010);
+        // A disarm (or the 30 s pre-flight timeout) is not undone.
+        s.arm_request(false);
+        let path = run(&mut s, 2100, 2300, |t| input(t, false, 0));
+        assert_eq!(
+            path.iter().map(|p| p.1).collect::<Vec<_>>(),
+            vec![S::PreFlightChecksNotPassed, S::PreFlightChecksPassed]
+        );
+        assert!(!s.armed && !s.can_fly());
     }
 
     #[test]

@@ -234,6 +234,15 @@ fn cell(col: Col, i: usize, d: &DroneView, selected: bool) -> Line<'static> {
         }),
         Col::Detail => {
             let mut spans = vec![Span::raw(d.command.clone())];
+            if d.command.is_empty() && !d.checks.is_empty() {
+                // On the floor: what the connect-time checks found.
+                let style = if d.checks.contains("warning") {
+                    Style::new().fg(theme::WARN)
+                } else {
+                    theme::dim()
+                };
+                spans = vec![Span::styled(d.checks.clone(), style)];
+            }
             if !d.note.is_empty() {
                 spans.push(Span::styled(
                     format!(" [{}]", d.note),

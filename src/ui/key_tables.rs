@@ -134,6 +134,14 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("c", "retry")),
     ),
     bind(
+        "recover",
+        &[key('r')],
+        "r",
+        KeyCommand::Send(Action::RecoverCrashed),
+        "crash recovery: every crashed drone put back upright on the floor",
+        None,
+    ),
+    bind(
         "exclude",
         &[key('x')],
         "x 1-9",

@@ -49,6 +49,7 @@ pub fn flying(name: &str, uri: &str, pos: [f64; 3], target: [f64; 2]) -> DroneVi
         trail_m: trail,
         command: "v (0.21, -0.10) m/s z 0.50 m".into(),
         note: String::new(),
+        checks: String::new(),
     }
 }
 

@@ -8,10 +8,12 @@
 //! - [`failsafe`]: battery, stale telemetry, geofence and lost-drone rules;
 //! - [`actions`]: what each operator action does, the mission's phase, when it is over;
 //! - [`model_check`]: the model checked live — measured state against the mode's model.
+//! - [`preflight`]: the connect-time checks, arming and crash-recovery rules.
 
 pub mod actions;
 pub mod failsafe;
 pub mod flight;
 pub mod model_check;
+pub mod preflight;
 
 pub use flight::{DroneFlight, FlightChange, FlightRules, Fresh};
