@@ -194,7 +194,7 @@ impl PreflightReport {
             .iter()
             .filter(|f| f.severity > Severity::Note || f.text.starts_with("arming"))
             .collect();
-        rest.sort_by(|a, b| b.severity.cmp(&a.severity));
+        rest.sort_by_key(|f| std::cmp::Reverse(f.severity));
         for f in rest {
             let tag = match f.severity {
                 Severity::Block => "refused",
