@@ -56,6 +56,7 @@ fn live_expectations() -> Vec<(Vec<KeyEvent>, KeyOutcome)> {
     vec![
         (vec![ch(' ')], KeyOutcome::Send(Action::StopAll)),
         (vec![ch('c')], KeyOutcome::Send(Action::RetryFailed)),
+        (vec![ch('r')], KeyOutcome::Send(Action::RecoverCrashed)),
         (vec![ch('t')], KeyOutcome::Send(Action::TakeOff)),
         (vec![ch('p')], KeyOutcome::Send(Action::TogglePlanner)),
         (vec![ch('n')], KeyOutcome::Send(Action::NextFormation)),

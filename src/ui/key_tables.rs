@@ -138,7 +138,7 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         &[key('r')],
         "r",
         KeyCommand::Send(Action::RecoverCrashed),
-        "crash recovery: every crashed drone put back upright on the floor",
+        "crash recovery of every crashed drone set back upright",
         None,
     ),
     bind(
