@@ -124,7 +124,7 @@ pub async fn read_facts(cf: &Crazyflie, limit: Duration) -> PreflightFacts {
         .filter(|v| cf.log.get_type(v).is_ok())
         .collect();
     if !vars.is_empty()
-        && let Ok(Ok(stream)) = tokio::time::timeout(limit, start_block(cf, &vars, 100)).await
+        && let Ok(Ok(stream)) = tokio::time::timeout(limit, start_block(cf, &vars, 10)).await
     {
         if let Ok(Ok(Some(s))) = tokio::time::timeout(limit, next_sample(&stream)).await {
             let get = |k: &str| s.data.get(k).map(|v| v.to_f64_lossy());
