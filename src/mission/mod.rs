@@ -26,6 +26,7 @@ mod plan_tick;
 pub mod planning;
 pub mod positioning;
 pub mod predict;
+pub mod preflight;
 pub mod radios;
 pub mod remote;
 pub mod runner;

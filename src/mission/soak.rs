@@ -46,6 +46,8 @@ pub const SIM_FAULTS: FaultConfig = FaultConfig {
     mass_scale: 1.0,
     lighthouse_lost_at_s: None,
     misplaced_m: [0.0; 2],
+    requires_arming: false,
+    battery_start_percent: None,
 };
 
 /// The UDP links' faults in the soak.
@@ -60,6 +62,8 @@ pub const UDP_FAULTS: FaultConfig = FaultConfig {
     mass_scale: 1.0,
     lighthouse_lost_at_s: None,
     misplaced_m: [0.0; 2],
+    requires_arming: false,
+    battery_start_percent: None,
 };
 
 /// Which link the soak flies through.

@@ -438,6 +438,14 @@ pub struct FaultConfig {
     /// there. A Flow Deck cannot tell (its origin is the profile's start); an absolute system
     /// (Lighthouse, mocap) sees it and the console refuses the drone.
     pub misplaced_m: [f64; 2],
+    /// The drone arms only on request, as a Crazyflie 2.1 Brushless does (firmware
+    /// `CONFIG_MOTORS_REQUIRE_ARMING`, `configs/cf21bl_defconfig`): it boots disarmed in
+    /// "pre-flight checks passed", refuses thrust until a client arms it, and disarms
+    /// again whenever its supervisor leaves the flying states. Read at boot.
+    pub requires_arming: bool,
+    /// State of charge at boot, percent, for this drone instead of `[sim.battery]
+    /// start_percent` (a flat battery: 10 % rests at 3.6 V). Read at boot.
+    pub battery_start_percent: Option<f64>,
 }
 
 impl Default for FaultConfig {
@@ -453,6 +461,8 @@ impl Default for FaultConfig {
             mass_scale: 1.0,
             lighthouse_lost_at_s: None,
             misplaced_m: [0.0; 2],
+            requires_arming: false,
+            battery_start_percent: None,
         }
     }
 }
@@ -514,6 +524,9 @@ impl FaultConfig {
             "Ω",
         );
         check_range(problems, &p("mass_scale"), self.mass_scale, 0.5, 2.0, "");
+        if let Some(pct) = self.battery_start_percent {
+            check_range(problems, &p("battery_start_percent"), pct, 0.0, 100.0, "%");
+        }
     }
 
     /// True when no transport fault is configured (the link passes every packet at once).

@@ -134,6 +134,14 @@ pub static LIVE_KEYS: &[KeyBinding] = &[
         Some(("c", "retry")),
     ),
     bind(
+        "recover",
+        &[key('r')],
+        "r",
+        KeyCommand::Send(Action::RecoverCrashed),
+        "crash recovery of every crashed drone set back upright",
+        None,
+    ),
+    bind(
         "exclude",
         &[key('x')],
         "x 1-9",
