@@ -124,19 +124,36 @@ fn a_udp_drone_with_nothing_listening_fails_fast_and_the_others_fly() {
     }
 }
 
-/// The others were ready before cf3 failed; they take off once it has, not later than a
-/// take-off command's worth after it.
-fn check_others_waited_no_longer_than(t_fail: f64, lift: [f64; 2]) {
+/// The others take off once cf3 has failed and they are ready themselves (connected, their
+/// pre-flight checks done: the `connected on` events of the recording), not later than a
+/// take-off command's worth after the later of the two: nobody waits for cf3 any longer.
+fn check_others_waited_no_longer_than(out: &HeadlessOutcome, t_fail: f64, lift: [f64; 2]) {
+    let path = match &out.report.recording {
+        Some(Ok(r)) => r.path.clone(),
+        other => panic!(
+            "a recording: {:?}",
+            other.as_ref().map(|r| r.as_ref().err())
+        ),
+    };
+    let log = cfswarm::record::open(&path).expect("the recording");
+    let ready_s = log
+        .events()
+        .iter()
+        .filter(|e| e.message.contains("connected on sim://"))
+        .map(|e| e.t_ns as f64 * 1e-9)
+        .fold(0.0_f64, f64::max);
+    assert!(ready_s > 0.0, "cf1 and cf2 connected");
+    let start = t_fail.max(ready_s);
     println!(
-        "cf1, cf2 left the floor at {:.2} s, {:.2} s",
+        "cf1, cf2 ready at {ready_s:.2} s, left the floor at {:.2} s, {:.2} s",
         lift[0], lift[1]
     );
     for t in lift {
         assert!(
             // A take-off command's worth, plus one resend round of the connect retry layer
             // (200 ms, `link/retry.rs`).
-            t >= t_fail && t < t_fail + 1.2,
-            "took off at {t:.2} s, cf3 failed at {t_fail:.2} s"
+            t >= t_fail && t < start + 1.2,
+            "took off at {t:.2} s, cf3 failed at {t_fail:.2} s, the others ready at {ready_s:.2} s"
         );
     }
 }
@@ -161,7 +178,7 @@ fn a_silent_udp_peer_fails_by_the_connect_timeout_and_the_others_fly() {
         (t_fail - CONNECT_TIMEOUT_S).abs() < 0.1,
         "fails by flight.connect_timeout_s: {t_fail:.3} s"
     );
-    check_others_waited_no_longer_than(t_fail, lift);
+    check_others_waited_no_longer_than(&out, t_fail, lift);
     let mut buf = [0u8; 64];
     silent.set_nonblocking(true).expect("nonblocking");
     let n = silent
@@ -189,6 +206,6 @@ fn a_virtual_drone_cut_from_boot_fails_by_the_radio_timeout_and_the_others_fly()
         t_fail >= ack_s && t_fail < ack_s + 0.2 && t_fail < CONNECT_TIMEOUT_S,
         "fails by the link's ack timeout ({ack_s} s): {t_fail:.3} s"
     );
-    check_others_waited_no_longer_than(t_fail, lift);
+    check_others_waited_no_longer_than(&out, t_fail, lift);
     assert_eq!(cf3_top, Some(0.0), "cf3 never left the floor");
 }

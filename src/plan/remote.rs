@@ -288,7 +288,7 @@ mod tests {
             .with_remote(remote.clone(), vec![0, 1])
             .unwrap();
         // Two drones flying side by side towards x = 2 m; states from the last plan.
-        let mut states = vec![
+        let mut states = [
             vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             vec![0.0, 0.6, 0.0, 0.0, 0.0, 0.0],
         ];
