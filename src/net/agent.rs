@@ -89,9 +89,39 @@ pub fn run(
     let session = super::open(&endpoints)?;
     let z = |e: zenoh::Error| NetError::Zenoh(e.to_string());
 
-    // Refuse drones another agent already plans. Gossip connects this session to the other
-    // agents within a moment of joining: ask a few times before taking the drones.
-    for d in opts.drones.iter().cycle().take(opts.drones.len() * 3) {
+    // Refuse drones another agent already plans. First wait until this session hears the
+    // console (a query sent before it has joined the flight's network hears nobody); gossip
+    // then connects it to the other agents within a moment: ask for 2.5 s before taking
+    // the drones.
+    let joined = Instant::now() + Duration::from_secs(10);
+    loop {
+        let replies = session
+            .liveliness()
+            .get(flight.key("console"))
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(z)?;
+        let mut heard = false;
+        while let Ok(r) = replies.recv() {
+            heard |= r.result().is_ok();
+        }
+        if heard {
+            break;
+        }
+        if Instant::now() >= joined {
+            return Err(NetError::Refused(format!(
+                "no console of flight {} answers on {}",
+                flight.namespace,
+                endpoints.connect.join(", ")
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let asking = Instant::now() + Duration::from_millis(2500);
+    for (n, d) in opts.drones.iter().cycle().enumerate() {
+        if n >= opts.drones.len() * 3 && Instant::now() >= asking {
+            break;
+        }
         let replies = session
             .liveliness()
             .get(flight.agent_key(d, "*"))
