@@ -9,8 +9,8 @@
 //!   output, and `cfswarm check --connect` prints them and fails for cf3;
 //! - a drone knocked down in flight crashes (its supervisor cuts the motors); the
 //!   crash-recovery action is refused while it lies on its back, and works once it is
-//!   upright: the supervisor is ready to fly again. (Flying it again needs its estimator
-//!   reset: the virtual Kalman estimate does not follow a drone lying on its back.)
+//!   upright: the supervisor is ready to fly again, the console resets its estimator where
+//!   it was last seen flying, and it takes off, flies and lands again with the other.
 
 mod common;
 
@@ -317,6 +317,7 @@ fn a_crashed_drone_is_recovered_by_the_action_once_upright() {
         assert!(cf1.truth_now().position_m[2] < 0.02, "fell to the floor");
         wait_for(&mut snaps, "cf1 crashed on the screen", |s| {
             s.drones[0].supervisor == "crashed"
+                && event_seen(s, "cf1: CRASHED: the supervisor saw it tumble")
         })
         .await;
         action_tx.send(Action::Land).await.unwrap();
@@ -366,6 +367,32 @@ fn a_crashed_drone_is_recovered_by_the_action_once_upright() {
             );
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
+
+        // The recovery resets its estimator where it was last seen flying (the tumble and
+        // fall leave the estimate untrustworthy), and then it flies again with cf2.
+        wait_for(&mut snaps, "the estimator reset", |s| {
+            event_seen(s, "cf1: estimator reset at (") && event_seen(s, "ready to take off")
+        })
+        .await;
+        action_tx.send(Action::TakeOff).await.unwrap();
+        wait_for(&mut snaps, "both flying again", |s| {
+            s.phase == Phase::Flying && event_seen(s, "take-off of 2 drones")
+        })
+        .await;
+        tokio::time::sleep(Duration::from_secs(2)).await;
+        let z = cf1.truth_now().position_m[2];
+        let height = snaps.borrow().drones[0].position_m.map(|p| p[2]);
+        assert!(
+            (z - 0.5).abs() < 0.05,
+            "cf1 flies at {z:.3} m true after its recovery (estimate {height:?})"
+        );
+        action_tx.send(Action::Land).await.unwrap();
+        wait_for(&mut snaps, "landed again", |s| s.phase == Phase::Landed).await;
+        assert!(cf1.truth_now().position_m[2] < 0.02);
+        assert!(
+            event_seen(&snaps.borrow(), "cf1: landed (touchdown"),
+            "cf1's second landing is confirmed"
+        );
 
         action_tx.send(Action::Quit).await.unwrap();
         tokio::time::timeout(Duration::from_secs(60), mission)

@@ -36,6 +36,8 @@ pub enum DroneEvent {
     Converging(usize, f64),
     /// The origin is set and the estimator converged (true) or timed out (false).
     OriginSet(usize, bool),
+    /// The estimator reset after a crash recovery, at (x, y, z) m: converged, or why not.
+    OriginReset(usize, [f64; 3], Result<bool, String>),
     State(usize, StateSample),
     Status(usize, StatusSample),
     Console(usize, String),

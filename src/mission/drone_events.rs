@@ -1,7 +1,10 @@
 //! What the drones tell the mission: bring-up progress, connection, loss, telemetry and
 //! status, console lines, pings; and the off-board rate-mode switch before a take-off. Each
 //! is logged; a loss in flight makes the drone an obstacle for the others
-//! ([`super::core::failsafe::LostDrone`]); battery readings go through the battery rule.
+//! ([`super::core::failsafe::LostDrone`]); battery readings go through the battery rule; a
+//! crash the supervisor reports downs the drone, and a crash recovery resets its estimator.
+
+use std::time::Duration;
 
 use crate::control::OffboardLqr;
 use crate::profile::PositioningSystem;
@@ -14,7 +17,7 @@ use crate::record::{
 use super::bringup::{self, DroneEvent};
 use super::control;
 use super::core::failsafe::{BatteryLevel, LostDrone, PM_LOW_POWER};
-use super::core::preflight::Severity;
+use super::core::preflight::{self as core_preflight, Severity};
 use super::fleet::{DroneFlight, battery_name, supervisor_name};
 use super::preflight::RecoverOutcome;
 use super::runner::Mission;
@@ -22,6 +25,69 @@ use super::snapshot::{EstimatorView, EventLevel, LinkState};
 use crate::profile::FlightMode;
 
 impl Mission {
+    /// The supervisor's bits of a status sample: a crash in flight downs the drone where it
+    /// fell (the firmware has cut its motors); the host stops flying it.
+    fn on_supervisor(&mut self, i: usize, bits: u16) {
+        if !core_preflight::crashed(bits) {
+            return;
+        }
+        let slot = &mut self.slots[i];
+        let p = slot
+            .position()
+            .unwrap_or([slot.hold_m[0], slot.hold_m[1], 0.0]);
+        if !slot.flight.crash([p[0], p[1]]) {
+            return;
+        }
+        slot.plan_cmd = None;
+        // The firmware nulls setpoints while crashed; a stop makes the host's last one
+        // harmless for when it is recovered (see `preflight::recover`).
+        if let Some(cf) = slot.link.as_ref().map(|l| l.cf.clone()) {
+            tokio::spawn(async move {
+                control::send_stop(&cf).await;
+            });
+        }
+        self.event(
+            EventLevel::Error,
+            EventKind::Failsafe,
+            Some(i),
+            format!(
+                "CRASHED: the supervisor saw it tumble and cut the motors (last seen at ({:.2}, {:.2}, {:.2}) m); the others fly on. Put it upright and recover it (crash-recovery key)",
+                p[0], p[1], p[2]
+            ),
+        );
+    }
+
+    /// After a crash recovery, the estimate cannot be trusted (the drone tumbled and fell):
+    /// reset the estimator where the drone was last seen flying, on the floor, with the
+    /// heading it reports now (the Flow Deck's origin; the absolute systems' fixes pull the
+    /// estimate to the truth from there), and wait for it to converge as at connect.
+    fn reset_after_crash(&mut self, i: usize) {
+        let slot = &mut self.slots[i];
+        let DroneFlight::Crashed { at_m } = slot.flight else {
+            return;
+        };
+        let Some(cf) = slot.link.as_ref().map(|l| l.cf.clone()) else {
+            return;
+        };
+        let mut cfg = slot.cfg.clone();
+        cfg.start_m = [at_m[0], at_m[1], slot.cfg.start_m[2]];
+        if let Some(s) = slot.state {
+            cfg.start_yaw_rad = s.attitude_rad[2];
+        }
+        slot.estimator = EstimatorView::Unknown;
+        let timeout = Duration::from_secs_f64(self.profile.flight.origin_timeout_s);
+        let tx = self.drone_tx.clone();
+        tokio::spawn(async move {
+            let r = tokio::time::timeout(
+                timeout + Duration::from_secs(2),
+                bringup::set_origin(i, &cf, &cfg, timeout, &tx),
+            )
+            .await
+            .unwrap_or_else(|_| Err("no answer to the parameter writes".into()));
+            let _ = tx.send(DroneEvent::OriginReset(i, cfg.start_m, r));
+        });
+    }
+
     pub(super) fn start_bring_up(&mut self, i: usize) {
         let slot = &mut self.slots[i];
         if slot.connecting {
@@ -50,6 +116,36 @@ impl Mission {
             }
             DroneEvent::Converging(i, spread) => {
                 self.slots[i].estimator = EstimatorView::Converging { spread };
+            }
+            DroneEvent::OriginReset(i, [x, y, z], outcome) => {
+                let slot = &mut self.slots[i];
+                let (level, text) = match outcome {
+                    Ok(true) => {
+                        slot.estimator = EstimatorView::Converged;
+                        slot.flight.recovered();
+                        (
+                            EventLevel::Info,
+                            format!(
+                                "estimator reset at ({x:.2}, {y:.2}, {z:.2}) m, where it was last seen flying; converged: ready to take off"
+                            ),
+                        )
+                    }
+                    Ok(false) => {
+                        slot.estimator = EstimatorView::TimedOut;
+                        (
+                            EventLevel::Error,
+                            "estimator did not converge after the reset that follows the crash recovery: it stays on the floor".to_string(),
+                        )
+                    }
+                    Err(why) => {
+                        slot.estimator = EstimatorView::TimedOut;
+                        (
+                            EventLevel::Error,
+                            format!("estimator reset after the crash recovery failed: {why}"),
+                        )
+                    }
+                };
+                self.event(level, EventKind::Origin, Some(i), text);
             }
             DroneEvent::OriginSet(i, converged) => {
                 let [x, y, z] = self.slots[i].cfg.start_m;
@@ -183,6 +279,7 @@ impl Mission {
             }
             DroneEvent::Status(i, s) => {
                 self.slots[i].status = Some(s);
+                self.on_supervisor(i, s.supervisor_bits);
                 self.check_thrust(i, now_s, s);
                 self.on_battery(i, s.battery_v, s.battery_state, now_s);
                 self.log_status(i);
@@ -229,6 +326,9 @@ impl Mission {
                 self.logbook.log(t, Record::Mocap { drone, msg });
             }
             DroneEvent::Recovery(i, outcome) => {
+                if matches!(outcome, RecoverOutcome::Recovered) {
+                    self.reset_after_crash(i);
+                }
                 let (level, text) = match outcome {
                     RecoverOutcome::Recovered => (
                         EventLevel::Info,

@@ -354,6 +354,15 @@ async fn recover_watched(cf: &Crazyflie, watch: &BitsWatch) -> RecoverOutcome {
         }
         Recovery::Send => {}
     }
+    // Recovered, the supervisor goes on to ReadyToFly, where the stabilizer runs the active
+    // setpoint unchanged (`supervisorOverrideSetpoint` only nulls it in the other states):
+    // the last setpoint flown before the crash would spin the motors up, and with it 2 s
+    // stale the commander watchdog then locks the drone (`supervisor.c`,
+    // `COMMANDER_WDT_TIMEOUT_SHUTDOWN`). So the active setpoint is made a stop first, and
+    // control handed back to the high-level commander, whose idle null setpoints follow.
+    if !super::control::send_stop(cf).await {
+        return RecoverOutcome::Refused("the stop setpoint before the recovery was not sent".into());
+    }
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(RECOVER_TIMEOUT_S);
     let mut last_sent: Option<tokio::time::Instant> = None;
     loop {

@@ -585,6 +585,10 @@ impl Mission {
             .iter()
             .filter_map(|s| match &s.link_state {
                 LinkState::Failed(r) | LinkState::Lost(r) => Some((s.cfg.name.clone(), r.clone())),
+                _ if matches!(s.flight, DroneFlight::Crashed { .. }) => Some((
+                    s.cfg.name.clone(),
+                    "crashed in flight (the supervisor cut its motors)".into(),
+                )),
                 _ if s.flight == DroneFlight::Unconfirmed => Some((
                     s.cfg.name.clone(),
                     "landing unconfirmed (handed to the firmware's landing, never seen down)"

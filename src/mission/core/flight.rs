@@ -2,7 +2,10 @@
 //! on, a drone goes idle → (preparing, off-board) → taking off → flying → landing → landed,
 //! or is handed to the firmware's high-level `land` when its landing cannot be confirmed,
 //! and ends `unconfirmed` if even that cannot be confirmed; an emergency stop or a lost link
-//! ends it `stopped`.
+//! ends it `stopped`. A drone whose supervisor reports a crash (tumbled in flight, motors cut
+//! by the firmware: `supervisor.c`) is `crashed` where it fell; once it is put upright and
+//! recovered (the crash-recovery action) and its estimator reset, it is idle again and can
+//! take off.
 //!
 //! Plain code: the inputs are mission time, the drone's latest *fresh* estimate (height and
 //! vertical speed) and the profile's rules; the output is the height reference to fly this
@@ -54,6 +57,8 @@ pub enum DroneFlight {
     Unconfirmed,
     /// Emergency-stopped (motors cut, firmware locked), or lost in flight.
     Stopped,
+    /// The supervisor cut the motors after a tumble; last seen flying at `at_m` (x, y).
+    Crashed { at_m: [f64; 2] },
 }
 
 /// What the touchdown detector has seen of one landing.
@@ -160,6 +165,7 @@ impl DroneFlight {
             Self::Landed => "landed",
             Self::Unconfirmed => "unconfirmed",
             Self::Stopped => "stopped",
+            Self::Crashed { .. } => "crashed",
         }
     }
 
@@ -172,6 +178,26 @@ impl DroneFlight {
             t0_s: now_s,
             from_z_m: z_m.max(0.0),
         };
+        true
+    }
+
+    /// The supervisor reports a crash: a drone that was flying (or preparing to) is down
+    /// where it fell, last seen at `at_m`. Returns whether this changed anything (a drone
+    /// already on the floor, stopped or crashed stays as it is).
+    pub fn crash(&mut self, at_m: [f64; 2]) -> bool {
+        if !(self.airborne() || *self == Self::Preparing) {
+            return false;
+        }
+        *self = Self::Crashed { at_m };
+        true
+    }
+
+    /// Crash recovery done and the estimator reset: a crashed drone is idle again.
+    pub fn recovered(&mut self) -> bool {
+        if !matches!(self, Self::Crashed { .. }) {
+            return false;
+        }
+        *self = Self::Idle;
         true
     }
 
@@ -296,7 +322,12 @@ impl DroneFlight {
                     change,
                 }
             }
-            Self::Idle | Self::Preparing | Self::Landed | Self::Unconfirmed | Self::Stopped => {
+            Self::Idle
+            | Self::Preparing
+            | Self::Landed
+            | Self::Unconfirmed
+            | Self::Stopped
+            | Self::Crashed { .. } => {
                 FlightStep {
                     z_ref_m: None,
                     change: None,
@@ -349,6 +380,53 @@ mod tests {
             &crate::profile::FlightConfig::default(),
             &FailsafeConfig::default(),
         )
+    }
+
+    #[test]
+    fn a_crash_downs_a_flying_drone_and_only_a_recovery_makes_it_idle_again() {
+        let at_m = [0.4, -0.2];
+        // On the floor, stopped or already crashed: a crash report changes nothing.
+        for mut f in [DroneFlight::Idle, DroneFlight::Landed, DroneFlight::Stopped] {
+            let was = f;
+            assert!(!f.crash(at_m));
+            assert_eq!(f, was);
+        }
+        let mut f = DroneFlight::Flying;
+        assert!(f.crash(at_m));
+        assert_eq!(f, DroneFlight::Crashed { at_m });
+        assert!(!f.airborne() && !f.host_flown());
+        assert_eq!(f.name(), "crashed");
+        assert!(!f.crash([9.0, 9.0]), "a second report keeps where it fell");
+        // Neither a take-off nor a landing starts from a crash; the tick flies nothing.
+        assert!(!f.take_off(1.0, 0.0));
+        assert!(!f.land(1.0, 0.0));
+        assert_eq!(f.step(1.0, at(0.0, 0.0), &rules()).change, None);
+        assert!(f.recovered());
+        assert_eq!(f, DroneFlight::Idle);
+        assert!(f.take_off(2.0, 0.0));
+        // Taking off, landing, handed to the firmware: all crash.
+        for mut g in [
+            DroneFlight::TakingOff {
+                t0_s: 0.0,
+                from_z_m: 0.0,
+            },
+            DroneFlight::Landing {
+                t0_s: 0.0,
+                from_z_m: 0.5,
+                touchdown: Touchdown::default(),
+            },
+            DroneFlight::FirmwareLanding {
+                t0_s: 0.0,
+                until_s: 2.0,
+                touchdown: Touchdown::default(),
+            },
+            DroneFlight::Preparing,
+        ] {
+            assert!(g.crash(at_m), "{g:?}");
+        }
+        // Only a crashed drone is "recovered".
+        let mut h = DroneFlight::Stopped;
+        assert!(!h.recovered());
     }
 
     fn at(z_m: f64, vz_mps: f64) -> Option<Fresh> {

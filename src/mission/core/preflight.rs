@@ -163,6 +163,11 @@ pub fn needs_arming(raw: u16) -> bool {
     !bit(raw, bits::ARMED) && !bit(raw, bits::AUTO_ARM) && !bit(raw, bits::LOCKED)
 }
 
+/// True when the supervisor reports a crash (tumbled in flight, motors cut: `supervisor.c`).
+pub fn crashed(raw: u16) -> bool {
+    bit(raw, bits::CRASHED)
+}
+
 /// Why a drone in this supervisor state cannot take off now, or `None`.
 pub fn takeoff_blocker(raw: u16) -> Option<&'static str> {
     if bit(raw, bits::LOCKED) {
