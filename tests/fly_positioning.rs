@@ -237,6 +237,84 @@ fn a_drone_on_the_wrong_spot_is_refused_by_lighthouse_and_by_mocap() {
     }
 }
 
+/// cf2's markers are lost to the mocap mid-flight (virtual fault `mocap_lost_at_s`): the
+/// console stops forwarding, says so, and lands cf2 after `lost_land_s` (its estimate only
+/// predicts from then on); cf1 and cf3 fly on and reach their formations, Δ kept, all down.
+#[test]
+fn a_drone_whose_mocap_poses_stop_is_landed_and_the_others_fly_on() {
+    let profile = edited(
+        "profiles/sim-mocap.toml",
+        &[(
+            "uri = \"sim://cf2\"",
+            "uri = \"sim://cf2\"\nfaults = { mocap_lost_at_s = 9.0 }",
+        )],
+        "mocap-lost",
+    );
+    let delta = profile.flight.safety_radius_m;
+    let lost_land_s = profile.positioning.mocap.lost_land_s;
+    let (out, truth) = fly(profile.clone(), "mocap-lost");
+    let report = &out.report;
+    assert!(out.failures.is_empty(), "{:?}", out.failures);
+    assert!(report.all_down);
+    common::assert_flight_figures(report);
+    assert!(
+        truth.min_separation_m >= 0.95 * delta,
+        "true separation {:.3} m",
+        truth.min_separation_m
+    );
+    let rec = report
+        .recording
+        .as_ref()
+        .expect("recording on")
+        .as_ref()
+        .expect("recording finished");
+    let log = record::open(&rec.path).expect("the log opens");
+    let t0 = log.start_ns().unwrap_or(0);
+    let at = |needle: &str| -> Vec<f64> {
+        log.events()
+            .into_iter()
+            .filter(|e| e.message.contains(needle))
+            .map(|e| (e.t_ns - t0) as f64 * 1e-9)
+            .collect()
+    };
+    let stale = at("cf2: no mocap pose of rigid body `cf2`");
+    let landing = at("cf2: no motion-capture pose for");
+    assert_eq!(stale.len(), 1, "the stale warning once");
+    assert_eq!(landing.len(), 1, "one failsafe landing");
+    let waited_s = landing[0] - stale[0];
+    println!(
+        "cf2: poses stale at {:.2} s, landing at {:.2} s",
+        stale[0], landing[0]
+    );
+    assert!(
+        waited_s >= lost_land_s - 0.3 && waited_s <= lost_land_s + 0.1,
+        "landed {waited_s:.2} s after the warning (lost_land_s {lost_land_s} s, stale_ms before it)"
+    );
+    assert!(at("landing 3 drones").is_empty() || at("landing 3 drones")[0] > landing[0]);
+    let cf2_down = at("cf2: landed");
+    assert_eq!(cf2_down.len(), 1, "cf2 confirmed down");
+    assert!(at("cf1: no motion-capture").is_empty() && at("cf3: no motion-capture").is_empty());
+    for d in report.summary.drones.iter().filter(|d| d.name != "cf2") {
+        let goals = d
+            .segments
+            .iter()
+            .filter(|s| s.source == "formation")
+            .count();
+        assert_eq!(goals, 2, "{} flew its formations", d.name);
+        assert!(d.targets_reached >= 1, "{}: {:?}", d.name, d.segments);
+    }
+    // cf2 is truly on the floor, motors off, where it came down.
+    let (_, last) = truth.samples.last().expect("truth");
+    for t in last {
+        assert!(
+            t.on_ground && t.motor_cmd == [0; 4],
+            "{}: {:?}",
+            t.name,
+            t.position_m
+        );
+    }
+}
+
 /// The UDP source: a datagram in the documented format reaches the feed, by rigid body; a
 /// malformed one is skipped without touching it.
 #[test]

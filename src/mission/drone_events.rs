@@ -311,6 +311,17 @@ impl Mission {
             DroneEvent::Info(i, text) => {
                 self.event(EventLevel::Info, EventKind::Info, Some(i), text);
             }
+            DroneEvent::PoseLost(i, lost) => {
+                let slot = &mut self.slots[i];
+                slot.pose_lost_since_s = match (lost, slot.pose_lost_since_s) {
+                    (true, Some(t)) => Some(t),
+                    // Not forwarded for `stale_ms` already: lost since then.
+                    (true, None) => {
+                        Some(now_s - f64::from(self.profile.positioning.mocap.stale_ms) * 1e-3)
+                    }
+                    (false, _) => None,
+                };
+            }
             DroneEvent::Mocap(i, pose) => {
                 let t = self.t_ns();
                 let drone = self.slots[i].cfg.name.clone();

@@ -86,6 +86,8 @@ pub struct DroneSlot {
     /// The connect-time checks found that it arms only on request (used at take-off until
     /// the status telemetry has its supervisor bits).
     pub needs_arming: bool,
+    /// Since when its motion-capture poses are lost (mission time, s), if they are.
+    pub pose_lost_since_s: Option<f64>,
 }
 
 impl DroneSlot {
@@ -129,6 +131,7 @@ impl DroneSlot {
             touchdown_speed_mps: None,
             checks: String::new(),
             needs_arming: false,
+            pose_lost_since_s: None,
         }
     }
 

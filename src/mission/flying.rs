@@ -174,6 +174,22 @@ impl Mission {
                 self.begin_landing(i, now_s);
                 continue;
             }
+            // Motion capture lost: its estimate only predicts and drifts → land this drone.
+            let lost_land_s = self.profile.positioning.mocap.lost_land_s;
+            if matches!(phase, DroneFlight::Flying | DroneFlight::TakingOff { .. })
+                && failsafe::positioning_lost(self.slots[i].pose_lost_since_s, now_s, lost_land_s)
+            {
+                self.event(
+                    EventLevel::Error,
+                    EventKind::Failsafe,
+                    Some(i),
+                    format!(
+                        "no motion-capture pose for {lost_land_s:.1} s: landing (its estimate only predicts from the IMU and drifts)"
+                    ),
+                );
+                self.begin_landing(i, now_s);
+                continue;
+            }
             // Stale telemetry: the firmware holds the drone; too long, the firmware lands it.
             if phase.host_flown() {
                 let age_s = now_s - self.slots[i].state_t_s;

@@ -14,7 +14,9 @@
 //!   or Zenoh writes these; see the README.
 //!
 //! A pose older than `stale_ms` is not forwarded (the firmware's Kalman then only predicts
-//! and the estimate drifts); the drone's task says so once, and again when poses return.
+//! and the estimate drifts); the drone's task says so once, and again when poses return
+//! ([`DroneEvent::PoseLost`]); a drone in flight without poses for `lost_land_s` is landed by
+//! the mission (`flying.rs`).
 //! Units: m, rad, s; quaternions (x, y, z, w), body → world.
 
 use std::collections::HashMap;
@@ -144,10 +146,18 @@ impl PoseFeed {
         let mut feed = Self::manual(cfg.clone());
         let task = match cfg.source {
             MocapSource::Virtual => {
-                let bodies: Vec<(String, String)> = mocap
+                let bodies: Vec<VirtualBody> = mocap
                     .iter()
                     .filter_map(|d| match &d.uri {
-                        LinkUri::Sim { name, .. } => Some((d.rigid_body.clone(), name.clone())),
+                        LinkUri::Sim { name, .. } => Some(VirtualBody {
+                            body: d.rigid_body.clone(),
+                            drone: name.clone(),
+                            lost_at_s: d
+                                .faults
+                                .as_ref()
+                                .unwrap_or(&profile.sim.default_faults)
+                                .mocap_lost_at_s,
+                        }),
                         _ => None,
                     })
                     .collect();
@@ -228,27 +238,39 @@ fn publish(
     }
 }
 
+/// A rigid body the virtual mocap tracks: its virtual drone, and when it loses sight of it
+/// (fault `mocap_lost_at_s`, s since that drone's boot).
+struct VirtualBody {
+    body: String,
+    drone: String,
+    lost_at_s: Option<f64>,
+}
+
 /// The virtual mocap: each rigid body's virtual drone's true pose with white noise, at the
 /// forwarding rate.
 async fn virtual_source(
     board: Arc<Mutex<HashMap<String, BodyPose>>>,
     sim: SimFleet,
-    bodies: Vec<(String, String)>,
+    bodies: Vec<VirtualBody>,
     cfg: MocapConfig,
     seed: u64,
 ) {
     let mut rngs: Vec<_> = bodies
         .iter()
-        .map(|(_, name)| crate::sim::rng::SimRng::new(seed, name, "mocap"))
+        .map(|b| crate::sim::rng::SimRng::new(seed, &b.drone, "mocap"))
         .collect();
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         tick.tick().await;
-        for ((body, name), rng) in bodies.iter().zip(&mut rngs) {
+        for (b, rng) in bodies.iter().zip(&mut rngs) {
+            let (body, name) = (&b.body, &b.drone);
             let Some(t) = sim.truth(name) else { continue };
             if !t.link_up {
                 continue; // a cut drone's mocap still sees it, but nobody reaches it
+            }
+            if b.lost_at_s.is_some_and(|at| t.time_ns as f64 * 1e-9 >= at) {
+                continue; // occluded: the mocap publishes nothing of it
             }
             let p = t.position_m.map(|v| v + rng.normal(cfg.noise_m));
             let rpy = t.rpy_rad.map(|a| a + rng.normal(cfg.noise_rad));
@@ -292,6 +314,9 @@ pub async fn forward(
         let Some(pose) = feed.fresh(&body) else {
             if !stale {
                 stale = true;
+                if events.send(DroneEvent::PoseLost(index, true)).is_err() {
+                    return;
+                }
                 let msg = format!(
                     "no mocap pose of rigid body `{body}` for {} ms: not forwarding; the drone's estimate only predicts (drifts)",
                     cfg.stale_ms
@@ -304,6 +329,9 @@ pub async fn forward(
         };
         if stale {
             stale = false;
+            if events.send(DroneEvent::PoseLost(index, false)).is_err() {
+                return;
+            }
             let msg = format!("mocap poses of `{body}` are back: forwarding");
             if events.send(DroneEvent::Info(index, msg)).is_err() {
                 return;

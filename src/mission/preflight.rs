@@ -361,7 +361,9 @@ async fn recover_watched(cf: &Crazyflie, watch: &BitsWatch) -> RecoverOutcome {
     // `COMMANDER_WDT_TIMEOUT_SHUTDOWN`). So the active setpoint is made a stop first, and
     // control handed back to the high-level commander, whose idle null setpoints follow.
     if !super::control::send_stop(cf).await {
-        return RecoverOutcome::Refused("the stop setpoint before the recovery was not sent".into());
+        return RecoverOutcome::Refused(
+            "the stop setpoint before the recovery was not sent".into(),
+        );
     }
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(RECOVER_TIMEOUT_S);
     let mut last_sent: Option<tokio::time::Instant> = None;

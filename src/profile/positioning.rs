@@ -77,6 +77,9 @@ pub struct MocapConfig {
     pub send: MocapSend,
     /// A pose older than this is not forwarded, and the drone's pose counts as lost, ms.
     pub stale_ms: u32,
+    /// A drone in flight whose poses have been lost this long is landed by the console
+    /// (its estimate only predicts and drifts away), s.
+    pub lost_land_s: f64,
     /// Virtual source: white noise on each position axis, m (1σ).
     pub noise_m: f64,
     /// Virtual source: white noise on each attitude angle, rad (1σ).
@@ -91,6 +94,7 @@ impl Default for MocapConfig {
             rate_hz: 50.0,
             send: MocapSend::Pose,
             stale_ms: 250,
+            lost_land_s: 1.0,
             noise_m: 0.001,
             noise_rad: 0.002,
         }
@@ -169,6 +173,14 @@ impl PositioningConfig {
                 ),
             ));
         }
+        check_range(
+            problems,
+            "positioning.mocap.lost_land_s",
+            m.lost_land_s,
+            0.1,
+            10.0,
+            "s",
+        );
         check_range(
             problems,
             "positioning.mocap.noise_m",

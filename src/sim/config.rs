@@ -434,6 +434,10 @@ pub struct FaultConfig {
     /// (0: never seen). `lighthouse.status` drops to 0, `bsReceive`/`bsActive` to 0, and the
     /// estimator has no absolute fix any more (IMU only: it drifts).
     pub lighthouse_lost_at_s: Option<f64>,
+    /// Motion-capture drones: the virtual mocap loses sight of this drone's rigid body from
+    /// this long after boot, s (markers occluded or fallen off): no pose of it is published
+    /// any more, so the console has nothing to forward.
+    pub mocap_lost_at_s: Option<f64>,
     /// The drone was put down this far from its profile start, `[dx, dy]` m: it truly boots
     /// there. A Flow Deck cannot tell (its origin is the profile's start); an absolute system
     /// (Lighthouse, mocap) sees it and the console refuses the drone.
@@ -460,6 +464,7 @@ impl Default for FaultConfig {
             log_stop_at_s: None,
             mass_scale: 1.0,
             lighthouse_lost_at_s: None,
+            mocap_lost_at_s: None,
             misplaced_m: [0.0; 2],
             requires_arming: false,
             battery_start_percent: None,
@@ -514,6 +519,9 @@ impl FaultConfig {
         }
         if let Some(t) = self.lighthouse_lost_at_s {
             check_range(problems, &p("lighthouse_lost_at_s"), t, 0.0, 1e6, "s");
+        }
+        if let Some(t) = self.mocap_lost_at_s {
+            check_range(problems, &p("mocap_lost_at_s"), t, 0.0, 1e6, "s");
         }
         check_range(
             problems,

@@ -5,6 +5,9 @@
 //! - stale telemetry: an estimate older than `stale_telemetry_s` is stale (the firmware holds
 //!   the drone), one stale for `stale_land_s` is handed to the firmware's landing;
 //! - geofence: a drone `geofence_slack_m` outside the arena (or above its ceiling) lands;
+//! - lost positioning: a motion-capture drone in flight without poses for
+//!   `positioning.mocap.lost_land_s` lands ([`positioning_lost`]): its Kalman estimate only
+//!   predicts from the IMU and drifts away;
 //! - obstacles ([`linked_obstacle`], [`LostDrone`]): a drone the others cannot plan with — its
 //!   link lost in flight, its telemetry stale, or landing (no planner agent any more) — is an
 //!   obstacle the planner keeps Δ + its radius from ([`Obstacle::plan_obstacles`]): not a
@@ -177,6 +180,12 @@ pub fn outside_geofence(p: [f64; 3], arena: &Arena, slack_m: f64) -> bool {
         || p[1] < arena.y_m[0] - slack_m
         || p[1] > arena.y_m[1] + slack_m
         || p[2] > arena.z_max_m + slack_m
+}
+
+/// True if a drone whose absolute positioning has been lost since `lost_since_s` (mission
+/// time; `None`: not lost) must land now: it has been lost `limit_s` or longer.
+pub fn positioning_lost(lost_since_s: Option<f64>, now_s: f64, limit_s: f64) -> bool {
+    lost_since_s.is_some_and(|t| now_s - t >= limit_s)
 }
 
 /// A drone whose link was lost in flight (or whose estimate is gone), as the others must see
@@ -587,6 +596,14 @@ mod tests {
         assert_eq!(s.update(c.stale_telemetry_s + 0.2, &c), None);
         assert_eq!(s.update(c.stale_land_s, &c), Some(Freshness::StaleLand));
         assert_eq!(s.update(0.0, &c), Some(Freshness::Fresh));
+    }
+
+    #[test]
+    fn lost_positioning_lands_only_after_its_limit() {
+        assert!(!positioning_lost(None, 100.0, 1.0), "never lost");
+        assert!(!positioning_lost(Some(10.0), 10.99, 1.0));
+        assert!(positioning_lost(Some(10.0), 11.0, 1.0));
+        assert!(positioning_lost(Some(10.0), 30.0, 1.0));
     }
 
     #[test]

@@ -58,7 +58,9 @@ pub enum DroneFlight {
     /// Emergency-stopped (motors cut, firmware locked), or lost in flight.
     Stopped,
     /// The supervisor cut the motors after a tumble; last seen flying at `at_m` (x, y).
-    Crashed { at_m: [f64; 2] },
+    Crashed {
+        at_m: [f64; 2],
+    },
 }
 
 /// What the touchdown detector has seen of one landing.
@@ -327,12 +329,10 @@ impl DroneFlight {
             | Self::Landed
             | Self::Unconfirmed
             | Self::Stopped
-            | Self::Crashed { .. } => {
-                FlightStep {
-                    z_ref_m: None,
-                    change: None,
-                }
-            }
+            | Self::Crashed { .. } => FlightStep {
+                z_ref_m: None,
+                change: None,
+            },
         }
     }
 }
