@@ -136,23 +136,22 @@ fn evaluate(pr: &Predictor, t: &Trace) -> [[PredictionError; 2]; 2] {
 /// The bounds on the planning model's 1 s RMS position error against the truth.
 ///
 /// The model is the loop's x/y part exactly (the reference point integrates the planner's
-/// input on the host as the model's e-state assumes; the LQR's gains are the model's), so
-/// what it leaves out is what the hover model (4.8a) leaves out: a lag. The firmware's
-/// rate loop follows its reference with δ_r ≈ 20 ms (`tests/validate_prediction.rs`
-/// derives it from the rate PID and the motors), the host loop is sampled (half a 10 ms
-/// period) and acts on an estimate up to one 10 ms log period old plus the radio's few ms:
-/// δ ≈ 20 + 5 + 10 + 2 ≈ 37 ms. A lag δ puts the position at most δ·S behind (S the summed
-/// reference steps, 0.3 m/s here: 11 mm), and its RMS over the first second — while the
-/// velocity rises — about a third of that: ≈ 4 mm. So noise off: the mean over the
-/// experiments ≤ 4 mm, every one ≤ 5 mm (the 1/3 with margin for the 0.3 m/s steps);
+/// input on the host as the model's e-state assumes; the LQR's gains are the model's) with
+/// the one thing the hover model (4.8a) leaves out added: the lag between the LQR's rate
+/// command and the body turning at it, as one first-order lag per axis of
+/// `model::offboard_loop::LOOP_LAG_S` = 37 ms (the firmware's rate loop ≈ 20 ms, the
+/// sampled host loop 5 ms, the estimate's age up to a 10 ms log period, the link 2 ms).
+/// What is left is the difference between that lag and the real chain of delays (a pure
+/// delay of the estimate and the motors' own dynamics): without the lag the model is
+/// ≈ 11 mm behind after a 0.3 m/s step (δ·S), ≈ 3.3 mm RMS over the second; with it the
+/// residual is the shape error of a first-order lag against a delay, well under a third of
+/// that. So noise off every experiment ≤ 3 mm (the issue's bound) and the mean too; the
+/// model without the lag, printed next to it, must be worse (the lag earns its place);
 /// noise on, besides, the random walk of the truth the LQR's noisy velocity estimate
 /// drives (σ_v = 10 mm/s redrawn every 10 ms: mean square σ_v²·T·H/2 per axis over H = 1 s;
 /// 3σ over both axes ≈ 3 mm): mean ≤ 7 mm.
-///
-/// The issue asks 3 mm; measured (noise off) 3.3 mm mean, so it does not hold by that
-/// lag — the model would need the rate loop's first-order lag as one more state per axis.
-const ACCEPT_MEAN_M: f64 = 4e-3;
-const ACCEPT_WORST_M: f64 = 5e-3;
+const ACCEPT_MEAN_M: f64 = 3e-3;
+const ACCEPT_WORST_M: f64 = 3e-3;
 const ACCEPT_NOISY_MEAN_M: f64 = 7e-3;
 
 #[tokio::test(start_paused = true)]
@@ -161,6 +160,8 @@ async fn offboard_planning_model_predicts_the_virtual_crazyflie() {
     let cfg = LqrConfig::default();
     let k = design(&v, &cfg).expect("lqr").solution.k;
     let pr = Predictor::offboard(&v, &k, PERIOD_S).expect("models");
+    // The same model without the rate lag (1 µs: the hover model's instant rates).
+    let no_lag = Predictor::offboard_with_lag(&v, &k, PERIOD_S, 1e-6).expect("models");
     assert!(
         pr.planning().is_none(),
         "off board the model is not reduced"
@@ -171,13 +172,13 @@ async fn offboard_planning_model_predicts_the_virtual_crazyflie() {
         ("on (defaults)", true, 0.0),
     ];
     println!(
-        "| noise | experiment | planning model vs truth | full loop vs truth | planning model vs estimates | full loop vs estimates |"
+        "| noise | experiment | planning model vs truth | without the lag | full loop vs truth | planning model vs estimates | full loop vs estimates |"
     );
-    println!("|---|---|---:|---:|---:|---:|");
+    println!("|---|---|---:|---:|---:|---:|---:|");
     let mut failures = Vec::new();
     for (label, noisy, yaw) in flights {
         let traces = fly(noisy, yaw).await;
-        let mut sum = 0.0;
+        let (mut sum, mut sum_no_lag) = (0.0, 0.0);
         for t in &traces {
             // The bound discriminates: "the drone stays where it is" is far off.
             let truth: Vec<PlanarState> = t
@@ -188,10 +189,13 @@ async fn offboard_planning_model_predicts_the_virtual_crazyflie() {
             let still = prediction_error(&vec![truth[0]; truth.len()], &truth, 1.0, PERIOD_S);
             assert!(still.rms_position_m > 0.03, "{}: {still:?}", t.name);
             let e = evaluate(&pr, t);
+            let e_no_lag = evaluate(&no_lag, t)[0][0].rms_position_m;
+            sum_no_lag += e_no_lag;
             println!(
-                "| {label} | {} | {} | {} | {} | {} |",
+                "| {label} | {} | {} | {} | {} | {} | {} |",
                 t.name,
                 mm(e[0][0].rms_position_m),
+                mm(e_no_lag),
                 mm(e[1][0].rms_position_m),
                 mm(e[0][1].rms_position_m),
                 mm(e[1][1].rms_position_m),
@@ -203,7 +207,19 @@ async fn offboard_planning_model_predicts_the_virtual_crazyflie() {
             }
         }
         let mean = sum / traces.len() as f64;
-        println!("| {label} | mean | {} | | | |", mm(mean));
+        let mean_no_lag = sum_no_lag / traces.len() as f64;
+        println!(
+            "| {label} | mean | {} | {} | | | |",
+            mm(mean),
+            mm(mean_no_lag)
+        );
+        if mean >= mean_no_lag {
+            failures.push(format!(
+                "noise {label}: the lag does not help ({} mm against {} mm)",
+                mm(mean),
+                mm(mean_no_lag)
+            ));
+        }
         let limit = if noisy {
             ACCEPT_NOISY_MEAN_M
         } else {

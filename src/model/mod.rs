@@ -35,7 +35,9 @@ pub use hover::hover_model;
 pub use linalg::{
     eigenvalues, lyapunov_continuous, lyapunov_discrete, max_real_part, spectral_radius,
 };
-pub use offboard_loop::{OffboardPlanningModel, offboard_loop, offboard_planning_model};
+pub use offboard_loop::{
+    OffboardPlanningModel, offboard_loop, offboard_planning_model, offboard_planning_model_lagged,
+};
 pub use onboard::{onboard_model, onboard_model_with_thrust_slope};
 pub use planning::{AxisReduction, PlanningModel, planning_model};
 pub use report::{LqrSection, ModelReport, ModelSection, report};

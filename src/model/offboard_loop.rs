@@ -160,10 +160,13 @@ pub fn offboard_loop(
 pub mod plan_idx {
     pub const E_X: usize = 6;
     pub const E_Y: usize = 7;
+    /// The tilt rates the drone actually turns at (the lagged rate commands), rad/s.
+    pub const W_PITCH: usize = 8;
+    pub const W_ROLL: usize = 9;
 }
 
 /// State names (with units) of the off-board planning model.
-pub const OFFBOARD_PLANNING_STATES: [&str; 8] = [
+pub const OFFBOARD_PLANNING_STATES: [&str; 10] = [
     "x_m",
     "y_m",
     "vx_mps",
@@ -172,11 +175,22 @@ pub const OFFBOARD_PLANNING_STATES: [&str; 8] = [
     "roll_rad",
     "e_x_m",
     "e_y_m",
+    "pitch_rate_rps",
+    "roll_rate_rps",
 ];
 
+/// The lag between the host LQR's rate command and the drone turning at it, as one
+/// first-order lag, s: the firmware's rate loop follows its reference with ≈ 20 ms (rate
+/// PID and motors, `tests/validate_prediction.rs`), the host loop is sampled at 10 ms (half
+/// a period on average) and acts on an estimate up to one 10 ms log period old, plus the
+/// link's ≈ 2 ms: 20 + 5 + 10 + 2 ≈ 37 ms. The hover model (4.7a) takes the commanded rates
+/// as the body's (no lag); this is what it leaves out.
+pub const LOOP_LAG_S: f64 = 0.037;
+
 /// The off-board planning model: the x/y part of the off-board loop (module docs), states
-/// (6.10) plus the reference-point errors, `[x, y, vx, vy, pitch, roll, e_x, e_y]`, inputs
-/// (6.11) `[vx_ref, vy_ref]`; s(k+1) = A_d s(k) + B_d u(k) (6.9).
+/// (6.10) plus the reference-point errors and the tilt rates,
+/// `[x, y, vx, vy, pitch, roll, e_x, e_y, pitch_rate, roll_rate]`, inputs (6.11)
+/// `[vx_ref, vy_ref]`; s(k+1) = A_d s(k) + B_d u(k) (6.9).
 #[derive(Clone, Debug, PartialEq)]
 pub struct OffboardPlanningModel {
     /// A_d = e^{A_c T} (8 × 8).
@@ -207,10 +221,12 @@ impl OffboardPlanningModel {
             attitude_rad[2],
         );
         let e = reference_m.map_or([0.0; 2], |r| [position_m[0] - r[0], position_m[1] - r[1]]);
-        let mut out = nalgebra::DVector::zeros(8);
+        let mut out = nalgebra::DVector::zeros(OFFBOARD_PLANNING_STATES.len());
         out.rows_mut(0, 6).copy_from(&s);
         out[plan_idx::E_X] = e[0];
         out[plan_idx::E_Y] = e[1];
+        // The tilt rates start at zero: the telemetry carries no gyro, and the lag
+        // (`LOOP_LAG_S`) lets a rate the drone still turns at fade within a planning period.
         out
     }
 }
@@ -240,8 +256,23 @@ pub fn offboard_planning_model(
     k: &DMatrix<f64>,
     t_s: f64,
 ) -> Result<OffboardPlanningModel, ModelError> {
+    offboard_planning_model_lagged(vehicle, k, t_s, LOOP_LAG_S)
+}
+
+/// [`offboard_planning_model`] with the rate lag `lag_s` seconds (> 0) instead of
+/// [`LOOP_LAG_S`]. Per axis the tilt θ no longer follows the LQR's rate command ω_c at once
+/// but through θ̇ = ω, ω̇ = (ω_c − ω) / lag_s, where ω_c is the loop's θ̇ row of (4.12).
+pub fn offboard_planning_model_lagged(
+    vehicle: &VehicleParams,
+    k: &DMatrix<f64>,
+    t_s: f64,
+    lag_s: f64,
+) -> Result<OffboardPlanningModel, ModelError> {
     if !(t_s.is_finite() && t_s > 0.0) {
         return Err(ModelError::SampleTime { t_s });
+    }
+    if !(lag_s.is_finite() && lag_s > 0.0) {
+        return Err(ModelError::SampleTime { t_s: lag_s });
     }
     let mut full = offboard_loop(vehicle, k, true)?;
     // ζ held: constants whose only effect is the quasi-static bias they cancel; they drop
@@ -251,31 +282,44 @@ pub fn offboard_planning_model(
             full.a.column_mut(j).fill(0.0);
         }
     }
-    let mut a_c = DMatrix::<f64>::zeros(8, 8);
-    let mut b_c = DMatrix::<f64>::zeros(8, 2);
-    // Planning rows of each axis: [position, velocity, tilt, e].
+    let n = OFFBOARD_PLANNING_STATES.len();
+    let mut a_c = DMatrix::<f64>::zeros(n, n);
+    let mut b_c = DMatrix::<f64>::zeros(n, 2);
+    // Planning rows of each axis: [position, velocity, tilt, e], then the tilt rate.
     let axes = [
         (
             [h::X, h::VX, h::PITCH, idx::E_X],
-            [0, 2, 4, plan_idx::E_X],
+            [0, 2, 4, plan_idx::E_X, plan_idx::W_PITCH],
             idx::U_VX_REF,
             "x",
         ),
         (
             [h::Y, h::VY, h::ROLL, idx::E_Y],
-            [1, 3, 5, plan_idx::E_Y],
+            [1, 3, 5, plan_idx::E_Y, plan_idx::W_ROLL],
             idx::U_VY_REF,
             "y",
         ),
     ];
+    const TILT: usize = 2;
     for (chain, rows, input, name) in axes {
         let (a4, b4) = axis_chain(&full, &chain, input, name)?;
         for i in 0..4 {
+            if i == TILT {
+                continue;
+            }
             for j in 0..4 {
                 a_c[(rows[i], rows[j])] = a4[(i, j)];
             }
             b_c[(rows[i], input)] = b4[(i, 0)];
         }
+        // θ̇ = ω; ω̇ = (ω_c − ω)/lag with ω_c = the loop's tilt row (the LQR's command).
+        let (tilt, rate) = (rows[TILT], rows[4]);
+        a_c[(tilt, rate)] = 1.0;
+        for j in 0..4 {
+            a_c[(rate, rows[j])] = a4[(TILT, j)] / lag_s;
+        }
+        a_c[(rate, rate)] = -1.0 / lag_s;
+        b_c[(rate, input)] = b4[(TILT, 0)] / lag_s;
     }
     let (a_d, b_d) = super::c2d(&a_c, &b_c, t_s)?;
     Ok(OffboardPlanningModel {
@@ -330,7 +374,7 @@ mod tests {
             // A +x / −y reference moves the drone +x / −y, and it settles on the reference
             // velocity and on the reference point: v → u, e → 0 (no drag by default).
             let u = DVector::from_vec(vec![0.3, -0.2]);
-            let mut s = DVector::<f64>::zeros(8);
+            let mut s = DVector::<f64>::zeros(OFFBOARD_PLANNING_STATES.len());
             for _ in 0..100 {
                 s = &m.a_d * &s + &m.b_d * &u;
             }
@@ -348,7 +392,7 @@ mod tests {
             assert!((next[ex] - s[ex]).abs() < 1e-5 && (next[ey] - s[ey]).abs() < 1e-5);
             // Positions are pure integrators (the planner's requirement).
             for p in [0, 1] {
-                for r in 0..8 {
+                for r in 0..OFFBOARD_PLANNING_STATES.len() {
                     let want = if r == p { 1.0 } else { 0.0 };
                     assert!((m.a_d[(r, p)] - want).abs() < 1e-12);
                 }

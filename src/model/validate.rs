@@ -25,7 +25,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 use super::hover::idx as h;
-use super::offboard_loop::{offboard_loop, offboard_planning_model};
+use super::offboard_loop::{offboard_loop, offboard_planning_model_lagged};
 use super::onboard::{idx as o, onboard_model};
 use super::planning::idx as p;
 use super::simulate::simulate;
@@ -116,14 +116,25 @@ impl Predictor {
     }
 
     /// The off-board pair: the planning model of the LQR loop with gain `k`
-    /// ([`offboard_planning_model`]) and that loop itself (integral held), step `t_s`. Both
+    /// ([`super::offboard_planning_model`]) and that loop itself (integral held), step `t_s`. Both
     /// start with the reference point at the observed position (e = 0).
     pub fn offboard(
         vehicle: &VehicleParams,
         k: &DMatrix<f64>,
         t_s: f64,
     ) -> Result<Self, ModelError> {
-        let planning = offboard_planning_model(vehicle, k, t_s)?;
+        Self::offboard_with_lag(vehicle, k, t_s, super::offboard_loop::LOOP_LAG_S)
+    }
+
+    /// [`Self::offboard`] with the planning model's rate lag `lag_s` instead of
+    /// [`super::offboard_loop::LOOP_LAG_S`] (to show what the lag is worth).
+    pub fn offboard_with_lag(
+        vehicle: &VehicleParams,
+        k: &DMatrix<f64>,
+        t_s: f64,
+        lag_s: f64,
+    ) -> Result<Self, ModelError> {
+        let planning = offboard_planning_model_lagged(vehicle, k, t_s, lag_s)?;
         let full = offboard_loop(vehicle, k, true)?.discretise(t_s)?;
         Ok(Self {
             planning: Planning::Offboard(planning),
