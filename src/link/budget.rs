@@ -107,7 +107,22 @@ pub fn demand(profile: &Profile, telemetry_period_ms: f64) -> Demand {
         downlink_pps: 1000.0 / telemetry_period_ms
             + 1000.0 / STATUS_PERIOD_MS
             + PING_HZ
-            + extra_log_pps(profile),
+            + extra_log_pps(profile)
+            + positioning_watch_pps(profile),
+    }
+}
+
+/// Packets per second of the in-flight positioning watch for the drone that has one (a
+/// Lighthouse drone's state block, `mission::positioning`).
+pub fn positioning_watch_pps(profile: &Profile) -> f64 {
+    let lighthouse = profile
+        .drones
+        .iter()
+        .any(|d| d.positioning == crate::profile::PositioningSystem::Lighthouse);
+    if lighthouse {
+        1000.0 / crate::mission::positioning::LIGHTHOUSE_WATCH_PERIOD_MS as f64
+    } else {
+        0.0
     }
 }
 

@@ -56,7 +56,8 @@ pub enum DroneEvent {
     /// A sample of the profile's extra log variables: the drone's timestamp (ms since
     /// boot) and (name, value) in firmware units.
     Vars(usize, u32, Vec<(String, f64)>),
-    /// Its motion-capture poses stopped coming (`true`: none for `stale_ms`) or came back.
+    /// Its absolute positioning was lost (`true`: no mocap pose for `stale_ms`, or the
+    /// Lighthouse deck no longer sees enough base stations) or came back.
     PoseLost(usize, bool),
     /// A motion-capture pose forwarded to the drone.
     Mocap(usize, super::mocap::ForwardedPose),

@@ -315,10 +315,14 @@ impl Mission {
                 let slot = &mut self.slots[i];
                 slot.pose_lost_since_s = match (lost, slot.pose_lost_since_s) {
                     (true, Some(t)) => Some(t),
-                    // Not forwarded for `stale_ms` already: lost since then.
-                    (true, None) => {
-                        Some(now_s - f64::from(self.profile.positioning.mocap.stale_ms) * 1e-3)
-                    }
+                    // Mocap: not forwarded for `stale_ms` already, lost since then; a
+                    // Lighthouse report is of now.
+                    (true, None) => Some(match slot.cfg.positioning {
+                        PositioningSystem::Mocap => {
+                            now_s - f64::from(self.profile.positioning.mocap.stale_ms) * 1e-3
+                        }
+                        _ => now_s,
+                    }),
                     (false, _) => None,
                 };
             }

@@ -174,17 +174,24 @@ impl Mission {
                 self.begin_landing(i, now_s);
                 continue;
             }
-            // Motion capture lost: its estimate only predicts and drifts → land this drone.
-            let lost_land_s = self.profile.positioning.mocap.lost_land_s;
+            // Absolute positioning lost (no mocap pose, no Lighthouse fix): its estimate only
+            // predicts and drifts → land this drone.
+            let lost_land_s = self.profile.positioning.lost_land_s;
             if matches!(phase, DroneFlight::Flying | DroneFlight::TakingOff { .. })
                 && failsafe::positioning_lost(self.slots[i].pose_lost_since_s, now_s, lost_land_s)
             {
+                let what = match self.slots[i].cfg.positioning {
+                    crate::profile::PositioningSystem::Lighthouse => {
+                        "no Lighthouse fix (base stations out of sight)"
+                    }
+                    _ => "no motion-capture pose",
+                };
                 self.event(
                     EventLevel::Error,
                     EventKind::Failsafe,
                     Some(i),
                     format!(
-                        "no motion-capture pose for {lost_land_s:.1} s: landing (its estimate only predicts from the IMU and drifts)"
+                        "{what} for {lost_land_s:.1} s: landing (its estimate only predicts from the IMU and drifts)"
                     ),
                 );
                 self.begin_landing(i, now_s);

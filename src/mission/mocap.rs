@@ -15,7 +15,7 @@
 //!
 //! A pose older than `stale_ms` is not forwarded (the firmware's Kalman then only predicts
 //! and the estimate drifts); the drone's task says so once, and again when poses return
-//! ([`DroneEvent::PoseLost`]); a drone in flight without poses for `lost_land_s` is landed by
+//! ([`DroneEvent::PoseLost`]); a drone in flight without poses for `positioning.lost_land_s` is landed by
 //! the mission (`flying.rs`).
 //! Units: m, rad, s; quaternions (x, y, z, w), body → world.
 

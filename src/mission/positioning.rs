@@ -9,7 +9,9 @@
 //!   `bsGeoVal`, `bsCalVal`: `lighthouse_core.c`, `lighthouse_position_est.c`), that enough
 //!   base stations are active (`positioning.min_base_stations`), that the estimate is steady,
 //!   and that it lies within `positioning.start_tolerance_m` of the profile's start (a drone
-//!   on the wrong spot is refused).
+//!   on the wrong spot is refused). From then on a small log block watches the state in
+//!   flight: a lost fix is reported ([`DroneEvent::PoseLost`]) and the mission lands the
+//!   drone after `positioning.lost_land_s`.
 //! - Motion capture: wait for the rigid body's first pose, check it against the start, start
 //!   forwarding poses ([`super::mocap::forward`]), write the Kalman origin from the pose and
 //!   reset (as Crazyswarm does), and wait until the estimate follows the poses.
@@ -77,6 +79,52 @@ const LIGHTHOUSE_VARIABLES: [&str; 8] = [
 ];
 const POSITION_VARIABLES: [&str; 3] = ["stateEstimate.x", "stateEstimate.y", "stateEstimate.z"];
 
+/// In flight, the Lighthouse state is watched with a block of its own (3 bytes) every
+/// [`LIGHTHOUSE_WATCH_PERIOD_MS`]: fewer than `min_base_stations` active, or
+/// `lighthouse.status` below 2, is a lost fix ([`DroneEvent::PoseLost`]).
+const LIGHTHOUSE_WATCH_VARIABLES: [&str; 2] = ["lighthouse.status", "lighthouse.bsActive"];
+/// Its period, ms (5 packets/s on the radio: `link::budget` counts them).
+pub const LIGHTHOUSE_WATCH_PERIOD_MS: u64 = 200;
+
+/// Report the Lighthouse fix lost / back on each change, until the stream ends.
+async fn watch_lighthouse(
+    index: usize,
+    stream: crazyflie_lib::subsystems::log::LogStream,
+    min_base_stations: u32,
+    events: mpsc::UnboundedSender<DroneEvent>,
+) {
+    let mut lost = false;
+    loop {
+        let sample = match next_sample(&stream).await {
+            Ok(Some(s)) => s,
+            Ok(None) => return,
+            Err(_) => continue,
+        };
+        let get = |n: &str| sample.data.get(n).map_or(f64::NAN, |v| v.to_f64_lossy());
+        let status = get("lighthouse.status");
+        let active = (get("lighthouse.bsActive") as u16).count_ones();
+        let now_lost = !(status >= 2.0 && active >= min_base_stations);
+        if now_lost != lost {
+            lost = now_lost;
+            let text = if lost {
+                format!(
+                    "Lighthouse fix lost (lighthouse.status = {status}, {active} base station(s) active): the estimate only predicts (drifts)"
+                )
+            } else {
+                format!("Lighthouse fix back ({active} base station(s) active)")
+            };
+            let sent = if lost {
+                events.send(DroneEvent::Warning(index, text))
+            } else {
+                events.send(DroneEvent::Info(index, text))
+            };
+            if sent.is_err() || events.send(DroneEvent::PoseLost(index, lost)).is_err() {
+                return;
+            }
+        }
+    }
+}
+
 /// The outcome of the step: whether the estimator converged (a Flow Deck that did not is
 /// reported by the caller, as before) and the tasks it leaves running (the mocap
 /// forwarder), aborted if dropped before the caller takes them.
@@ -129,9 +177,18 @@ pub async fn establish(
             .await
             .map_err(|_| "checking the Lighthouse state timed out (no answer)".to_string())??;
             let _ = events.send(DroneEvent::Info(index, text));
+            let stream = tokio::time::timeout(
+                timeout,
+                start_block(cf, &LIGHTHOUSE_WATCH_VARIABLES, LIGHTHOUSE_WATCH_PERIOD_MS),
+            )
+            .await
+            .map_err(|_| "starting the Lighthouse watch block timed out (no answer)".to_string())?
+            .map_err(|e| format!("cannot start the Lighthouse watch block: {e}"))?;
+            let min = penv.config.min_base_stations;
+            let tx = events.clone();
             Ok(Positioned {
                 converged: true,
-                tasks: Vec::new(),
+                tasks: vec![tokio::spawn(watch_lighthouse(index, stream, min, tx))],
             })
         }
         PositioningSystem::Mocap => {

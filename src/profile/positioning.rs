@@ -77,9 +77,6 @@ pub struct MocapConfig {
     pub send: MocapSend,
     /// A pose older than this is not forwarded, and the drone's pose counts as lost, ms.
     pub stale_ms: u32,
-    /// A drone in flight whose poses have been lost this long is landed by the console
-    /// (its estimate only predicts and drifts away), s.
-    pub lost_land_s: f64,
     /// Virtual source: white noise on each position axis, m (1σ).
     pub noise_m: f64,
     /// Virtual source: white noise on each attitude angle, rad (1σ).
@@ -94,7 +91,6 @@ impl Default for MocapConfig {
             rate_hz: 50.0,
             send: MocapSend::Pose,
             stale_ms: 250,
-            lost_land_s: 1.0,
             noise_m: 0.001,
             noise_rad: 0.002,
         }
@@ -113,6 +109,10 @@ pub struct PositioningConfig {
     pub start_tolerance_m: f64,
     /// Lighthouse: base stations that must be active (geometry, calibration and sweeps).
     pub min_base_stations: u32,
+    /// Lighthouse and mocap: a drone in flight whose absolute positioning has been lost this
+    /// long (base stations out of sight, no mocap pose) is landed by the console — its
+    /// estimate only predicts from the IMU and drifts away, s.
+    pub lost_land_s: f64,
     pub mocap: MocapConfig,
 }
 
@@ -122,6 +122,7 @@ impl Default for PositioningConfig {
             system: PositioningSystem::Flowdeck,
             start_tolerance_m: 0.2,
             min_base_stations: 2,
+            lost_land_s: 1.0,
             mocap: MocapConfig::default(),
         }
     }
@@ -146,6 +147,14 @@ impl PositioningConfig {
             1.0,
             16.0,
             "",
+        );
+        check_range(
+            problems,
+            "positioning.lost_land_s",
+            self.lost_land_s,
+            0.1,
+            10.0,
+            "s",
         );
         let m = &self.mocap;
         check_range(
@@ -173,14 +182,6 @@ impl PositioningConfig {
                 ),
             ));
         }
-        check_range(
-            problems,
-            "positioning.mocap.lost_land_s",
-            m.lost_land_s,
-            0.1,
-            10.0,
-            "s",
-        );
         check_range(
             problems,
             "positioning.mocap.noise_m",

@@ -5,8 +5,8 @@
 //! - stale telemetry: an estimate older than `stale_telemetry_s` is stale (the firmware holds
 //!   the drone), one stale for `stale_land_s` is handed to the firmware's landing;
 //! - geofence: a drone `geofence_slack_m` outside the arena (or above its ceiling) lands;
-//! - lost positioning: a motion-capture drone in flight without poses for
-//!   `positioning.mocap.lost_land_s` lands ([`positioning_lost`]): its Kalman estimate only
+//! - lost positioning: a Lighthouse or motion-capture drone in flight without fixes for
+//!   `positioning.lost_land_s` lands ([`positioning_lost`]): its Kalman estimate only
 //!   predicts from the IMU and drifts away;
 //! - obstacles ([`linked_obstacle`], [`LostDrone`]): a drone the others cannot plan with — its
 //!   link lost in flight, its telemetry stale, or landing (no planner agent any more) — is an
