@@ -9,7 +9,8 @@
 //! that step at all ([`may_meet`] on the free responses with the model's exact reach); of
 //! those, only the ones whose nominal comes within Δ + [`NEAR_M`] get a row. Every other
 //! reachable (pair, step) is checked on the solution, and any that comes closer than Δ gets a
-//! row and the QP is solved again, so every returned plan keeps the separation for every
+//! row (together with every reachable (pair, step) near that solution) and the QP is solved
+//! again, so every returned plan keeps the separation for every
 //! pair — except a recovery plan (status `recovering`), returned when Δ cannot be met from
 //! the start states, whose rows ask only for what each pair can reach. The QP's pattern holds exactly the rows in use: it is rebuilt (clarabel setup, a
 //! few percent of a solve) whenever the set of rows changes. An inactive row kept in the
@@ -91,6 +92,9 @@ pub(crate) struct CentralSolver {
     /// Calls left in which blocked pairs are not turned, because a recent call's turned rows
     /// were infeasible (see [`TURN_PAUSE_CALLS`]).
     turn_paused_calls: u32,
+    /// Turn attempts in a row that were infeasible (the pause doubles with each, see
+    /// [`TURN_PAUSE_DOUBLINGS`]).
+    turn_failures: u32,
 }
 
 /// After a call whose turned rows (see `linearise_pair`) were infeasible, the next this many
@@ -101,6 +105,12 @@ pub(crate) struct CentralSolver {
 /// successors start where it ended. Turning resumes after the pause, so a head-on pair that
 /// the plain rows leave stuck is still turned within a second.
 const TURN_PAUSE_CALLS: u32 = 10;
+/// Each further failure of the turned rows in a row doubles the pause, up to this many times
+/// (10, 20, 40, 80 calls): in a crowd the first turn attempt after each 10-call pause failed
+/// again (ring:25: at calls 21 and 32, each proof 35–51 ms of CPU), so the base pause alone
+/// re-proved it every 1.1 s while the crowd lasted. A call whose turned rows are feasible
+/// resets it.
+const TURN_PAUSE_DOUBLINGS: u32 = 3;
 
 /// Per-call data the loop needs next to the solver.
 struct Call<'a> {
@@ -142,12 +152,14 @@ impl CentralSolver {
             reach_m,
             built: None,
             turn_paused_calls: 0,
+            turn_failures: 0,
         }
     }
 
     /// Forgets what earlier calls learnt (a new mission).
     pub(crate) fn reset(&mut self) {
         self.turn_paused_calls = 0;
+        self.turn_failures = 0;
     }
 
     /// Solves from the start states `s0` towards the reference states `refs`. `nominal` is
@@ -298,7 +310,9 @@ impl CentralSolver {
             run.linearisations += 1;
             if res.status == QpStatus::Infeasible && turn {
                 // Turned rows of several blocked pairs can exclude each other; try plain rows.
-                self.turn_paused_calls = TURN_PAUSE_CALLS;
+                self.turn_paused_calls =
+                    TURN_PAUSE_CALLS << self.turn_failures.min(TURN_PAUSE_DOUBLINGS);
+                self.turn_failures += 1;
                 last_iteration_s = clock.now_s() - t_iter;
                 continue;
             }
@@ -372,8 +386,19 @@ impl CentralSolver {
                 })
                 .copied()
                 .collect();
+            if turn {
+                // The turned rows were feasible: the next failure pauses for the base time.
+                self.turn_failures = 0;
+            }
             if !violated.is_empty() {
+                // The next QP also gets the rows of every (pair, step) near in this
+                // solution: in a crowd the violators sit at the end of the horizon (new
+                // encounters entering it), and a pair the solution brought near is likely
+                // to be the next violator; adding only the violated rows took up to four
+                // rounds, each a full solve (ring:50: 54 extra QPs in 280 calls, 30 % of
+                // the run's CPU).
                 rows_on.extend(violated);
+                rows_on.extend(self.near_rows(&call, &new_nominal, near_m));
                 continue;
             }
             let objective = total_cost(&self.cost, &trajs, refs);
