@@ -52,10 +52,11 @@ impl Mission {
                 drone: i,
                 airborne: s.flight.airborne(),
                 fresh: s.fresh_state(now_s).is_some(),
+                // A swarm landing's planned drone is planned, not an obstacle.
                 landing: matches!(
                     s.flight,
                     DroneFlight::Landing { .. } | DroneFlight::FirmwareLanding { .. }
-                ),
+                ) && !self.landing_planned(i),
                 position_m: st.position_m,
                 velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
                 heard_s: s.state_t_s,
@@ -141,6 +142,7 @@ impl Mission {
     pub(super) async fn control_tick(&mut self, now_s: f64, setpoint_due: bool) {
         let rules = self.flight_rules();
         let fs = self.profile.failsafe.clone();
+        self.landing_stop_tick(now_s);
         self.update_obstacle_hold(now_s);
         let blind_obstacles = if self.obstacle_hold {
             self.obstacles(now_s)
@@ -300,7 +302,8 @@ impl Mission {
             self.check_model(i, now_s, state, z_ref);
             let phase = self.slots[i].flight;
             let slot = &self.slots[i];
-            let planned = (phase == DroneFlight::Flying && self.planner_on && !self.obstacle_hold)
+            let planned_phase = phase == DroneFlight::Flying || self.landing_planned(i);
+            let planned = (planned_phase && self.planner_on && !self.obstacle_hold)
                 .then_some(slot.plan_cmd)
                 .flatten();
             let offboard = self.mode == FlightMode::Offboard && slot.lqr.is_some();
@@ -367,6 +370,13 @@ impl Mission {
         }
     }
 
+    /// Drone `i` is one of a swarm landing's planned drones, on the host's landing
+    /// (`operator::land_all`).
+    pub(super) fn landing_planned(&self, i: usize) -> bool {
+        matches!(self.slots[i].flight, DroneFlight::Landing { .. })
+            && self.landing_stop.as_ref().is_some_and(|s| s.plans(i))
+    }
+
     /// Drone `i` is confirmed down: keep its touchdown speed, drop its controller, give the
     /// firmware its angle mode back after off-board flight.
     fn on_down(&mut self, i: usize, speed_mps: Option<f64>, cf: &std::sync::Arc<Crazyflie>) {
@@ -427,9 +437,11 @@ impl Mission {
             == crate::model::offboard_loop::OFFBOARD_PLANNING_STATES.len();
         let t = self.planner.period_s();
         let driven = self.planner_on && !self.obstacle_hold;
+        let landing_planned = self.landing_planned(i);
         let slot = &mut self.slots[i];
         let yaw = slot.cfg.start_yaw_rad;
-        let flying = slot.flight == DroneFlight::Flying;
+        // Planned: flying, or a swarm landing's planned drone (`operator::land_all`).
+        let flying = slot.flight == DroneFlight::Flying || landing_planned;
         if loop_model && let Some(v) = slot.plan_cmd.filter(|_| driven && flying) {
             return slot
                 .velocity_ref

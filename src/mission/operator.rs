@@ -284,41 +284,119 @@ impl Mission {
         self.phase = Phase::TakingOff;
     }
 
+    /// Land every host-flown drone (the operator's land, a quit, an exit, a fatal fault).
+    /// The drones the planner flies stay planned to the floor, their targets where they are:
+    /// they keep their height until the planner has them at rest, then descend
+    /// (`actions::landing_wait_s`, `actions::LandingStop`). Left to brake on their own, two
+    /// drones closing mid-crossing come closer than Δ. Without a running planner, or while
+    /// the plans flown predate an obstacle, every drone descends at once on the hold law.
     pub(super) fn land_all(&mut self, now_s: f64) {
-        if self.planner_on {
-            self.stop_planner(now_s, "planner stopped for landing");
-        }
+        let planned = self.planner_on && self.planner.is_running() && !self.obstacle_hold;
         let (land, cancel) = actions::land(&self.facts());
+        let mut stop = Vec::new();
         for &i in &land {
-            self.begin_landing(i, now_s);
+            let wait_s =
+                actions::landing_wait_s(planned && self.slots[i].flight == DroneFlight::Flying);
+            let plan_cmd = self.slots[i].plan_cmd;
+            if self.begin_landing_after(i, now_s, wait_s) && wait_s > 0.0 {
+                // Still flown by the planner (its target: where it is).
+                self.slots[i].plan_cmd = plan_cmd;
+                stop.push(i);
+            }
         }
         for i in cancel {
             self.slots[i].flight = DroneFlight::Idle;
         }
+        let waiting = stop.len();
+        if waiting > 0 {
+            self.landing_stop = Some(actions::LandingStop::new(stop, now_s));
+        } else if self.planner_on {
+            self.stop_planner(now_s, "planner stopped for landing");
+        }
         let n = land.len();
         if n > 0 {
             self.phase = Phase::Landing;
+            let how = if waiting > 0 {
+                format!(
+                    ": the planner stops {waiting} where they are (at most {:.1} s) and flies them down",
+                    actions::LANDING_BRAKE_MAX_S
+                )
+            } else {
+                String::new()
+            };
             self.event(
                 EventLevel::Info,
                 EventKind::Land,
                 None,
-                format!("landing {n} drone{}", if n == 1 { "" } else { "s" }),
+                format!("landing {n} drone{}{how}", if n == 1 { "" } else { "s" }),
             );
         }
     }
 
+    /// A swarm landing's planned drones (`land_all`): once the planner has them at rest (or
+    /// the wait is over) they descend, their targets where they are then; each leaves the
+    /// planner when it is down, and the planner stops with the last.
+    pub(super) fn landing_stop_tick(&mut self, now_s: f64) {
+        let Some(mut stop) = self.landing_stop.take() else {
+            return;
+        };
+        if !stop.keep(|i| matches!(self.slots[i].flight, DroneFlight::Landing { .. })) {
+            self.stop_planner(now_s, "planner stopped: the landing drones are down");
+            return;
+        }
+        let speeds: Vec<Option<f64>> = stop
+            .drones
+            .iter()
+            .map(|&i| {
+                self.slots[i]
+                    .fresh_state(now_s)
+                    .map(|s| s.velocity_mps[0].hypot(s.velocity_mps[1]))
+            })
+            .collect();
+        if stop.descend(now_s, &speeds) {
+            for &i in &stop.drones {
+                let slot = &mut self.slots[i];
+                slot.flight.descend_now(now_s);
+                if let Some(p) = slot.position() {
+                    slot.hold_m = [p[0], p[1]];
+                    slot.target_m = slot.hold_m;
+                }
+            }
+            let fastest = speeds.iter().flatten().fold(0.0, |a: f64, b| a.max(*b));
+            self.event(
+                EventLevel::Info,
+                EventKind::Land,
+                None,
+                format!(
+                    "{} drone(s) {} after {:.2} s (fastest {fastest:.2} m/s): descending, planned to the floor",
+                    stop.drones.len(),
+                    if stop.stopped_at_rest() { "at rest" } else { "not yet at rest" },
+                    now_s - stop.since_s
+                ),
+            );
+        }
+        self.landing_stop = Some(stop);
+    }
+
     pub(super) fn begin_landing(&mut self, i: usize, now_s: f64) {
+        self.begin_landing_after(i, now_s, 0.0);
+    }
+
+    /// Start drone `i`'s landing, holding its height for `wait_s` first; false if it was not
+    /// host-flown (nothing to land).
+    pub(super) fn begin_landing_after(&mut self, i: usize, now_s: f64, wait_s: f64) -> bool {
         let slot = &mut self.slots[i];
         let p = slot
             .position()
             .unwrap_or([slot.hold_m[0], slot.hold_m[1], 0.3]);
-        if !slot.flight.land(now_s, p[2]) {
-            return;
+        if !slot.flight.land_after(now_s, p[2], wait_s) {
+            return false;
         }
         slot.hold_m = [p[0], p[1]];
         slot.target_m = slot.hold_m;
         slot.plan_cmd = None;
         self.log_target(i, "land");
+        true
     }
 
     pub(super) fn start_planner(&mut self) {

@@ -13,7 +13,8 @@ use super::snapshot::{EventLevel, Phase};
 
 impl Mission {
     pub(super) fn planner_tick(&mut self, now_s: f64) {
-        if !self.planner_on || self.phase != Phase::Flying {
+        // A swarm landing keeps the planner on for its planned drones (`operator::land_all`).
+        if !self.planner_on || (self.phase != Phase::Flying && self.landing_stop.is_none()) {
             return;
         }
         let offboard_model = self.planner.model().nx()
@@ -21,7 +22,8 @@ impl Mission {
         let inputs: Vec<AgentInput> = (0..self.slots.len())
             .filter_map(|i| {
                 let s = &self.slots[i];
-                if s.flight != DroneFlight::Flying || !s.active() {
+                let planned = s.flight == DroneFlight::Flying || self.landing_planned(i);
+                if !planned || !s.active() {
                     return None;
                 }
                 let st = s.fresh_state(now_s)?;

@@ -184,6 +184,9 @@ pub(super) struct Mission {
     /// The planned drones hold: a plan made before a lost or unseen drone was known crosses
     /// where it may be (until the planner's next plan, which plans around it).
     pub obstacle_hold: bool,
+    /// A swarm landing's stop: the planned drones keep their height, planned, until the
+    /// planner has them at rest (`operator::land_all`).
+    pub landing_stop: Option<super::core::actions::LandingStop>,
     /// Smallest distance from a fresh estimate to an obstacle's predicted track so far:
     /// (t s, drone, obstacle drone, m) (`logging::separation_tick`).
     pub obstacle_min: Option<(f64, usize, usize, f64)>,
@@ -344,6 +347,7 @@ pub async fn run(
         last_residuals: (None, None),
         lost: Vec::new(),
         obstacle_hold: false,
+        landing_stop: None,
         obstacle_min: None,
         fatal: None,
         stop_tasks: Vec::new(),

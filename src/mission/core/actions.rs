@@ -64,6 +64,96 @@ pub fn land(drones: &[DroneFacts]) -> (Vec<usize>, Vec<usize>) {
     (land, cancel)
 }
 
+/// The longest a landing of the swarm keeps the planned drones at their height while the
+/// planner stops them, s: then they descend wherever they are (still planned).
+pub const LANDING_BRAKE_MAX_S: f64 = 1.0;
+/// A planned drone slower than this is stopped, m/s …
+pub const LANDING_REST_SPEED_MPS: f64 = 0.05;
+/// … once every one of them has been for this long, s (a drone turning round passes zero
+/// speed with its tilt still pushing it on).
+pub const LANDING_REST_HOLD_S: f64 = 0.2;
+
+/// How long drone `i` of a swarm landing (the operator's land, a quit, an exit or a fatal
+/// fault) keeps its height before its descent ramp, s. A drone the planner flies keeps it
+/// until the swarm is stopped ([`LandingStop`]), at most [`LANDING_BRAKE_MAX_S`], and stays
+/// planned — its target where it is — to the floor: left to brake on their own, two drones
+/// closing mid-crossing come on for the few tenths of a second their velocity loops need,
+/// and nothing keeps the pair's Δ; the planner's separation rows do. A drone not planned
+/// (no planner running, or its plans predate an obstacle and the drones hold already)
+/// descends at once on the hold law. STOP ALL is not a landing: it never waits.
+pub fn landing_wait_s(planned: bool) -> f64 {
+    if planned { LANDING_BRAKE_MAX_S } else { 0.0 }
+}
+
+/// A swarm landing's planned drones: kept at their height until the planner has them at
+/// rest ([`Self::descend`]), planned until they are down ([`Self::keep`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LandingStop {
+    /// The drones the planner goes on flying (profile indices).
+    pub drones: Vec<usize>,
+    /// When the landing began, s.
+    pub since_s: f64,
+    /// Since when every drone has been slower than [`LANDING_REST_SPEED_MPS`], s.
+    pub rest_since_s: Option<f64>,
+    /// When the descent began, s.
+    pub descent_s: Option<f64>,
+}
+
+impl LandingStop {
+    pub fn new(drones: Vec<usize>, now_s: f64) -> Self {
+        Self {
+            drones,
+            since_s: now_s,
+            rest_since_s: None,
+            descent_s: None,
+        }
+    }
+
+    /// Whether the planner still flies drone `i`.
+    pub fn plans(&self, i: usize) -> bool {
+        self.drones.contains(&i)
+    }
+
+    /// Keep only the drones still on the host's landing (`landing(i)`); false once none is
+    /// (the planner may stop).
+    pub fn keep(&mut self, landing: impl Fn(usize) -> bool) -> bool {
+        self.drones.retain(|&i| landing(i));
+        !self.drones.is_empty()
+    }
+
+    /// Take in the drones' horizontal speeds at `now_s`, in [`Self::drones`] order (`None`:
+    /// no fresh estimate, cannot be seen at rest); true once, when they descend: all at rest
+    /// for [`LANDING_REST_HOLD_S`], or [`LANDING_BRAKE_MAX_S`] after the landing began.
+    pub fn descend(&mut self, now_s: f64, speeds_mps: &[Option<f64>]) -> bool {
+        if self.descent_s.is_some() {
+            return false;
+        }
+        let rest = speeds_mps
+            .iter()
+            .all(|v| v.is_some_and(|v| v < LANDING_REST_SPEED_MPS));
+        if rest {
+            self.rest_since_s.get_or_insert(now_s);
+        } else {
+            self.rest_since_s = None;
+        }
+        let at_rest = self
+            .rest_since_s
+            .is_some_and(|t| now_s - t >= LANDING_REST_HOLD_S - 1e-9);
+        if at_rest || now_s - self.since_s >= LANDING_BRAKE_MAX_S - 1e-9 {
+            self.descent_s = Some(now_s);
+            return true;
+        }
+        false
+    }
+
+    /// The descent began with the drones at rest (else at the cap, still moving).
+    pub fn stopped_at_rest(&self) -> bool {
+        self.rest_since_s
+            .zip(self.descent_s)
+            .is_some_and(|(r, d)| d - r >= LANDING_REST_HOLD_S - 1e-9)
+    }
+}
+
 /// STOP ALL: the new flight state of every drone (everything not on the floor idle is
 /// stopped: motors cut, firmware locked).
 pub fn stop_all(flight: DroneFlight) -> DroneFlight {
@@ -234,6 +324,54 @@ mod tests {
 
     const FLYING: DroneFlight = DroneFlight::Flying;
     const IDLE: DroneFlight = DroneFlight::Idle;
+
+    #[test]
+    fn a_swarm_landing_descends_once_the_planner_has_the_planned_drones_at_rest() {
+        // Planned drones wait (at most the cap), the others go down at once.
+        assert_eq!(landing_wait_s(true), LANDING_BRAKE_MAX_S);
+        assert_eq!(landing_wait_s(false), 0.0);
+        // Closing: not yet; a drone passing zero speed while turning round: not yet either.
+        let mut s = LandingStop::new(vec![1, 2], 10.0);
+        assert!(s.plans(1) && s.plans(2) && !s.plans(0));
+        assert!(!s.descend(10.0, &[Some(0.4), Some(0.3)]));
+        assert!(!s.descend(10.1, &[Some(0.01), Some(0.3)]));
+        assert!(!s.descend(10.2, &[Some(0.01), Some(0.02)]));
+        assert!(
+            !s.descend(10.3, &[Some(0.2), Some(0.02)]),
+            "the streak broke"
+        );
+        assert_eq!(s.rest_since_s, None);
+        // At rest for the hold: down, once.
+        assert!(!s.descend(10.4, &[Some(0.01), Some(0.02)]));
+        assert!(!s.descend(10.5, &[Some(0.01), Some(0.02)]));
+        assert!(s.descend(10.6, &[Some(0.01), Some(0.02)]));
+        assert!(s.stopped_at_rest());
+        assert!(!s.descend(10.7, &[Some(0.01), Some(0.02)]), "once");
+        // Planned to the floor: a drone leaves when it is down, the planner stops with the
+        // last.
+        assert!(s.keep(|i| i == 2));
+        assert!(!s.plans(1) && s.plans(2));
+        assert!(!s.keep(|_| false));
+        // A drone that cannot be seen is not at rest; the cap keeps the landing prompt.
+        let mut s = LandingStop::new(vec![0, 1], 0.0);
+        for k in 0..10 {
+            assert!(!s.descend(k as f64 * 0.1, &[Some(0.0), None]), "{k}");
+        }
+        assert!(s.descend(LANDING_BRAKE_MAX_S, &[Some(0.0), None]));
+        assert!(!s.stopped_at_rest());
+        // Still moving at the cap: down all the same.
+        let mut s = LandingStop::new(vec![0], 0.0);
+        assert!(s.descend(LANDING_BRAKE_MAX_S, &[Some(0.5)]));
+        assert!(!s.stopped_at_rest());
+    }
+
+    #[test]
+    fn stop_all_stops_a_drone_that_waits_to_descend() {
+        let mut f = FLYING;
+        assert!(f.land_after(1.0, 0.5, landing_wait_s(true)));
+        assert!(f.waits_to_descend(1.1));
+        assert_eq!(stop_all(f), DroneFlight::Stopped);
+    }
 
     #[test]
     fn take_off_needs_ready_converged_connected_drones_on_the_floor() {

@@ -35,7 +35,8 @@ pub enum DroneFlight {
         from_z_m: f64,
     },
     Flying,
-    /// Descending on the host's ramp from `from_z_m` (since `t0_s`).
+    /// Descending on the host's ramp from `from_z_m` (since `t0_s`; a `t0_s` still to come:
+    /// holding the height until then, the swarm's stop before a landing, [`Self::land_after`]).
     Landing {
         t0_s: f64,
         from_z_m: f64,
@@ -177,15 +178,39 @@ impl DroneFlight {
 
     /// Start the host's landing from height `z_m` (only when host-flown and not landing).
     pub fn land(&mut self, now_s: f64, z_m: f64) -> bool {
+        self.land_after(now_s, z_m, 0.0)
+    }
+
+    /// Start the host's landing from height `z_m`, holding the height for `wait_s` before
+    /// the descent ramp (the swarm's stop: `actions::landing_start`). Only when host-flown
+    /// and not landing.
+    pub fn land_after(&mut self, now_s: f64, z_m: f64, wait_s: f64) -> bool {
         if !matches!(self, Self::TakingOff { .. } | Self::Flying) {
             return false;
         }
         *self = Self::Landing {
-            t0_s: now_s,
+            t0_s: now_s + wait_s.max(0.0),
             from_z_m: z_m.max(0.0),
             touchdown: Touchdown::default(),
         };
         true
+    }
+
+    /// A landing that waits ([`Self::land_after`]) starts its descent now. Returns true if
+    /// it was waiting.
+    pub fn descend_now(&mut self, now_s: f64) -> bool {
+        match self {
+            Self::Landing { t0_s, .. } if now_s < *t0_s => {
+                *t0_s = now_s;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// True while a landing still holds its height before its descent ([`Self::land_after`]).
+    pub fn waits_to_descend(self, now_s: f64) -> bool {
+        matches!(self, Self::Landing { t0_s, .. } if now_s < t0_s)
     }
 
     /// Hand to the firmware's landing now, from about `z_m` (a failsafe that needs no
@@ -477,6 +502,53 @@ mod tests {
         });
         assert!(ch.is_empty(), "{ch:?}");
         assert!(matches!(f, DroneFlight::Landing { .. }));
+    }
+
+    #[test]
+    fn a_landing_that_waits_holds_its_height_then_ramps_down_and_only_then_lands() {
+        let r = rules();
+        let mut f = DroneFlight::Flying;
+        assert!(f.land_after(2.0, 0.5, 0.4));
+        assert!(f.airborne() && f.host_flown());
+        assert!(f.waits_to_descend(2.39) && !f.waits_to_descend(2.4));
+        // Holding the height while it waits, even with the estimate on the floor.
+        for t in [2.0, 2.2, 2.39] {
+            let s = f.step(t, at(0.0, 0.0), &r);
+            assert_eq!(
+                s,
+                FlightStep {
+                    z_ref_m: Some(0.5),
+                    change: None
+                },
+                "{t}"
+            );
+        }
+        // Then the ramp, from the end of the wait.
+        let ramp = r.ramp_s(0.5);
+        let mid = f.step(2.4 + ramp / 2.0, at(0.25, -0.2), &r);
+        assert!((mid.z_ref_m.unwrap() - 0.25).abs() < 1e-9);
+        let v = 0.5 / ramp;
+        let ch = run(&mut f, 2.4 + ramp / 2.0, 2.4 + ramp + 1.0, |t| {
+            let z = 0.5 - v * (t - 2.4);
+            if z > 0.0 { at(z, -v) } else { at(0.0, 0.0) }
+        });
+        assert!(
+            matches!(ch[..], [(t, FlightChange::Touchdown { .. })] if t >= 2.4 + ramp),
+            "{ch:?}"
+        );
+        // Told to descend early: the ramp starts then.
+        let mut g = DroneFlight::Flying;
+        g.land_after(0.0, 0.5, 1.0);
+        assert!(g.descend_now(0.3));
+        assert!(!g.waits_to_descend(0.3) && !g.descend_now(0.4), "once");
+        let s = g.step(0.3 + ramp / 2.0, None, &r);
+        assert!((s.z_ref_m.unwrap() - 0.25).abs() < 1e-9);
+        // A wait of zero is the plain landing.
+        let (mut a, mut b) = (DroneFlight::Flying, DroneFlight::Flying);
+        a.land(1.0, 0.5);
+        b.land_after(1.0, 0.5, 0.0);
+        assert_eq!(a, b);
+        assert!(!a.waits_to_descend(1.0));
     }
 
     #[test]
