@@ -247,7 +247,18 @@ async fn bring_up_inner(
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             tick.tick().await;
-            let rtt = ping_cf.link_service.ping().await.ok();
+            // Timed here on tokio's clock, not by crazyflie-lib (which times it on the wall
+            // clock): in real time the same, in virtual time the round trip the simulated
+            // link really took instead of a few microseconds of this machine's scheduling,
+            // which made the latency compensation (`super::latency`) and so every `--fast`
+            // flight differ from run to run.
+            let sent = tokio::time::Instant::now();
+            let rtt = ping_cf
+                .link_service
+                .ping()
+                .await
+                .ok()
+                .map(|_| sent.elapsed().as_secs_f64() * 1e3);
             if tx.send(DroneEvent::Ping(index, rtt)).is_err() {
                 break;
             }

@@ -17,8 +17,9 @@
 //! flight would on this machine unloaded. The compute charged is CPU time (thread CPU clock:
 //! the centralised solve's, or the distributed front end's plus its slowest agent's, agents
 //! running in parallel), so other load on the machine does not change a `--fast` flight; where
-//! no CPU clock exists, the wall time. (The planner's own time-budget check stays on the wall
-//! clock.)
+//! no CPU clock exists, the wall time. The planner's own time budget and its solver's deadline
+//! are measured on the same clock in virtual time ([`crate::plan::ThreadCpuClock`]), so a
+//! loaded machine does not cut a solve short that an idle one would finish.
 //!
 //! The model the planner predicts with is the one of the mode being flown ([`ModeModels`]):
 //! the reduced on-board loop (6.9) on board; off board with `[mpc] offboard_loop_model` the
@@ -392,7 +393,13 @@ impl PlannerLink {
             });
             match made {
                 Ok(planner) => {
-                    let mut planner = planner;
+                    // Virtual time: the budget and the solver's deadline on the planner
+                    // thread's CPU time, as the compute charged (module docs).
+                    let mut planner = if self.virtual_time {
+                        planner.with_clock(Box::new(crate::plan::ThreadCpuClock::default()))
+                    } else {
+                        planner
+                    };
                     let panic_next = self.panic_next.clone();
                     let late_solves = self.late_solves.clone();
                     let virtual_time = self.virtual_time;

@@ -1,6 +1,27 @@
 //! CPU time of the calling thread, s: how much work the planner (or one ADMM agent) did,
-//! independent of how many other threads shared the cores meanwhile. Wall time is what the
-//! time budget is checked against; this is what the reports and benchmarks add to it.
+//! independent of how many other threads shared the cores meanwhile. In real time the time
+//! budget is checked on the wall clock and this is what the reports and benchmarks add to it;
+//! in virtual time ([`ThreadCpuClock`]) the budget itself is measured on it.
+
+/// The calling thread's CPU time as a planner [`super::Clock`]: the time budget and the
+/// solvers' deadlines measured in work done rather than wall time, so a flight on virtual time
+/// (`--fast`, tests, the soak) does not change with what else the machine runs. Read on the
+/// thread that plans (the planner's worker thread); where no per-thread CPU clock exists it
+/// falls back to the wall clock.
+#[derive(Debug, Default)]
+pub struct ThreadCpuClock {
+    wall: super::WallClock,
+}
+
+impl super::Clock for ThreadCpuClock {
+    fn now_s(&self) -> f64 {
+        if cfg!(unix) {
+            thread_cpu_s()
+        } else {
+            self.wall.now_s()
+        }
+    }
+}
 
 /// Seconds of CPU time used by the calling thread since it started (monotonic per thread).
 #[cfg(unix)]

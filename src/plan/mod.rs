@@ -59,6 +59,7 @@ pub use outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Residual, Separation,
     Timings,
 };
+pub use cputime::ThreadCpuClock;
 pub use planner::{AgentRequest, Clock, PlanObstacle, PlanRequest, Planner, WallClock};
 pub use scenario::Scenario;
 
