@@ -17,16 +17,19 @@
 //! than the host's. The uplink delay is half the mean echo round trip. The lead is clamped to
 //! [0, [`MAX_LEAD_S`]]: beyond that the estimate is stale, which the failsafes handle.
 //!
-//! What was measured (`cfswarm soak --seeds 1 --first-seed 10`, true / estimated minimum
-//! separation): without it 0.305 / 0.350 m; with it as flown in the soak 0.332 / 0.367 m in one
-//! build (50/50 seeds) and 0.268 m in a later run (47/50): the soak is not repeatable run to run,
-//! and this did not make seed 10 hold reliably. In the soak's virtual time crazyflie-lib's
-//! echo round trip reads ~0 (it is timed on the wall clock), so there the lead is the
-//! estimate's age beyond the fastest delivery. Adding the round trip timed on the virtual clock (the one-way delay and the
-//! setpoint's delay, 60–70 ms more) made it worse (0.296 / 0.308 m), and on the clean link of
-//! `tests/fly_failsafe.rs` the prediction made the marginal link-cut flights lose 0.95 Δ in 2
-//! of 4 runs (none of 5 without it). Neither is understood yet, so it is off by default
-//! (`[mpc] latency_compensation`) and on in the `sim://` soak.
+//! Prediction: on board the whole planning state (6.9) is stepped over the lead through the
+//! firmware's loop at the control step with the velocity reference in force meanwhile
+//! ([`predict_state`]); off board the position is moved on at the estimated velocity
+//! ([`predict_position`]). Moving only the position on at the estimate's velocity was tried
+//! first and made the soak worse the better the delay was known: with the echo round trip
+//! timed on the virtual clock (it had read ~0, timed by crazyflie-lib on the wall clock) the
+//! `sim://` soak fell to 38/50 seeds (`cfswarm soak --seeds 50`), the crossing drones
+//! swinging ±0.7 m/s every ~0.7 s with the planner "recovering" each period (seed 10: 0.269 m
+//! estimated, 0.244 m true at 71.3 s; its plans already 0.17 m apart): a drone braking or
+//! turning was planned from where it would have been coasting, and the next plan undid the
+//! last. Predicted through the loop, every seed keeps its estimated separation near Δ + the
+//! planning margin (README, Fault soak). Off by default (`[mpc] latency_compensation`), on in
+//! the `sim://` soak.
 //!
 //! Units: seconds (mission time), metres, m/s.
 
@@ -127,9 +130,45 @@ pub fn predict_position(position_m: [f64; 3], velocity_mps: [f64; 3], lead_s: f6
     ]
 }
 
+/// The planning state `x` (model order) `lead_s` ahead: stepped through `model` (the
+/// on-board loop (6.9) at a short step, e.g. the control period) with the velocity reference
+/// `u_mps` held, the lead rounded to whole steps; without a model, the position moved on at
+/// the state's velocity.
+pub fn predict_state(
+    model: Option<&crate::plan::PlanModel>,
+    x: nalgebra::DVector<f64>,
+    u_mps: [f64; 2],
+    lead_s: f64,
+) -> nalgebra::DVector<f64> {
+    let Some(m) = model.filter(|m| m.nx() == x.len() && m.nu() == 2) else {
+        return x;
+    };
+    let steps = (lead_s.max(0.0) / m.step_s()).round() as usize;
+    let u = nalgebra::DVector::from_column_slice(&u_mps);
+    (0..steps).fold(x, |s, _| m.propagate(&s, &u))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_braking_drone_is_predicted_braking_not_coasting() {
+        let v = crate::vehicle::VehicleParams::default();
+        let g = crate::vehicle::FirmwareGains::default();
+        let fine = crate::plan::PlanModel::crazyflie(&v, &g, 0.01).expect("model");
+        // At 0.6 m/s along x, level, told to stop (reference 0): 0.1 s later it is slower
+        // and short of where coasting would take it.
+        let x = nalgebra::DVector::from_column_slice(&[0.0, 0.0, 0.6, 0.0, 0.0, 0.0]);
+        let p = predict_state(Some(&fine), x.clone(), [0.0; 2], 0.1);
+        assert!(p[2] < 0.55, "velocity {:.3} m/s", p[2]);
+        assert!(p[0] > 0.0 && p[0] < 0.06 - 0.002, "x {:.4} m", p[0]);
+        // Told to keep 0.6 m/s it coasts; no lead, no change; no model, no change.
+        let c = predict_state(Some(&fine), x.clone(), [0.6, 0.0], 0.1);
+        assert!((c[0] - 0.06).abs() < 0.002 && (c[2] - 0.6).abs() < 0.01);
+        assert_eq!(predict_state(Some(&fine), x.clone(), [0.0; 2], 0.0), x);
+        assert_eq!(predict_state(None, x.clone(), [0.0; 2], 0.1), x);
+    }
 
     #[test]
     fn the_fastest_delivery_sets_the_offset_and_the_age_follows() {

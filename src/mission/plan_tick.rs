@@ -18,6 +18,17 @@ impl Mission {
         }
         let offboard_model = self.planner.model().nx()
             == crate::model::offboard_loop::OFFBOARD_PLANNING_STATES.len();
+        // The on-board planning model at the control step, for the latency prediction.
+        let fine = if self.profile.mpc.latency_compensation && !offboard_model {
+            crate::plan::PlanModel::crazyflie(
+                &self.profile.vehicle,
+                &self.profile.firmware,
+                super::runner::CONTROL_PERIOD_S,
+            )
+            .ok()
+        } else {
+            None
+        };
         let inputs: Vec<AgentInput> = (0..self.slots.len())
             .filter_map(|i| {
                 let s = &self.slots[i];
@@ -33,8 +44,13 @@ impl Mission {
                 } else {
                     0.0
                 };
-                let position_m =
-                    super::latency::predict_position(st.position_m, st.velocity_mps, lead);
+                // Off board the position is moved on at the estimated velocity; on board
+                // the whole state is predicted below.
+                let position_m = if offboard_model {
+                    super::latency::predict_position(st.position_m, st.velocity_mps, lead)
+                } else {
+                    st.position_m
+                };
                 // The mode's planning state: off board the reference-point errors too.
                 let x = if offboard_model {
                     crate::model::OffboardPlanningModel::state_from_measurement(
@@ -44,13 +60,20 @@ impl Mission {
                         s.velocity_ref.position_m(),
                     )
                 } else {
-                    crate::model::PlanningModel::state_from_measurement(
+                    let x = crate::model::PlanningModel::state_from_measurement(
                         position_m,
                         st.velocity_mps,
                         st.attitude_rad[0],
                         st.attitude_rad[1],
                         st.attitude_rad[2],
-                    )
+                    );
+                    // On board: the whole state over the lead through the firmware's loop
+                    // (6.9) at the control step, driven by the velocity reference in force
+                    // meanwhile (the last command sent), so a drone braking or turning is
+                    // predicted as one, not as coasting at its (old) estimate's velocity
+                    // (`latency`).
+                    let u = s.plan_cmd.unwrap_or([0.0; 2]);
+                    super::latency::predict_state(fine.as_ref(), x, u, lead)
                 };
                 Some(AgentInput {
                     drone: i,

@@ -194,6 +194,18 @@ pub fn mission(seed: u64, uri: impl Fn(usize) -> String) -> Profile {
         .expect("the soak's generated missions are valid profiles")
 }
 
+/// `CFSWARM_SOAK_RECORD=DIR` records each `sim://` flight into DIR (estimates, truth,
+/// setpoints, plans: `cfswarm review FILE --csv OUT` exports them); unset, nothing is recorded.
+fn record_if_asked(opts: &mut MissionOptions) {
+    match std::env::var_os("CFSWARM_SOAK_RECORD").filter(|d| !d.is_empty()) {
+        Some(dir) => {
+            opts.record = true;
+            opts.record_dir = dir.into();
+        }
+        None => opts.record = false,
+    }
+}
+
 /// `CFSWARM_SOAK_VERBOSE=1` prints each flight's progress lines.
 fn verbose() -> bool {
     std::env::var_os("CFSWARM_SOAK_VERBOSE").is_some_and(|v| v != "0")
@@ -281,7 +293,7 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     let names: Vec<String> = p.drones.iter().map(|d| d.name.clone()).collect();
     let mut opts = MissionOptions::from_profile(&p);
     opts.virtual_time = true;
-    opts.record = false;
+    record_if_asked(&mut opts);
     opts.run_kind = "soak".into();
     opts.toc_cache = DiskTocCache::disabled();
     let (fleet_tx, fleet_rx) = tokio::sync::oneshot::channel();

@@ -53,13 +53,13 @@ pub mod scenario;
 mod sparse;
 
 pub use config::{ArenaBounds, Formulation, MpcConfig, SolverKind};
+pub use cputime::ThreadCpuClock;
 pub use model::{PlanCost, PlanModel};
 pub use offline::{OfflineOptions, OfflineReport, run_offline};
 pub use outcome::{
     AgentPlan, AgentTimings, Fallback, FallbackKind, PlanOutcome, PlanStatus, Residual, Separation,
     Timings,
 };
-pub use cputime::ThreadCpuClock;
 pub use planner::{AgentRequest, Clock, PlanObstacle, PlanRequest, Planner, WallClock};
 pub use scenario::Scenario;
 
