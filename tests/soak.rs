@@ -19,6 +19,8 @@ fn three_seeds_through_the_lossy_radio() {
             r.radio_ack_rate.is_some_and(|a| a < 0.999),
             "loss shows in the ack rate"
         );
+        let (t, a, b) = r.min_true_at.clone().expect("the true minimum is placed");
+        assert!(a != b && t > 0.0 && t <= r.flight_s, "{}", r.line());
     }
 }
 

@@ -84,6 +84,8 @@ pub struct SoakRun {
     pub min_estimated_m: Option<f64>,
     /// Smallest true separation (the simulator's truth, sampled every 10 ms), m.
     pub min_true_m: f64,
+    /// When (s since the mission started) and between which drones the true minimum was.
+    pub min_true_at: Option<(f64, String, String)>,
     /// Targets reached / targets in the mission, summed over drones.
     pub targets: (u64, u64),
     /// Radio transactions acknowledged / sent (`sim` only).
@@ -103,7 +105,7 @@ impl SoakRun {
     pub fn line(&self) -> String {
         let f = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
         format!(
-            "seed {:3}  {} drones  {}  est. min {} m  true min {:.3} m ({:.0} % Δ)  targets {}/{}  \
+            "seed {:3}  {} drones  {}  est. min {} m  true min {:.3} m ({:.0} % Δ{})  targets {}/{}  \
              radio ack {}  retries {}  {:.0} s flown in {:.1} s{}",
             self.seed,
             self.drones,
@@ -111,6 +113,9 @@ impl SoakRun {
             f(self.min_estimated_m, 3),
             self.min_true_m,
             100.0 * self.min_true_m / DELTA_M,
+            self.min_true_at
+                .as_ref()
+                .map_or(String::new(), |(t, a, b)| format!(", {a}–{b} at {t:.1} s")),
             self.targets.0,
             self.targets.1,
             f(self.radio_ack_rate.map(|a| 100.0 * a), 1) + "%",
@@ -211,28 +216,63 @@ fn verbose() -> bool {
     std::env::var_os("CFSWARM_SOAK_VERBOSE").is_some_and(|v| v != "0")
 }
 
-fn min_pair_m(states: &[TruthState]) -> f64 {
-    let mut min = f64::INFINITY;
+/// The smallest true pair distance seen, m, when (s since the sampler started) and between
+/// which drones (indices into the sampled list).
+#[derive(Clone, Copy, Debug)]
+struct TrueMin {
+    m: f64,
+    at: Option<(f64, usize, usize)>,
+}
+
+impl TrueMin {
+    fn new() -> Arc<Mutex<Self>> {
+        Arc::new(Mutex::new(Self {
+            m: f64::INFINITY,
+            at: None,
+        }))
+    }
+    fn get(min: &Mutex<Self>) -> Self {
+        *min.lock().unwrap_or_else(|e| e.into_inner())
+    }
+    /// The time and the names of the pair, for the report.
+    fn named(&self, names: &[String]) -> Option<(f64, String, String)> {
+        let (t, i, j) = self.at?;
+        Some((t, names.get(i)?.clone(), names.get(j)?.clone()))
+    }
+}
+
+fn min_pair_m(states: &[Option<TruthState>]) -> Option<(f64, usize, usize)> {
+    let mut min: Option<(f64, usize, usize)> = None;
     for i in 0..states.len() {
         for j in i + 1..states.len() {
-            let (a, b) = (states[i].position_m, states[j].position_m);
+            let (Some(a), Some(b)) = (&states[i], &states[j]) else {
+                continue;
+            };
+            let (a, b) = (a.position_m, b.position_m);
             let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-            min = min.min(d);
+            if min.is_none_or(|m| d < m.0) {
+                min = Some((d, i, j));
+            }
         }
     }
     min
 }
 
-/// Sample the truth of `truth()` every 10 ms into the minimum pair distance.
+/// Sample the truth of `truth()` (one entry per drone, in profile order) every 10 ms into
+/// the minimum pair distance, timed from `t0` (the mission's start).
 fn spawn_sampler(
-    truth: impl Fn() -> Vec<TruthState> + Send + 'static,
-    min: Arc<Mutex<f64>>,
+    truth: impl Fn() -> Vec<Option<TruthState>> + Send + 'static,
+    min: Arc<Mutex<TrueMin>>,
+    t0: tokio::time::Instant,
 ) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         loop {
-            let d = min_pair_m(&truth());
-            if let Ok(mut m) = min.lock() {
-                *m = m.min(d);
+            if let Some((d, i, j)) = min_pair_m(&truth())
+                && let Ok(mut m) = min.lock()
+                && d < m.m
+            {
+                m.m = d;
+                m.at = Some((t0.elapsed().as_secs_f64(), i, j));
             }
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
@@ -243,7 +283,7 @@ fn judge(
     seed: u64,
     drones: usize,
     outcome: headless::HeadlessOutcome,
-    min_true_m: f64,
+    (min_true_m, min_true_at): (f64, Option<(f64, String, String)>),
     radio: Option<(f64, f64)>,
     flight_s: f64,
     wall_s: f64,
@@ -273,6 +313,7 @@ fn judge(
         failures,
         min_estimated_m: r.min_separation.as_ref().map(|m| m.3),
         min_true_m,
+        min_true_at,
         targets,
         radio_ack_rate: radio.map(|r| r.0),
         radio_retries: radio.map(|r| r.1),
@@ -300,11 +341,13 @@ pub async fn run_sim(seed: u64) -> SoakRun {
     let t0 = tokio::time::Instant::now();
     let flight = tokio::spawn(headless::fly_with(p, opts, verbose(), Some(fleet_tx)));
     let fleet = fleet_rx.await.expect("the mission hands over its fleet");
-    let min = Arc::new(Mutex::new(f64::INFINITY));
+    let min = TrueMin::new();
     let f2 = fleet.clone();
+    let sampled = names.clone();
     let sampler = spawn_sampler(
-        move || names.iter().filter_map(|n| f2.truth(n)).collect(),
+        move || sampled.iter().map(|n| f2.truth(n)).collect(),
         min.clone(),
+        t0,
     );
     let outcome = flight.await.expect("the flight task completes");
     tokio::time::sleep(Duration::from_secs(1)).await;
@@ -318,12 +361,12 @@ pub async fn run_sim(seed: u64) -> SoakRun {
         });
     let radio = (c.0 > 0).then(|| (c.1 as f64 / c.0 as f64, c.2 as f64 / c.1.max(1) as f64));
     fleet.shutdown();
-    let min_true = *min.lock().unwrap_or_else(|e| e.into_inner());
+    let min_true = TrueMin::get(&min);
     judge(
         seed,
         n,
         outcome,
-        min_true,
+        (min_true.m, min_true.named(&names)),
         radio,
         t0.elapsed().as_secs_f64(),
         wall.elapsed().as_secs_f64(),
@@ -362,12 +405,14 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
     opts.run_kind = "soak".into();
     opts.toc_cache = DiskTocCache::disabled();
     let handles: Vec<_> = servers.iter().map(|s| s.drones[0].0.clone()).collect();
-    let min = Arc::new(Mutex::new(f64::INFINITY));
-    let sampler = spawn_sampler(
-        move || handles.iter().map(|h| h.truth_now()).collect(),
-        min.clone(),
-    );
+    let names: Vec<String> = p.drones.iter().map(|d| d.name.clone()).collect();
+    let min = TrueMin::new();
     let t0 = tokio::time::Instant::now();
+    let sampler = spawn_sampler(
+        move || handles.iter().map(|h| Some(h.truth_now())).collect(),
+        min.clone(),
+        t0,
+    );
     // A run that never ends is a failed run, not a hung soak: a mission of a few tens of
     // seconds has this long to finish (a wait without a bound somewhere under real-time
     // loss was seen; see the README's Known limits).
@@ -383,7 +428,8 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
                 UDP_RUN_LIMIT.as_secs()
             )],
             min_estimated_m: None,
-            min_true_m: *min.lock().unwrap_or_else(|e| e.into_inner()),
+            min_true_m: TrueMin::get(&min).m,
+            min_true_at: TrueMin::get(&min).named(&names),
             targets: (0, 0),
             radio_ack_rate: None,
             radio_retries: None,
@@ -394,12 +440,12 @@ pub async fn run_udp(seed: u64) -> std::io::Result<SoakRun> {
     tokio::time::sleep(Duration::from_secs(1)).await;
     sampler.abort();
     drop(servers);
-    let min_true = *min.lock().unwrap_or_else(|e| e.into_inner());
+    let min_true = TrueMin::get(&min);
     Ok(judge(
         seed,
         n,
         outcome,
-        min_true,
+        (min_true.m, min_true.named(&names)),
         None,
         t0.elapsed().as_secs_f64(),
         wall.elapsed().as_secs_f64(),
