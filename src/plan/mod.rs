@@ -53,6 +53,7 @@ pub mod scenario;
 mod sparse;
 
 pub use config::{ArenaBounds, Formulation, MpcConfig, SolverKind};
+pub use cputime::ThreadCpuClock;
 pub use model::{PlanCost, PlanModel};
 pub use offline::{OfflineOptions, OfflineReport, run_offline};
 pub use outcome::{
