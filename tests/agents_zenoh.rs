@@ -8,7 +8,7 @@
 //!   ≥ 0.95 Δ) — while a second process subscribes to the live topics and validates every
 //!   message against its MCAP schema, and an impostor publishes plans for cf1 (wrong token,
 //!   and the right token under another agent's name): both refused and logged, cf1 flies on.
-//! - One agent killed mid-flight: its drones hold, then land; the others finish.
+//! - One agent killed mid-flight: its drones fly their last plans on to rest, then land; the others finish.
 //! - A duplicate agent for a drone is refused; an unreachable endpoint is an error naming it.
 //!
 //! The flights run one at a time (a lock): three at once would not keep real-time deadlines
@@ -497,7 +497,6 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
 /// the flight on the live topics meanwhile and, when the console goes, its summary must tell
 /// the same story as the console's.
 #[test]
-#[ignore = "flaky: passed 4 of 6 runs (0.429–0.435 m), but one idle run came to 0.029 m between two surviving drones (cf2–cf9 at 11.0 s, just after the silent drones began landing and left the roster) and one at load 10 to 0.298 m; the first silent period is covered, the roster change at landing is not (README, Known limits)"]
 fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
     let _one = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
     let mut f = start("agents-kill");

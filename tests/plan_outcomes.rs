@@ -349,3 +349,96 @@ fn every_planner_flies_round_a_fixed_obstacle_and_reaches_the_target() {
     let err = planner.plan(&req).expect_err("wrong radius count");
     assert!(err.to_string().contains("obstacle 0"), "{err}");
 }
+
+/// A drone that leaves the planned set (it lands) makes a new planner for the others: that
+/// planner carries on the plans they fly (`Planner::carry_over`). Given the same agents it
+/// answers as the planner that made the plans would have; given a subset, its fallback is
+/// their plan shifted, not a hold.
+#[test]
+fn a_new_agent_set_carries_on_the_plans_its_drones_fly() {
+    let m = model();
+    for solver in [SolverKind::Centralised, SolverKind::Corridors] {
+        let config = MpcConfig {
+            delay_compensation: false,
+            ..config(solver)
+        };
+        // Three drones swapping round a triangle: every pair meets in the middle.
+        let starts = [[0.0, 0.0], [1.5, 0.0], [0.75, 1.3]];
+        let targets = [starts[1], starts[2], starts[0]];
+        let mut original = Planner::new(&config, m.clone(), 3).expect("planner");
+        let mut req = request(&m, &starts, &targets, 0.35);
+        let mut last = None;
+        for _ in 0..6 {
+            let out = original.plan(&req).expect("request");
+            assert!(out.is_usable(), "{solver}: {:?}", out.status);
+            for (i, a) in req.agents.iter_mut().enumerate() {
+                a.state = out.agents[i].states[1].clone();
+            }
+            last = Some(out);
+        }
+        let last = last.expect("six calls");
+        let plans: Vec<_> = last.agents.iter().cloned().map(Some).collect();
+
+        // The same three agents: the carried planner's next call is the original's.
+        let mut carried = Planner::new(&config, m.clone(), 3).expect("planner");
+        carried.carry_over(&plans, 0);
+        let want = original.plan(&req).expect("request");
+        let got = carried.plan(&req).expect("request");
+        assert_eq!(got.status, want.status, "{solver}");
+        assert_eq!(
+            got.fallback.kind,
+            FallbackKind::ShiftedPlan { age_steps: 1 }
+        );
+        for (a, b) in got.agents.iter().zip(&want.agents) {
+            for (p, q) in a.positions_m.iter().zip(&b.positions_m) {
+                let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                assert!(d < 1e-6, "{solver}: carried {p:?}, original {q:?}");
+            }
+        }
+        // A fresh planner knows nothing of them: its fallback is a hold.
+        let mut fresh = Planner::new(&config, m.clone(), 3).expect("planner");
+        let cold = fresh.plan(&req).expect("request");
+        assert_eq!(cold.fallback.kind, FallbackKind::HoldPosition, "{solver}");
+
+        // The call for three, flown by drones 2 and 0 only (in that order).
+        let kept = want.keep_agents(&[2, 0]).expect("in range");
+        assert_eq!(
+            kept.agents,
+            vec![want.agents[2].clone(), want.agents[0].clone()]
+        );
+        assert_eq!(
+            kept.commands(),
+            vec![want.commands()[2], want.commands()[0]]
+        );
+        let pair_min = want.agents[0].positions_m[1..]
+            .iter()
+            .zip(&want.agents[2].positions_m[1..])
+            .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+            .fold(f64::INFINITY, f64::min);
+        let sep = kept.min_separation.as_ref().expect("a separation");
+        assert!((sep.distance_m - pair_min).abs() < 1e-12 && sep.agents == (0, 1));
+        assert!(want.keep_agents(&[3]).is_none());
+
+        // Drone 1 leaves: the new planner for drones 0 and 2, one call later (age 1).
+        let mut pair = Planner::new(&config, m.clone(), 2).expect("planner");
+        pair.carry_over(&[plans[0].clone(), plans[2].clone()], 1);
+        let mut two = request(&m, &[starts[0], starts[2]], &[targets[0], targets[2]], 0.35);
+        for (j, i) in [0, 2].into_iter().enumerate() {
+            two.agents[j].state = want.agents[i].states[1].clone();
+        }
+        let out = pair.plan(&two).expect("request");
+        assert!(out.is_usable(), "{solver}: {:?}", out.status);
+        assert_eq!(
+            out.fallback.kind,
+            FallbackKind::ShiftedPlan { age_steps: 2 },
+            "{solver}: {}",
+            out.fallback.reason
+        );
+        // Shifted two steps, the carried plan is where the drones are (they flew it).
+        for (j, i) in [0, 2].into_iter().enumerate() {
+            let u = plans[i].as_ref().unwrap().inputs[2];
+            let c = out.fallback.commands[j];
+            assert!((u[0] - c[0]).abs() < 1e-12 && (u[1] - c[1]).abs() < 1e-12);
+        }
+    }
+}

@@ -88,6 +88,9 @@ pub struct DroneSlot {
     pub needs_arming: bool,
     /// Since when its motion-capture poses are lost (mission time, s), if they are.
     pub pose_lost_since_s: Option<f64>,
+    /// Landing because its remote agent fell silent: since when the planner has had it as an
+    /// obstacle (the call after its first silent one), mission time, s. Reset by every landing.
+    pub obstacle_since_s: Option<f64>,
 }
 
 impl DroneSlot {
@@ -132,6 +135,7 @@ impl DroneSlot {
             checks: String::new(),
             needs_arming: false,
             pose_lost_since_s: None,
+            obstacle_since_s: None,
         }
     }
 

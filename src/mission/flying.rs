@@ -57,6 +57,13 @@ impl Mission {
                     s.flight,
                     DroneFlight::Landing { .. } | DroneFlight::FirmwareLanding { .. }
                 ) && !self.landing_planned(i),
+                landing_since_s: match s.flight {
+                    DroneFlight::Landing { t0_s, .. }
+                    | DroneFlight::FirmwareLanding { t0_s, .. } => {
+                        s.obstacle_since_s.map_or(t0_s, |t| t.min(t0_s))
+                    }
+                    _ => now_s,
+                },
                 position_m: st.position_m,
                 velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
                 heard_s: s.state_t_s,
@@ -300,6 +307,7 @@ impl Mission {
                             airborne: true,
                             fresh: false,
                             landing: false,
+                            landing_since_s: now_s,
                             position_m: st.position_m,
                             velocity_mps: [st.velocity_mps[0], st.velocity_mps[1]],
                             heard_s: s.state_t_s,

@@ -395,6 +395,7 @@ impl Mission {
         slot.hold_m = [p[0], p[1]];
         slot.target_m = slot.hold_m;
         slot.plan_cmd = None;
+        slot.obstacle_since_s = None;
         self.log_target(i, "land");
         true
     }

@@ -267,7 +267,7 @@ impl Mission {
         for note in &result.notes {
             self.event(EventLevel::Warning, EventKind::Failsafe, None, note.clone());
         }
-        for &i in &result.land {
+        for &(i, silent_s) in &result.land {
             self.event(
                 EventLevel::Warning,
                 EventKind::Failsafe,
@@ -278,6 +278,9 @@ impl Mission {
                 ),
             );
             self.begin_landing(i, now_s);
+            // The planner has had it as an obstacle since its first silent call: plans asked
+            // for since then knew of it (no blind moment when it turns into a landing one).
+            self.slots[i].obstacle_since_s = Some(now_s - silent_s);
         }
         if result.planner_died {
             let flown = flying_on

@@ -34,8 +34,8 @@ use std::time::Duration;
 
 use crate::plan::continuation::{Continuation, ContinuationKind};
 use crate::plan::{
-    AgentRequest, MpcConfig, PlanError, PlanModel, PlanObstacle, PlanOutcome, PlanRequest, Planner,
-    SolverKind,
+    AgentPlan, AgentRequest, MpcConfig, PlanError, PlanModel, PlanObstacle, PlanOutcome,
+    PlanRequest, Planner, SolverKind,
 };
 
 use super::worker::Worker;
@@ -146,8 +146,10 @@ pub struct TickResult {
     /// A planning error (bad request), in words.
     pub error: Option<String>,
     /// Remote agents: drones whose agent has been silent for
-    /// [`super::remote::SILENT_LAND_S`] (held until now): land them.
-    pub land: Vec<usize>,
+    /// [`super::remote::SILENT_LAND_S`] (held until now): land them. With each, how long it
+    /// has been silent, s (since the tick whose outcome first said so; the console has sent it
+    /// to the others as an obstacle from that tick's request on).
+    pub land: Vec<(usize, f64)>,
     /// Remote agents: what the event log should show (refused plans, an agent gone).
     pub notes: Vec<String>,
     /// The period had no usable plan and the drones fly the last plan's checked
@@ -212,6 +214,9 @@ pub struct PlannerLink {
     /// The last usable plan's checked continuation, the drones it was made for (agent
     /// order) and the steps flown since its p(0).
     flown: Option<(Continuation, Vec<usize>, usize)>,
+    /// The last usable plans (drones in agent order, plans, calls since), carried on by a new
+    /// planner when the agent set changes.
+    carry: Option<(Vec<usize>, Vec<AgentPlan>, usize)>,
     /// Periods in a row without a usable plan.
     late_run: u32,
     /// The planner thread died: no new planner is built, the continuation flies.
@@ -239,6 +244,7 @@ impl PlannerLink {
             remote: None,
             silent_since: Default::default(),
             flown: None,
+            carry: None,
             late_run: 0,
             dead: false,
         }
@@ -304,6 +310,7 @@ impl PlannerLink {
         self.busy_until = None;
         self.applied.clear();
         self.flown = None;
+        self.carry = None;
         self.late_run = 0;
         self.dead = false;
     }
@@ -382,108 +389,51 @@ impl PlannerLink {
                 planner_dead: true,
             };
         }
-        if drones != self.agents || self.worker.is_none() {
-            // New agent set: a fresh planner (its shape depends on the number of agents).
-            self.stop();
-            let made = Planner::new(&self.config, self.model.clone(), drones.len()).and_then(|p| {
-                match &self.remote {
-                    Some(r) => p.with_remote(r.clone(), drones.clone()),
-                    None => Ok(p),
-                }
-            });
-            match made {
-                Ok(planner) => {
-                    // Virtual time: the budget and the solver's deadline on the planner
-                    // thread's CPU time, as the compute charged (module docs).
-                    let mut planner = if self.virtual_time {
-                        planner.with_clock(Box::new(crate::plan::ThreadCpuClock::default()))
-                    } else {
-                        planner
-                    };
-                    let panic_next = self.panic_next.clone();
-                    let late_solves = self.late_solves.clone();
-                    let virtual_time = self.virtual_time;
-                    let budget_ms = self.config.time_budget_ms;
-                    self.worker = Some(Worker::spawn("cfswarm-planner", move |req| {
-                        if panic_next.swap(false, Ordering::SeqCst) {
-                            panic!("injected fault: planner panic ({})", super::inject::ENV_VAR);
-                        }
-                        let mut out = planner.plan(&req);
-                        let late = late_solves
-                            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
-                            .is_ok();
-                        if late && let Ok(o) = &mut out {
-                            let extra_ms = super::inject::LATE_EXTRA_MS;
-                            if !virtual_time {
-                                std::thread::sleep(Duration::from_secs_f64(extra_ms * 1e-3));
-                            }
-                            o.timings.total_ms += extra_ms;
-                            o.timings.cpu_ms += extra_ms;
-                            if o.timings.total_ms > budget_ms {
-                                o.status = crate::plan::PlanStatus::TimeBudgetExceeded;
-                                o.reason = Some(format!(
-                                    "took {:.1} ms of a {budget_ms:.1} ms budget (injected)",
-                                    o.timings.total_ms
-                                ));
-                            }
-                        }
-                        out
-                    }));
-                    self.agents = drones.clone();
-                    self.applied = vec![[0.0; 2]; drones.len()];
-                }
-                Err(e) => {
-                    return TickResult {
-                        commands: drones.iter().map(|d| (*d, [0.0; 2])).collect(),
-                        outcome: None,
-                        deadline_missed: false,
-                        planner_died: false,
-                        error: Some(e.to_string()),
-                        land: Vec::new(),
-                        notes: Vec::new(),
-                        fallback: None,
-                        planner_dead: false,
-                    };
-                }
-            }
-        }
-
-        // Collect the result of the request made one period ago.
-        let mut outcome = None;
-        let mut missed = false;
+        // Collect the result of the request made one period ago (for the agents it was made
+        // for), then, if the agent set changed, build the new planner.
         let now = tokio::time::Instant::now();
-        if let (Some((id, asked)), Some(worker)) = (self.pending.take(), self.worker.as_ref()) {
-            let got = if self.virtual_time {
-                let got = worker.wait_for(id, Duration::from_secs(30));
-                // Charge the solve's wall time to the virtual clock (module docs).
-                if let Some(Ok(o)) = &got {
-                    let start = self.busy_until.map_or(asked, |b| b.max(asked));
-                    let compute = Duration::from_secs_f64(compute_ms(o).max(0.0) * 1e-3);
-                    let ready = start + compute;
-                    self.busy_until = Some(ready);
-                    if ready > now {
-                        None // would not have been back by this tick
-                    } else {
-                        got
-                    }
-                } else {
-                    got
-                }
-            } else {
-                match worker.try_take() {
-                    Some((rid, out)) if rid == id => Some(out),
-                    _ => None,
-                }
+        let (mut outcome, missed) = self.collect(now, &mut error);
+        if let Some(o) = outcome.as_ref().filter(|o| o.is_usable()) {
+            self.carry = Some((self.agents.clone(), o.agents.clone(), 0));
+        } else if let Some(c) = &mut self.carry {
+            c.2 += 1;
+        }
+        if drones != self.agents || self.worker.is_none() {
+            // New agent set (its shape depends on the number of agents): a drone that left
+            // (to land) or joined. Corridor agents (here or in agent processes) rest their
+            // safety on what each committed to: the call just collected is still flown by the
+            // drones that stay — when it covers every one of them — and the new planner
+            // carries on the plans they fly ([`Planner::carry_over`]), so every first intent
+            // in the new set is what its drone flies. The centralised and ADMM planners plan
+            // everyone afresh each call and need no memory: a call made for the old set is
+            // not flown (the drones hold one period) and the new planner starts cold.
+            let carries = self.remote.is_some() || self.config.solver == SolverKind::Corridors;
+            let keep: Option<Vec<usize>> = drones
+                .iter()
+                .map(|d| self.agents.iter().position(|a| a == d))
+                .collect();
+            outcome = match (outcome, &keep) {
+                (Some(o), Some(k)) if carries && self.worker.is_some() => o.keep_agents(k),
+                _ => None,
             };
-            match got {
-                Some(Ok(o)) => outcome = Some(o),
-                Some(Err(e)) => {
-                    error = Some(e.to_string());
-                    missed = true;
-                }
-                None => missed = true,
+            if !carries {
+                self.flown = None;
+                self.carry = None;
+                self.late_run = 0;
             }
-            self.calls += 1;
+            if let Err(e) = self.rebuild(&drones) {
+                return TickResult {
+                    commands: drones.iter().map(|d| (*d, [0.0; 2])).collect(),
+                    outcome: None,
+                    deadline_missed: false,
+                    planner_died: false,
+                    error: Some(e),
+                    land: Vec::new(),
+                    notes: Vec::new(),
+                    fallback: None,
+                    planner_dead: false,
+                };
+            }
         }
         if let Some(o) = &outcome {
             self.solve_ms.push(o.timings.total_ms);
@@ -565,8 +515,9 @@ impl PlannerLink {
                 self.silent_since.retain(|d, _| silent.contains(d));
                 for d in silent {
                     let since = *self.silent_since.entry(d).or_insert(now);
-                    if now.duration_since(since).as_secs_f64() >= super::remote::SILENT_LAND_S {
-                        land.push(d);
+                    let silent_s = now.duration_since(since).as_secs_f64();
+                    if silent_s >= super::remote::SILENT_LAND_S {
+                        land.push((d, silent_s));
                     }
                 }
             }
@@ -582,6 +533,125 @@ impl PlannerLink {
             fallback,
             planner_dead: self.dead,
         }
+    }
+
+    /// The result of the request made one period ago, if it is back in time (virtual time:
+    /// its compute charged to the clock, module docs), and whether the deadline was missed.
+    fn collect(
+        &mut self,
+        now: tokio::time::Instant,
+        error: &mut Option<String>,
+    ) -> (Option<PlanOutcome>, bool) {
+        let (Some((id, asked)), Some(worker)) = (self.pending.take(), self.worker.as_ref()) else {
+            return (None, false);
+        };
+        let got = if self.virtual_time {
+            let got = worker.wait_for(id, Duration::from_secs(30));
+            if let Some(Ok(o)) = &got {
+                let start = self.busy_until.map_or(asked, |b| b.max(asked));
+                let compute = Duration::from_secs_f64(compute_ms(o).max(0.0) * 1e-3);
+                let ready = start + compute;
+                self.busy_until = Some(ready);
+                if ready > now {
+                    None // would not have been back by this tick
+                } else {
+                    got
+                }
+            } else {
+                got
+            }
+        } else {
+            match worker.try_take() {
+                Some((rid, out)) if rid == id => Some(out),
+                _ => None,
+            }
+        };
+        self.calls += 1;
+        match got {
+            Some(Ok(o)) => (Some(o), false),
+            Some(Err(e)) => {
+                *error = Some(e.to_string());
+                (None, true)
+            }
+            None => (None, true),
+        }
+    }
+
+    /// A fresh planner on its thread for the agents `drones` (drone indices, agent order),
+    /// carrying on the last usable plans of those drones; the continuation flown and the
+    /// commands in force stay with their drones.
+    fn rebuild(&mut self, drones: &[usize]) -> Result<(), String> {
+        let previous_agents = std::mem::take(&mut self.agents);
+        let previous_applied = std::mem::take(&mut self.applied);
+        self.worker = None;
+        self.pending = None;
+        self.busy_until = None;
+        let mut planner = Planner::new(&self.config, self.model.clone(), drones.len())
+            .and_then(|p| match &self.remote {
+                Some(r) => p.with_remote(r.clone(), drones.to_vec()),
+                None => Ok(p),
+            })
+            .map_err(|e| e.to_string())?;
+        if let Some((planned, plans, age)) = &self.carry {
+            let carried: Vec<Option<AgentPlan>> = drones
+                .iter()
+                .map(|d| {
+                    planned
+                        .iter()
+                        .position(|p| p == d)
+                        .and_then(|j| plans.get(j).cloned())
+                })
+                .collect();
+            planner.carry_over(&carried, *age);
+        }
+        // Virtual time: the budget and the solver's deadline on the planner thread's CPU time,
+        // as the compute charged (module docs).
+        let mut planner = if self.virtual_time {
+            planner.with_clock(Box::new(crate::plan::ThreadCpuClock::default()))
+        } else {
+            planner
+        };
+        let panic_next = self.panic_next.clone();
+        let late_solves = self.late_solves.clone();
+        let virtual_time = self.virtual_time;
+        let budget_ms = self.config.time_budget_ms;
+        self.worker = Some(Worker::spawn("cfswarm-planner", move |req| {
+            if panic_next.swap(false, Ordering::SeqCst) {
+                panic!("injected fault: planner panic ({})", super::inject::ENV_VAR);
+            }
+            let mut out = planner.plan(&req);
+            let late = late_solves
+                .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
+                .is_ok();
+            if late && let Ok(o) = &mut out {
+                let extra_ms = super::inject::LATE_EXTRA_MS;
+                if !virtual_time {
+                    std::thread::sleep(Duration::from_secs_f64(extra_ms * 1e-3));
+                }
+                o.timings.total_ms += extra_ms;
+                o.timings.cpu_ms += extra_ms;
+                if o.timings.total_ms > budget_ms {
+                    o.status = crate::plan::PlanStatus::TimeBudgetExceeded;
+                    o.reason = Some(format!(
+                        "took {:.1} ms of a {budget_ms:.1} ms budget (injected)",
+                        o.timings.total_ms
+                    ));
+                }
+            }
+            out
+        }));
+        self.applied = drones
+            .iter()
+            .map(|d| {
+                previous_agents
+                    .iter()
+                    .position(|a| a == d)
+                    .and_then(|j| previous_applied.get(j).copied())
+                    .unwrap_or([0.0; 2])
+            })
+            .collect();
+        self.agents = drones.to_vec();
+        Ok(())
     }
 
     /// One period without a usable plan: every drone flies its step of the last plan's

@@ -380,8 +380,17 @@ impl Agent<'_> {
         let roster = any.roster.clone();
         let wait_ms = any.wait_ms;
         if roster != self.roster {
-            // A new agent set: fresh agents (the console's planner is new too).
-            self.peers.clear();
+            // A new agent set (a drone left to land, or joined): the agents of the drones that
+            // stay keep their committed plans — what the console is flying them — under their
+            // new numbers; only a drone that left loses its agent.
+            self.peers
+                .retain(|d, peer| match roster.iter().position(|x| x == d) {
+                    Some(index) => {
+                        peer.set_index(index);
+                        true
+                    }
+                    None => false,
+                });
             self.roster = roster.clone();
         }
         for (d, r) in &reqs {
@@ -440,10 +449,10 @@ impl Agent<'_> {
         if inbox.len() < roster.len() {
             self.report.short_periods += 1;
         }
-        // A neighbour not heard this period, whose plan for the last period was heard: it is
-        // silent (its agent died or is late), and the console flies it that plan shifted one
-        // period — plan around exactly that ([`intent_from_plan`]). Older silence is the
-        // console's: it sends the drone as an obstacle.
+        // A neighbour not heard this period, whose plan was heard within the horizon: it is
+        // silent (its agent died or is late), and the console flies it that plan on, shifted
+        // by the periods since — plan around exactly that ([`intent_from_plan`]). The console
+        // also sends it as an obstacle along that path.
         let mut assumed = 0;
         for (index, d) in roster.iter().enumerate() {
             if inbox.contains_key(d) || self.opts.drones.contains(d) {
@@ -452,7 +461,8 @@ impl Agent<'_> {
             let Some((last, plan)) = self.heard_plans.get(d) else {
                 continue;
             };
-            if *last + 1 != seq {
+            let periods = seq.saturating_sub(*last) as usize;
+            if periods == 0 || periods > self.mpc.horizon {
                 continue;
             }
             let [ix, iy] = self.model.position_index();
@@ -462,9 +472,15 @@ impl Agent<'_> {
                     .filter(|s| s.len() > ix.max(iy))
                     .map_or([0.0, 0.0], |s| [s[ix], s[iy]])
             });
-            if let Some(m) =
-                intent_from_plan(self.model, index, seq, plan, target, self.mpc.horizon)
-            {
+            if let Some(m) = intent_from_plan(
+                self.model,
+                index,
+                seq,
+                plan,
+                target,
+                self.mpc.horizon,
+                periods,
+            ) {
                 inbox.insert(d.clone(), m);
                 assumed += 1;
             }

@@ -224,7 +224,7 @@ impl Shared {
                 .map(|(d, _)| d.clone())
                 .collect();
             st.notes.push(format!(
-                "agent {name:?} is gone ({}): its drones hold, then land",
+                "agent {name:?} is gone ({}): its drones fly their last plans on to rest, then land",
                 drones.join(", ")
             ));
         }
@@ -290,22 +290,38 @@ impl RemoteAgents for ZenohAgents {
             .saturating_duration_since(Instant::now())
             .as_secs_f64()
             * 1e3;
-        let mut obstacles: Vec<Obstacle> = call.obstacles.iter().map(Obstacle::from).collect();
-        // A drone whose agent was silent last call flies a hold (braking to rest) that no
-        // other agent hears as an intent: it is an obstacle for them, grown by how far it
-        // may still move while braking (its speed times the step, at most 0.3 m).
+        let obstacles: Vec<Obstacle> = call.obstacles.iter().map(Obstacle::from).collect();
+        let mut silent_obstacles: Vec<(&str, Obstacle)> = Vec::new();
+        // A drone whose agent was silent last call is an obstacle for the others: along the
+        // path it flies if silent again (its last plan, shifted on: `RemoteCall::continuing_m`),
+        // or, with none, where it holds (braking to rest), grown by how far it may still move
+        // while braking (its speed times the step, at most 0.3 m).
         {
             let st = self.shared.state.lock().unwrap_or_else(|e| e.into_inner());
             for (i, name) in names.iter().enumerate() {
-                if st.silent_last.contains(name) && call.s0[i].len() >= 4 {
+                if !st.silent_last.contains(name) {
+                    continue;
+                }
+                if let Some(Some(path)) = call.continuing_m.get(i) {
+                    silent_obstacles.push((
+                        name,
+                        Obstacle {
+                            centre_m: path.clone(),
+                            radius_m: vec![0.0; path.len()],
+                        },
+                    ));
+                } else if call.s0[i].len() >= 4 {
                     let s = &call.s0[i];
                     let speed = s[2].hypot(s[3]);
-                    obstacles.push(Obstacle {
-                        centre_m: vec![[s[0], s[1]]; call.horizon + 1],
-                        radius_m: (0..=call.horizon)
-                            .map(|k| (speed * call.period_s * k as f64).min(0.3))
-                            .collect(),
-                    });
+                    silent_obstacles.push((
+                        name,
+                        Obstacle {
+                            centre_m: vec![[s[0], s[1]]; call.horizon + 1],
+                            radius_m: (0..=call.horizon)
+                                .map(|k| (speed * call.period_s * k as f64).min(0.3))
+                                .collect(),
+                        },
+                    ));
                 }
             }
         }
@@ -317,7 +333,17 @@ impl RemoteAgents for ZenohAgents {
                 s0: call.s0[i].clone(),
                 target_m: call.target_m[i],
                 delta_m: call.delta_m,
-                obstacles: obstacles.clone(),
+                // A late (not dead) agent is not sent its own drone as an obstacle.
+                obstacles: obstacles
+                    .iter()
+                    .cloned()
+                    .chain(
+                        silent_obstacles
+                            .iter()
+                            .filter(|(d, _)| d != name)
+                            .map(|(_, o)| o.clone()),
+                    )
+                    .collect(),
                 wait_ms,
             };
             let bytes = serde_json::to_vec(&req).map_err(|e| PlanError::Network(e.to_string()))?;
@@ -371,7 +397,10 @@ impl RemoteAgents for ZenohAgents {
                     } else {
                         "silent"
                     };
-                    format!("agent {a:?} {gone}: {} hold", ds.join(", "))
+                    format!(
+                        "agent {a:?} {gone}: {} fly their last plans on",
+                        ds.join(", ")
+                    )
                 })
                 .collect::<Vec<_>>()
                 .join("; ")

@@ -210,6 +210,41 @@ impl PlanOutcome {
         self.status.is_usable() && !self.agents.is_empty()
     }
 
+    /// The outcome for a subset of its agents, `keep[j]` = old index of new agent j (a drone
+    /// left the planned set after the call was made): plans, per-agent timings, fallback
+    /// commands and silent agents follow; the plan's minimum separation is taken again over
+    /// the agents kept. `None` if an index is out of range.
+    pub fn keep_agents(&self, keep: &[usize]) -> Option<PlanOutcome> {
+        let n = self.fallback.commands.len();
+        if keep.iter().any(|&i| i >= n) {
+            return None;
+        }
+        let mut o = self.clone();
+        if !self.agents.is_empty() {
+            o.agents = keep
+                .iter()
+                .map(|&i| self.agents.get(i).cloned())
+                .collect::<Option<_>>()?;
+            let positions: Vec<Vec<[f64; 2]>> =
+                o.agents.iter().map(|a| a.positions_m.clone()).collect();
+            o.min_separation = min_separation(&positions);
+        }
+        if self.timings.per_agent.len() == n {
+            o.timings.per_agent = keep
+                .iter()
+                .map(|&i| self.timings.per_agent[i].clone())
+                .collect();
+        }
+        o.fallback.commands = keep.iter().map(|&i| self.fallback.commands[i]).collect();
+        o.silent_agents = keep
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| self.silent_agents.contains(i))
+            .map(|(j, _)| j)
+            .collect();
+        Some(o)
+    }
+
     /// The command for every agent: the plan's first input if usable, else the fallback.
     pub fn commands(&self) -> Vec<[f64; 2]> {
         if self.is_usable() {

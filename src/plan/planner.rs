@@ -121,13 +121,8 @@ enum Backend {
     Distributed(AdmmNetwork),
     Corridors(CorridorNetwork),
     /// Corridor agents in other processes ([`super::remote`]): (the door, drone indices in
-    /// agent order, calls made, agents silent in the last call).
-    Remote(
-        std::sync::Arc<dyn RemoteAgents>,
-        Vec<usize>,
-        u64,
-        Vec<usize>,
-    ),
+    /// agent order, calls made).
+    Remote(std::sync::Arc<dyn RemoteAgents>, Vec<usize>, u64),
 }
 
 /// The multi-agent MPC planner.
@@ -206,7 +201,7 @@ impl Planner {
                 self.agents
             )));
         }
-        self.backend = Backend::Remote(remote, drones, 0, Vec::new());
+        self.backend = Backend::Remote(remote, drones, 0);
         Ok(self)
     }
 
@@ -227,6 +222,59 @@ impl Planner {
     /// The cost weights in use (with the terminal weight).
     pub fn cost(&self) -> &PlanCost {
         &self.cost
+    }
+
+    /// A new planner for a changed agent set (a drone left to land, or joined) carries on what
+    /// the drones fly: `plans[i]` is agent i's plan from the old planner's last usable call,
+    /// made `age_calls` calls before the last one (0: the plan the last call returned), `None`
+    /// for a drone that had none. With every agent's plan it is the previous plan (the shifted
+    /// nominal of the first linearisation, the fallback); corridor agents take theirs as their
+    /// committed plan, so their first intents are what their drones fly. Plans that do not fit
+    /// the model are skipped.
+    pub fn carry_over(&mut self, plans: &[Option<AgentPlan>], age_calls: usize) {
+        let n_h = self.config.horizon;
+        let nu = self.model.nu();
+        let fits = |p: &AgentPlan| {
+            p.states.len() == n_h + 1
+                && p.inputs.len() == n_h
+                && nu == 2
+                && p.states.iter().all(|x| x.len() == self.model.nx())
+                && p.states
+                    .iter()
+                    .flatten()
+                    .chain(p.inputs.iter().flatten())
+                    .all(|v| v.is_finite())
+        };
+        let trajectories: Vec<Option<Trajectory>> = (0..self.agents)
+            .map(|i| {
+                let p = plans.get(i)?.as_ref().filter(|p| fits(p))?;
+                Some(Trajectory {
+                    states: p
+                        .states
+                        .iter()
+                        .map(|x| DVector::from_column_slice(x))
+                        .collect(),
+                    inputs: p
+                        .inputs
+                        .iter()
+                        .map(|u| DVector::from_column_slice(u))
+                        .collect(),
+                })
+            })
+            .collect();
+        if let Backend::Corridors(net) = &mut self.backend {
+            for (i, t) in trajectories.iter().enumerate() {
+                if let Some(t) = t {
+                    net.adopt(i, t.clone(), age_calls);
+                }
+            }
+        }
+        if trajectories.iter().all(Option::is_some) {
+            self.previous = Some(Previous {
+                trajectories: trajectories.into_iter().flatten().collect(),
+                age_calls,
+            });
+        }
     }
 
     /// Forgets the previous plan (a new mission, or agents moved by hand).
@@ -322,12 +370,25 @@ impl Planner {
                 });
                 run.trajectories
             }
-            Backend::Remote(remote, drones, calls, silent_last) => {
+            Backend::Remote(remote, drones, calls) => {
                 *calls += 1;
                 // Back within 90 % of the budget: the answer is flown, not late.
                 let wait_s = (self.config.time_budget_ms * 0.9 * 1e-3
                     - (self.clock.now_s() - t_start))
                     .max(0.0);
+                // The last call's plans, if that call was usable (what was flown then).
+                let last_usable = self
+                    .previous
+                    .as_ref()
+                    .filter(|p| p.age_calls == 0 && p.trajectories.len() == self.agents)
+                    .map(|p| &p.trajectories);
+                let continuing: Vec<Option<Trajectory>> = (0..self.agents)
+                    .map(|i| {
+                        last_usable
+                            .and_then(|t| t.get(i))
+                            .map(|t| super::corridor::shift_plan(&self.model, t))
+                    })
+                    .collect();
                 let call = RemoteCall {
                     call: *calls,
                     drones: drones.clone(),
@@ -339,15 +400,15 @@ impl Planner {
                         + std::time::Duration::from_secs_f64(wait_s),
                     horizon: n_h,
                     period_s: self.config.period_s,
+                    continuing_m: continuing
+                        .iter()
+                        .map(|t| {
+                            t.as_ref()
+                                .map(|t| t.states.iter().map(|s| self.model.position(s)).collect())
+                        })
+                        .collect(),
                 };
                 let answers = remote.solve(&call)?;
-                // The last call's plans, if that call was usable (what was flown then).
-                let last_usable = self
-                    .previous
-                    .as_ref()
-                    .filter(|p| p.age_calls == 0 && p.trajectories.len() == self.agents)
-                    .map(|p| &p.trajectories);
-                let was_silent = std::mem::take(silent_last);
                 let mut trajectories = Vec::with_capacity(self.agents);
                 let mut failed = Vec::new();
                 let mut relaxed: Option<f64> = None;
@@ -375,22 +436,22 @@ impl Planner {
                             trajectories.push(flown.clone().expect("checked above"));
                         }
                         (Some(p), None) if p.status == RemoteStatus::Failed => failed.push(i),
-                        _ if !was_silent.contains(&i)
-                            && let Some(last) = last_usable.and_then(|t| t.get(i)) =>
-                        {
-                            // Silent for the first period after a usable plan: fly that plan
-                            // shifted one period, which is the intent the agent would have
-                            // sent and what the other agents assume of it when they do not
-                            // hear it (`remote::intent_from_plan`): the planes the others
-                            // keep still hold against where this drone really goes.
+                        _ if let Some(Some(on)) = continuing.get(i) => {
+                            // Silent after a usable plan: fly what it committed to, shifted
+                            // one period — the intent the agent would have sent, and what the
+                            // other agents assume of it when they do not hear it
+                            // (`remote::intent_from_plan`), so the planes they keep still hold
+                            // against where this drone really goes. Silent on, the plan runs
+                            // to its end and then brakes to rest along its path (the shift's
+                            // zero-input tail), where the drone lands.
                             outcome.silent_agents.push(i);
                             outcome.timings.per_agent.push(AgentTimings::default());
-                            trajectories.push(super::corridor::shift_plan(&self.model, last));
+                            trajectories.push(on.clone());
                         }
                         _ => {
-                            // Silent again (or a malformed plan, or no usable plan before):
-                            // hold — the free response from s(0), braking to rest. The console
-                            // makes it an obstacle for the others from the next period on.
+                            // Silent with no usable plan before (or a malformed plan): hold —
+                            // the free response from s(0), braking to rest. The console makes
+                            // it an obstacle for the others from the next period on.
                             outcome.silent_agents.push(i);
                             outcome.timings.per_agent.push(AgentTimings::default());
                             let mut states = vec![s.clone()];
@@ -406,7 +467,6 @@ impl Planner {
                     }
                 }
                 outcome.iterations = 1;
-                *silent_last = outcome.silent_agents.clone();
                 outcome.timings.solve_ms =
                     max_over(&outcome.timings.per_agent, |t| t.prediction_ms);
                 if !failed.is_empty() {

@@ -44,6 +44,10 @@ pub struct RemoteCall {
     /// Horizon N, steps, and period T, s.
     pub horizon: usize,
     pub period_s: f64,
+    /// Per agent, the positions p(0..=N) it flies if its agent is silent in this call: its
+    /// last flown plan shifted one period (`None`: it has none, and holds — brakes to rest
+    /// from s(0)). The door sends a silent drone to the others as an obstacle along this path.
+    pub continuing_m: Vec<Option<Vec<[f64; 2]>>>,
 }
 
 /// What an agent's plan said about how it was found.
@@ -78,8 +82,8 @@ pub struct RemotePlan {
     /// … of this many.
     pub expected: usize,
     /// Of the intents it did not hear, this many it planned around as the neighbour's last
-    /// plan shifted one period ([`intent_from_plan`]): what the console flies a drone whose
-    /// agent falls silent.
+    /// plan shifted on by the periods since ([`intent_from_plan`]): what the console flies a
+    /// drone whose agent falls silent.
     #[serde(default)]
     pub assumed: usize,
 }
@@ -112,11 +116,13 @@ impl RemotePlan {
     }
 }
 
-/// The intent a drone *would* have sent for the period after `plan`'s: its plan shifted one
-/// period (the corridor intent rule, [`super::corridor`]). This is also exactly what the
-/// console flies a drone whose agent is silent in a period after a usable plan
-/// ([`super::Planner`]), so the agents that did not hear the silent drone's intent plan
-/// around where it really goes, and both sides of every plane still agree.
+/// The intent a drone *would* have sent `periods` periods (≥ 1) after `plan`'s: its plan
+/// shifted that many periods (the corridor intent rule, [`super::corridor`], applied while it
+/// is silent). This is also exactly what the console flies a drone whose agent falls silent
+/// after a usable plan ([`super::Planner`]): the plan it committed to, on to its end, then
+/// braking to rest along its path, as (6.9) with zero velocity input — so the agents that do
+/// not hear the silent drone plan around where it really goes, and both sides of every plane
+/// still agree.
 pub fn intent_from_plan(
     model: &PlanModel,
     from: usize,
@@ -124,9 +130,12 @@ pub fn intent_from_plan(
     plan: &RemotePlan,
     target_m: [f64; 2],
     horizon: usize,
+    periods: usize,
 ) -> Option<CorridorMessage> {
-    let t = plan.trajectory(model, horizon)?;
-    let shifted = super::corridor::shift_plan(model, &t);
+    let mut shifted = plan.trajectory(model, horizon)?;
+    for _ in 0..periods.max(1) {
+        shifted = super::corridor::shift_plan(model, &shifted);
+    }
     Some(CorridorMessage {
         from,
         period,
@@ -171,6 +180,20 @@ impl CorridorPeer {
             model: model.clone(),
             index,
         })
+    }
+
+    /// Its place in the call's agent order.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// A new agent order (a drone of the flight left or joined): the agent keeps its committed
+    /// plan — what its drone is flying — and only its number changes, so the first intent in
+    /// the new order is still the plan the console flies and the planes the neighbours build
+    /// against it still hold (the corridor scheme's induction, [`super::corridor`]).
+    pub fn set_index(&mut self, index: usize) {
+        self.index = index;
+        self.agent.set_id(index);
     }
 
     /// Phase 1: the intent to broadcast, from start state `s0` towards `target_m`.
@@ -242,12 +265,17 @@ mod tests {
     use super::*;
     use crate::plan::{AgentRequest, PlanRequest, Planner};
 
+    /// Positions p(0..=N), m.
+    type Path = Vec<[f64; 2]>;
+
     /// Two corridor peers answering like agent processes would; agent 1 falls silent from
     /// call `silent_from` on. Keeps every plan it sent (what the other agents hear).
     struct TwoPeers {
         peers: Mutex<Vec<CorridorPeer>>,
         silent_from: u64,
         sent: Mutex<Vec<Vec<Option<RemotePlan>>>>,
+        /// What each call said the drones fly if silent.
+        continuing: Mutex<Vec<Vec<Option<Path>>>>,
     }
 
     impl RemoteAgents for TwoPeers {
@@ -263,6 +291,10 @@ mod tests {
                 plans.push((i != 1 || call.call < self.silent_from).then_some(plan));
             }
             self.sent.lock().unwrap().push(plans.clone());
+            self.continuing
+                .lock()
+                .unwrap()
+                .push(call.continuing_m.clone());
             Ok(RemoteAnswers {
                 plans,
                 silent_reason: Some("agent \"b\" silent: cf2 hold".into()),
@@ -271,7 +303,48 @@ mod tests {
     }
 
     #[test]
-    fn a_silent_agents_drone_flies_exactly_the_intent_the_others_assume_then_holds() {
+    fn a_renumbered_peer_keeps_its_committed_plan() {
+        let profile = crate::profile::Profile::embedded_default().unwrap();
+        let (mpc, model) = crate::net::setup::planning(&profile).unwrap();
+        let n_h = mpc.horizon;
+        // Agent 2 of three, flying towards x = 2 m next to agent 1 (agent 0 has left).
+        let mut peer = CorridorPeer::new(2, &model, &mpc).unwrap();
+        let s0 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let own = peer.intent(1, &s0, [2.0, 0.0]).unwrap();
+        let other = CorridorPeer::new(1, &model, &mpc)
+            .unwrap()
+            .intent(1, &[0.0, 0.6, 0.0, 0.0, 0.0, 0.0], [2.0, 0.6])
+            .unwrap();
+        let plan = peer.plan(1, &[own, other], 0.33, &[], 2).unwrap();
+        assert_eq!(plan.status, RemoteStatus::Solved);
+        // The roster changes: it is agent 1 now. Its next intent is its plan shifted, sent
+        // under its new number — what a neighbour that did not hear it would assume.
+        peer.set_index(1);
+        assert_eq!(peer.index(), 1);
+        let s1: Vec<f64> = plan.states[1].clone();
+        let next = peer.intent(2, &s1, [2.0, 0.0]).unwrap();
+        assert_eq!(next.from, 1);
+        let assumed = intent_from_plan(&model, 1, 2, &plan, [2.0, 0.0], n_h, 1).unwrap();
+        assert_eq!(next.intent_m.len(), assumed.intent_m.len());
+        for (a, b) in next.intent_m.iter().zip(&assumed.intent_m) {
+            assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 1e-12, "{a:?} vs {b:?}");
+        }
+        // It was moving: a fresh agent would have sent a brake from s1 instead.
+        let fresh = CorridorPeer::new(1, &model, &mpc)
+            .unwrap()
+            .intent(2, &s1, [2.0, 0.0])
+            .unwrap();
+        let apart = fresh.intent_m[n_h][0] - next.intent_m[n_h][0];
+        assert!(
+            apart.abs() > 0.05,
+            "fresh {:?} vs kept {:?}",
+            fresh.intent_m[n_h],
+            next.intent_m[n_h]
+        );
+    }
+
+    #[test]
+    fn a_silent_agents_drone_flies_its_plan_on_exactly_as_the_others_assume_then_rests() {
         let profile = crate::profile::Profile::embedded_default().unwrap();
         let (mpc, model) = crate::net::setup::planning(&profile).unwrap();
         let n_h = mpc.horizon;
@@ -282,6 +355,7 @@ mod tests {
             peers: Mutex::new(peers),
             silent_from: 3,
             sent: Mutex::new(Vec::new()),
+            continuing: Mutex::new(Vec::new()),
         });
         let mut planner = Planner::new(&mpc, model.clone(), 2)
             .unwrap()
@@ -293,7 +367,7 @@ mod tests {
             vec![0.0, 0.6, 0.0, 0.0, 0.0, 0.0],
         ];
         let mut outcomes = Vec::new();
-        for _ in 0..4 {
+        for _ in 0..(n_h + 3) {
             let req = PlanRequest {
                 agents: (0..2)
                     .map(|i| AgentRequest {
@@ -312,32 +386,48 @@ mod tests {
             outcomes.push(out);
         }
         let sent = remote.sent.lock().unwrap();
-        // Call 3 (index 2): agent 1's first silent period. It flies its call-2 plan shifted,
-        // which is what `intent_from_plan` tells the other agents.
-        assert_eq!(outcomes[2].silent_agents, vec![1]);
+        let paths = remote.continuing.lock().unwrap();
+        // From call 3 (index 2) on, agent 1 is silent. In the j-th silent period it flies its
+        // call-2 plan shifted j periods, which is what `intent_from_plan` tells the other
+        // agents, and the door was told that path (to send it as an obstacle).
         let last = sent[1][1].as_ref().expect("agent 1 answered call 2");
-        let assumed = intent_from_plan(&model, 1, 3, last, [2.0, 0.6], n_h).unwrap();
-        assert_eq!(assumed.intent_m.len(), n_h + 1);
-        for (k, (flown, told)) in outcomes[2].agents[1]
-            .positions_m
-            .iter()
-            .zip(&assumed.intent_m)
-            .enumerate()
-        {
-            let d = (flown[0] - told[0]).hypot(flown[1] - told[1]);
-            assert!(d < 1e-12, "step {k}: flown {flown:?}, assumed {told:?}");
+        for (c, out) in outcomes.iter().enumerate().skip(2) {
+            assert_eq!(out.silent_agents, vec![1], "call {}", c + 1);
+            let assumed =
+                intent_from_plan(&model, 1, c as u64 + 1, last, [2.0, 0.6], n_h, c - 1).unwrap();
+            assert_eq!(assumed.intent_m.len(), n_h + 1);
+            let told = paths[c][1].as_ref().expect("a path for the silent drone");
+            for (k, (flown, assumed)) in out.agents[1]
+                .positions_m
+                .iter()
+                .zip(&assumed.intent_m)
+                .enumerate()
+            {
+                let d = (flown[0] - assumed[0]).hypot(flown[1] - assumed[1]);
+                assert!(
+                    d < 1e-12,
+                    "call {} step {k}: flown {flown:?}, assumed {assumed:?}",
+                    c + 1
+                );
+                let d = (flown[0] - told[k][0]).hypot(flown[1] - told[k][1]);
+                assert!(
+                    d < 1e-12,
+                    "call {} step {k}: the door was told {:?}",
+                    c + 1,
+                    told[k]
+                );
+            }
         }
-        // It was moving: the shifted plan is not a hold.
+        // It was moving: the shifted plan is not a hold …
         let moving = outcomes[2].agents[1].inputs[0][0].abs() > 1e-3;
         assert!(moving, "{:?}", outcomes[2].agents[1].inputs);
-        // Call 4: silent again, so it holds (zero input from s(0)); the others get it as an
-        // obstacle from the console.
-        assert_eq!(outcomes[3].silent_agents, vec![1]);
+        // … and once the whole committed plan is flown (N periods) it brakes to rest along its
+        // path: zero velocity references from there on.
+        let end = &outcomes[n_h + 2].agents[1];
         assert!(
-            outcomes[3].agents[1]
-                .inputs
-                .iter()
-                .all(|u| u[0] == 0.0 && u[1] == 0.0)
+            end.inputs.iter().all(|u| u[0] == 0.0 && u[1] == 0.0),
+            "{:?}",
+            end.inputs
         );
     }
 }

@@ -111,6 +111,7 @@ fn main() {
             deadline: t0 + Duration::from_secs_f64(mpc.time_budget_ms * 0.9e-3),
             horizon: mpc.horizon,
             period_s: mpc.period_s,
+            continuing_m: vec![None; names.len()],
         };
         let answers = agents.solve(&call).expect("solve");
         let dt = t0.elapsed().as_secs_f64() * 1e3;

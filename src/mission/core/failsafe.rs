@@ -210,6 +210,9 @@ pub struct LostDrone {
     drift_for_s: Option<f64>,
     /// Its fall from where it was last seen with the motors off, s.
     fall_s: f64,
+    /// From when the planner has it as an obstacle, s; `None`: from when it went stale
+    /// (`last_heard_s` + the stale-telemetry limit).
+    known_from_s: Option<f64>,
 }
 
 impl LostDrone {
@@ -248,6 +251,17 @@ impl LostDrone {
             down_at_s,
             drift_for_s,
             fall_s,
+            known_from_s: None,
+        }
+    }
+
+    /// The same drone, known to the planner as an obstacle from `t_s` (a drone that began
+    /// landing then: heard all along, it is an obstacle from the moment it stopped being
+    /// planned, not from a staleness it never had).
+    pub fn known_from(self, t_s: f64) -> Self {
+        Self {
+            known_from_s: Some(t_s),
+            ..self
         }
     }
 
@@ -286,7 +300,8 @@ impl LostDrone {
 
     /// When the others learnt that it cannot be planned with: it went stale, s.
     pub fn known_s(&self, cfg: &FailsafeConfig) -> f64 {
-        self.last_heard_s + cfg.stale_telemetry_s
+        self.known_from_s
+            .unwrap_or(self.last_heard_s + cfg.stale_telemetry_s)
     }
 
     /// Still a possible obstacle at `now_s`.
@@ -419,8 +434,10 @@ pub struct LinkedDrone {
     pub airborne: bool,
     /// Its estimate is fresh (within `stale_telemetry_s`).
     pub fresh: bool,
-    /// Landing on the host or on the firmware: no planner agent any more.
+    /// Landing on the host or on the firmware: no planner agent any more …
     pub landing: bool,
+    /// … since then, s (mission time; read only when `landing`).
+    pub landing_since_s: f64,
     /// Its last estimate: position m, horizontal velocity m/s, heard at s.
     pub position_m: [f64; 3],
     pub velocity_mps: [f64; 2],
@@ -444,7 +461,7 @@ pub fn linked_obstacle(d: &LinkedDrone, now_s: f64) -> Option<LostDrone> {
     } else {
         (d.heard_s, d.velocity_mps, d.held_mps)
     };
-    Some(LostDrone::new(
+    let o = LostDrone::new(
         d.drone,
         d.position_m,
         velocity,
@@ -452,7 +469,14 @@ pub fn linked_obstacle(d: &LinkedDrone, now_s: f64) -> Option<LostDrone> {
         heard_s,
         d.last_setpoint_s.max(heard_s),
         None,
-    ))
+    );
+    // Seen and landing: an obstacle since it stopped being planned. Unseen: since it went
+    // stale (its last estimate + the limit), whatever it was doing.
+    Some(if d.fresh {
+        o.known_from(d.landing_since_s)
+    } else {
+        o
+    })
 }
 
 /// In the blind moment (plans made before an obstacle was known are held): a drone within
@@ -771,6 +795,7 @@ mod tests {
             heard_s: 9.95,
             held_mps: [0.4, 0.0],
             last_setpoint_s: 9.99,
+            landing_since_s: 9.8,
         };
         assert!(linked_obstacle(&d, 10.0).is_none(), "a planner agent");
         assert!(
@@ -791,6 +816,23 @@ mod tests {
         let landing = linked_obstacle(&LinkedDrone { landing: true, ..d }, 10.0).unwrap();
         assert_eq!(landing.held_mps, [0.0; 2]);
         assert!((landing.reach_m(10.0, &c) - c.lost_level_out_m).abs() < 1e-12);
+        // A landing drone is an obstacle since its landing began (9.8 s): a plan asked for
+        // after that knew it (the planner had it as an obstacle), one asked before did not —
+        // however recently it was heard.
+        let o = Obstacle::of(landing);
+        assert!(plan_predates(9.85, 0.1, &o, &c));
+        assert!(!plan_predates(9.95, 0.1, &o, &c));
+        // Landing but unseen: from when it went stale, as any unseen drone.
+        let unseen = linked_obstacle(
+            &LinkedDrone {
+                landing: true,
+                fresh: false,
+                ..d
+            },
+            10.3,
+        )
+        .unwrap();
+        assert!((unseen.known_s(&c) - (9.95 + c.stale_telemetry_s)).abs() < 1e-12);
         // A plan asked for before the drone went stale may cross it; one asked after may not.
         let o = Obstacle::of(stale);
         let known = 9.95 + c.stale_telemetry_s;

@@ -107,6 +107,22 @@ impl CorridorAgent {
         self.committed = None;
     }
 
+    /// The agent's place in a new agent set (a drone left or joined): its committed plan stays,
+    /// so its next intent is still the plan its drone flies.
+    pub(crate) fn set_id(&mut self, id: usize) {
+        self.id = id;
+    }
+
+    /// Takes `plan` as the committed plan, made `age_calls` periods before the last one (a
+    /// new agent set carries on what its drone flies: [`super::super::Planner::carry_over`]).
+    pub(crate) fn adopt(&mut self, plan: Trajectory, age_calls: usize) {
+        let mut t = plan;
+        for _ in 0..age_calls {
+            t = shift(&self.model, &t);
+        }
+        self.committed = Some(t);
+    }
+
     /// Phase 1 of a period: take the start state and target, and return the intent to send.
     pub(crate) fn intent(
         &mut self,

@@ -108,6 +108,13 @@ impl CorridorNetwork {
         }
     }
 
+    /// Agent `i` carries on `plan` as its committed plan ([`CorridorAgent::adopt`]).
+    pub(crate) fn adopt(&mut self, i: usize, plan: Trajectory, age_calls: usize) {
+        if let Some(a) = self.agents.get_mut(i) {
+            a.adopt(plan, age_calls);
+        }
+    }
+
     /// One period from the start states `s0` towards `refs`.
     pub(crate) fn solve(
         &mut self,
