@@ -5,6 +5,10 @@
 //! solution is the optimum without separation and keeps it, so it is globally optimal), at
 //! the linearisation cap, or when another QP would not fit in the time budget.
 //!
+//! When the first nominal is the shifted previous plan and the QP is large (a crowd, see
+//! [`REAL_TIME_ROWS`]), the call stops after its first plan that keeps Δ (a real-time
+//! iteration: the linearisation goes on in the next call).
+//!
 //! Rows are generated lazily. A (pair, step) can only need a row if the agents can meet at
 //! that step at all ([`may_meet`] on the free responses with the model's exact reach); of
 //! those, only the ones whose nominal comes within Δ + [`NEAR_M`] get a row. Every other
@@ -42,6 +46,23 @@ use super::qp::QpStatus;
 /// that comes closer than Δ in a solution gets its row then: the lazy rows above). 0.1 m
 /// against 0.5 m: plans within 0.2 % of the objective, a third of the p99 call time.
 pub(crate) const NEAR_M: f64 = 0.1;
+/// Over the last this many steps of the horizon the near margin grows by [`TAIL_STEP_M`] per
+/// step (k = N − 2, N − 1, N: +0.1, +0.2, +0.3 m at N = 10). The nominal's tail is the least
+/// reliable part of it (the shifted plan's last step is its last state coasting), and the
+/// lazy re-solves were the tail's: in the 50-agent ring's crowd a QP moved p(N − 1) and p(N)
+/// 0.2–0.8 m from the nominal, and nearly every row-less (pair, step) it brought under Δ sat
+/// at k = N − 1 or N, each costing a full second solve (80–130 ms there).
+pub(crate) const TAIL_STEPS: usize = 3;
+/// A call linearised around the shifted previous plan stops after its first plan when its QP
+/// holds at least this many separation rows (the real-time iteration in
+/// [`CentralSolver::solve`]). Row count, not measured time, so that a plan does not depend on
+/// the machine's load: the seed's three-agent scenarios (≤ 30 rows) iterate as before, the
+/// crowds of 25 and 50 agents (200–900 rows, 25–130 ms per QP) take one QP per call.
+/// Measured (`cfswarm plan --generate ring:M --mpc 200|280 --solver centralised`, test
+/// build, load ≈ 5): ring:50 CPU per call p99 106 ms at 200 rows, 113 at 100, 147 at 0.
+const REAL_TIME_ROWS: usize = 200;
+/// See [`TAIL_STEPS`], m per step.
+pub(crate) const TAIL_STEP_M: f64 = 0.1;
 /// A solution this close to its nominal is a fixed point of the linearisation, m.
 const FIXED_POINT_M: f64 = 1e-6;
 /// A separation row with more slack than this at the solution does not bind, m (interior-point
@@ -428,7 +449,15 @@ impl CentralSolver {
                     .collect();
                 self.next_change_is_small(&call, &rows_set, &new_nominal, &next_on, objective)
             };
-            if converged || !binding || moved <= FIXED_POINT_M || settled() {
+            // Linearised around the shifted previous plan, a QP of [`REAL_TIME_ROWS`] rows or
+            // more is the call's answer (the real-time iteration
+            // of Diehl, Bock and Schlöder, SIAM J. Control Optim. 43(5), 2005): its plan keeps
+            // Δ like any other iterate (the rows are conservative and every row-less
+            // (pair, step) was checked above), and the next call linearises around it, so the
+            // iterations of Section 6.1 continue across calls instead of within one. Smaller
+            // QPs (a few agents) still iterate to the ε test within the call.
+            let real_time = from_previous && rows_on.len() >= REAL_TIME_ROWS;
+            if real_time || converged || !binding || moved <= FIXED_POINT_M || settled() {
                 run.status = if res.status == QpStatus::Inaccurate {
                     PlanStatus::SolvedInaccurate
                 } else {

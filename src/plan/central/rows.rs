@@ -8,7 +8,9 @@ use super::super::collision::{PairGeometry, linearise_pair};
 use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Trajectory};
 use super::super::planner::Clock;
 use super::super::qp::QpStatus;
-use super::{Built, Call, CentralSolver, RECOVERY_REACH_SHARE, VIOLATION_M};
+use super::{
+    Built, Call, CentralSolver, RECOVERY_REACH_SHARE, TAIL_STEP_M, TAIL_STEPS, VIOLATION_M,
+};
 
 impl CentralSolver {
     pub(super) fn qp(&mut self) -> Result<&mut Box<dyn HorizonQp>, PlanError> {
@@ -18,18 +20,21 @@ impl CentralSolver {
             .ok_or_else(|| PlanError::Setup("centralised QP missing".into()))
     }
 
-    /// Reachable (pair, step)s whose nominal agents are within Δ + `margin_m`.
+    /// Reachable (pair, step)s whose nominal agents are within Δ + `margin_m`, widened by
+    /// [`TAIL_STEP_M`] per step over the last [`TAIL_STEPS`] steps of the horizon.
     pub(super) fn near_rows(
         &self,
         call: &Call,
         nominal: &[Vec<[f64; 2]>],
         margin_m: f64,
     ) -> Vec<SepRow> {
+        let n_h = self.config.horizon;
         call.reachable
             .iter()
             .filter(|r| {
                 let (a, b) = (nominal[r.i][r.k], nominal[r.j][r.k]);
-                (a[0] - b[0]).hypot(a[1] - b[1]) < call.delta_m + margin_m
+                let tail_m = TAIL_STEP_M * (r.k + TAIL_STEPS).saturating_sub(n_h) as f64;
+                (a[0] - b[0]).hypot(a[1] - b[1]) < call.delta_m + margin_m + tail_m
             })
             .copied()
             .collect()
