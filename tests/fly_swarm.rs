@@ -2,12 +2,12 @@
 //! Crazyflies with sensor noise on: take off, swap the three drones across the arena (all
 //! paths cross the centre), fly home, land — with the centralised MPC and with the
 //! decentralised ADMM on-board, and with the centralised MPC off-board (host LQR tracking the
-//! plan's states; and, `[mpc] offboard_loop_model`, planned with the off-board loop's own
-//! model and flown by its velocity inputs). Checks the separation (estimated and true), that
-//! every drone reached every formation target, that every drone is down with its motors
-//! off, that the MCAP log reads back with the same figures the flight printed, and that the
-//! loop model keeps at least the tracking scheme's margin to Δ (issue 15 asks the on-board
-//! margin within 5 mm: printed, not met — README, Known limits).
+//! plan's states, their tilt rate fed forward; and, `[mpc] offboard_loop_model`, planned with
+//! the off-board loop's own model and flown by its velocity inputs). Checks the separation
+//! (estimated and true), that every drone reached every formation target, that every drone
+//! is down with its motors off, that the MCAP log reads back with the same figures the
+//! flight printed, and that off board (tracking, and on the loop model) keeps the on-board
+//! margin to Δ within 5 mm on the estimate (issue 15).
 
 mod common;
 
@@ -164,12 +164,17 @@ fn sim3_swap_centralised_onboard_and_offboard() {
         "sim-3 minimum separation, estimated / true: on-board {:.3} / {:.3} m, off-board tracking {:.3} / {:.3} m, off-board loop model {:.3} / {:.3} m",
         on.0, on.1, track.0, track.1, looped.0, looped.1
     );
-    assert!(
-        looped.0 >= track.0 - 0.002,
-        "the loop model's margin {:.3} m against tracking's {:.3} m",
-        looped.0,
-        track.0
-    );
+    // Issue 15: off board (the default, tracking the plan) keeps the on-board margin to Δ
+    // within 5 mm on the estimate (the true one ≥ 0.95 Δ is asserted per flight); the
+    // opt-in loop model too.
+    for (name, m) in [("tracking", track), ("loop model", looped)] {
+        assert!(
+            m.0 >= on.0 - 0.005,
+            "off board ({name}) {:.3} m against on board {:.3} m",
+            m.0,
+            on.0
+        );
+    }
 }
 
 #[test]

@@ -15,8 +15,9 @@
 //! firmware integrates it into a yaw-angle setpoint. Feed-forward thrust is mg/(cos φ cos θ),
 //! i.e. (4.5) with the tilt's loss of vertical thrust compensated.
 //!
-//! Driven by the planner, the reference is either the plan's state (the mission's default)
-//! or, with `[mpc] offboard_loop_model`, a reference point integrating the planner's velocity
+//! Driven by the planner, the reference is either the plan's state (the mission's default:
+//! position, velocity, tilt and tilt rate, the last as rate feed-forward u_ref, so that
+//! u = u_ref − K δs and a trajectory of (4.7a) is followed with δs = 0) or, with `[mpc] offboard_loop_model`, a reference point integrating the planner's velocity
 //! input ([`VelocityReference`]); [`planning_model`] is the planning model of that loop
 //! ([`crate::model::offboard_loop`]).
 //!
@@ -61,6 +62,9 @@ pub struct Reference {
     /// Attitude feed-forward [roll, pitch], rad, in the estimator's Euler convention: zero
     /// to hover; a planned trajectory's tilt (the attitude its accelerations need).
     pub attitude_rad: [f64; 2],
+    /// Attitude-rate feed-forward [roll, pitch], rad/s (Euler-angle rates): zero to hover; a
+    /// planned trajectory's tilt rate, the input (4.7a) needs to follow its tilt.
+    pub attitude_rate_radps: [f64; 2],
 }
 
 /// Outcome of one tick.
@@ -209,7 +213,7 @@ impl VelocityReference {
             position_m: [p[0], p[1], z_m],
             yaw_rad,
             velocity_mps: [v[0], v[1], 0.0],
-            attitude_rad: [0.0; 2],
+            ..Default::default()
         }
     }
 }
@@ -281,6 +285,7 @@ impl OffboardLqr {
             .chain(&reference.position_m)
             .chain(&reference.velocity_mps)
             .chain(&reference.attitude_rad)
+            .chain(&reference.attitude_rate_radps)
             .chain([&reference.yaw_rad, &dt_s])
             // Finite and physically possible (so no product below can overflow).
             .all(|v| v.is_finite() && v.abs() < 1e6);
@@ -320,7 +325,12 @@ impl OffboardLqr {
         let tilt = (roll.cos() * pitch.cos()).max(0.5);
         let thrust_raw = self.weight_n / tilt + du[0];
         // Euler-rate commands → body rates for roll/pitch via ω = T(ψ) ψ̇ (4.2).
-        let (d_roll, d_pitch, d_yaw) = (du[1], du[2], du[3]);
+        // Plus the reference's tilt rates: u = u_ref − K δs along a planned trajectory.
+        let (d_roll, d_pitch, d_yaw) = (
+            du[1] + reference.attitude_rate_radps[0],
+            du[2] + reference.attitude_rate_radps[1],
+            du[3],
+        );
         let (sr, cr, sp, cp) = (roll.sin(), roll.cos(), pitch.sin(), pitch.cos());
         let raw = [
             thrust_raw,
@@ -445,5 +455,67 @@ mod tests {
             OffboardLqr::new(&VehicleParams::default(), &cfg),
             Err(ControlError::HoverOutsideBounds { .. })
         ));
+    }
+    /// A trajectory of the hover model (4.7a) driven by a pitch rate u_ref(t): with its tilt
+    /// rate fed forward the LQR follows it with δs = 0 from the start (only the thrust's
+    /// tilt compensation and the rate mapping are not linear); without, the tilt lags and
+    /// so does the position.
+    #[test]
+    fn rate_feed_forward_follows_a_hover_model_trajectory() {
+        let v = VehicleParams::default();
+        let cfg = LqrConfig::default();
+        let hover = hover_model(&v);
+        let dt = cfg.period_s();
+        let sub = 10;
+        let u_ref = |t: f64| 0.3 * (std::f64::consts::PI * t).cos(); // rad/s
+        let worst_x_error = |feed_forward: bool| {
+            let mut c = OffboardLqr::new(&v, &cfg).unwrap();
+            let (mut s, mut r) = (DVector::<f64>::zeros(9), DVector::<f64>::zeros(9));
+            let mut worst: f64 = 0.0;
+            for n in 0..200 {
+                let t = n as f64 * dt;
+                let reference = Reference {
+                    position_m: [r[h::X], r[h::Y], r[h::Z]],
+                    velocity_mps: [r[h::VX], r[h::VY], r[h::VZ]],
+                    attitude_rad: [r[h::ROLL], r[h::PITCH]],
+                    attitude_rate_radps: [0.0, if feed_forward { u_ref(t) } else { 0.0 }],
+                    yaw_rad: 0.0,
+                };
+                let meas = Measured {
+                    position_m: [s[h::X], s[h::Y], s[h::Z]],
+                    velocity_mps: [s[h::VX], s[h::VY], s[h::VZ]],
+                    attitude_rad: [s[h::ROLL], s[h::PITCH], s[h::YAW]],
+                };
+                let out = c.step(&meas, &reference, dt);
+                assert_eq!(out.status, OffboardStatus::Tracking);
+                let cmd = out.command;
+                let du = DVector::from_row_slice(&[
+                    cmd.thrust_n - v.hover_thrust_n(),
+                    cmd.roll_rate_radps,
+                    cmd.pitch_rate_radps,
+                    cmd.yaw_rate_radps,
+                ]);
+                let mut ur = DVector::<f64>::zeros(4);
+                ur[h::U_RATE_Y] = u_ref(t);
+                // Both held over the tick (zero-order hold), Euler at dt / sub.
+                for _ in 0..sub {
+                    s += (&hover.a * &s + &hover.b * &du) * (dt / sub as f64);
+                    r += (&hover.a * &r + &hover.b * &ur) * (dt / sub as f64);
+                }
+                worst = worst.max((s[h::X] - r[h::X]).abs());
+            }
+            // The trajectory really moves: 2 s at up to 0.6 m/s.
+            assert!(r[h::X] > 0.5, "x_ref {}", r[h::X]);
+            worst
+        };
+        let (with, without) = (worst_x_error(true), worst_x_error(false));
+        eprintln!(
+            "worst x error over 2 s: {with:.5} m with the rate fed forward, {without:.5} m without"
+        );
+        assert!(with < 1e-3, "with the rate fed forward: {with:.4} m");
+        assert!(
+            without > 5.0 * with,
+            "without {without:.4} m, with {with:.4} m"
+        );
     }
 }

@@ -445,9 +445,10 @@ impl Mission {
     /// `now_s`, at height `z_ref`. While the planner drives the drone: with the off-board
     /// loop's own planning model (`[mpc] offboard_loop_model`), the plan's velocity input for
     /// this period integrated into a reference point ([`crate::control::VelocityReference`]:
-    /// the loop that model describes); otherwise the plan's state interpolated a step ahead —
-    /// position, velocity and tilt, so the LQR tracks the planned trajectory with its
-    /// velocity and attitude as feed-forward. Not driven: the hold point, at rest, level.
+    /// the loop that model describes); otherwise the plan's state interpolated at `now_s` —
+    /// position, velocity, tilt and tilt rate, so the LQR tracks the planned trajectory with
+    /// its velocity, attitude and attitude rate as feed-forward. Not driven: the hold point,
+    /// at rest, level.
     pub(super) fn offboard_reference(
         &mut self,
         i: usize,
@@ -486,21 +487,31 @@ impl Mission {
             };
         }
         let last = states.len() - 1;
-        // One step ahead of the plan's clock: the LQR closes on its reference with a lag of
-        // about a period. Measured on sim-3 off-board (minimum separation, Δ = 0.33 m):
-        // 0.345 m with the lead, 0.336 m without; ten drones 0.342 m against 0.207 m.
-        let f = ((now_s - slot.plan_t0_s) / t + 1.0).clamp(0.0, last as f64);
+        // The plan's state now, with its velocity, tilt and tilt rate as feed-forward: along
+        // the plan's trajectory (4.7a) then holds with δs = 0, so the LQR only corrects what
+        // the plan did not foresee. (Before the tilt rate was fed forward the reference was
+        // taken a period ahead to make up for the lag that leaves; with it that lead runs the
+        // drones ahead of their plans — sim-3 off board, minimum separation estimated / true
+        // (Δ = 0.33 m, README "The planning model of each mode"): 0.320 / 0.301 m with the
+        // lead, 0.351 / 0.348 m without; no rate feed-forward 0.336 / 0.320 m.)
+        let f = ((now_s - slot.plan_t0_s) / t).clamp(0.0, last as f64);
         let k = (f.floor() as usize).min(last - 1);
         let a = f - k as f64;
         let at = |row: usize| states[k][row] * (1.0 - a) + states[k + 1][row] * a;
         let [pitch_w, roll_w] = Pm::TILT.map(at);
+        // The interpolation's slope: the tilt rate the plan flies between its steps.
+        let [pitch_rate_w, roll_rate_w] =
+            Pm::TILT.map(|row| (states[k + 1][row] - states[k][row]) / t);
         // World-frame tilt → body Euler angles at the heading (the inverse of
         // `PlanningModel::state_from_measurement`).
         let (sy, cy) = yaw.sin_cos();
+        let to_body =
+            |pitch_w: f64, roll_w: f64| [sy * pitch_w + cy * roll_w, cy * pitch_w - sy * roll_w];
         Reference {
             position_m: [at(Pm::POSITION[0]), at(Pm::POSITION[1]), z_ref],
             velocity_mps: [at(Pm::VELOCITY[0]), at(Pm::VELOCITY[1]), 0.0],
-            attitude_rad: [sy * pitch_w + cy * roll_w, cy * pitch_w - sy * roll_w],
+            attitude_rad: to_body(pitch_w, roll_w),
+            attitude_rate_radps: to_body(pitch_rate_w, roll_rate_w),
             yaw_rad: yaw,
         }
     }
