@@ -16,9 +16,10 @@
 //! i.e. (4.5) with the tilt's loss of vertical thrust compensated.
 //!
 //! Driven by the planner, the reference is either the plan's state (the mission's default:
-//! position, velocity, tilt and tilt rate, the last as rate feed-forward u_ref, so that
-//! u = u_ref − K δs and a trajectory of (4.7a) is followed with δs = 0) or, with `[mpc] offboard_loop_model`, a reference point integrating the planner's velocity
-//! input ([`VelocityReference`]); [`planning_model`] is the planning model of that loop
+//! position, velocity, tilt, and the tilt rate as input feed-forward u_ref, so that
+//! u = u_ref − K δs and a trajectory of (4.7a) is followed with δs = 0) or, with
+//! `[mpc] offboard_loop_model`, a reference point integrating the planner's velocity input
+//! ([`VelocityReference`]); [`planning_model`] is the planning model of that loop
 //! ([`crate::model::offboard_loop`]).
 //!
 //! LQI (beyond the seed): the state is augmented with ζ = ∫(p − p_ref) dt, which removes

@@ -145,10 +145,11 @@ pub struct MpcConfig {
     pub arena: Option<ArenaBounds>,
     /// Off board, plan with the off-board LQR loop's own model and fly its velocity inputs
     /// through a host reference point (`model::offboard_loop`, `control::VelocityReference`)
-    /// instead of tracking the plan's states on the on-board model (6.9). Off by default:
-    /// it keeps Δ with three drones (sim-3 0.354 m against 0.345 m) but not with ten — the
-    /// larger model overruns the centralised planner's budget and the velocity steps the
-    /// LQR's rate limit (README, Known limits).
+    /// instead of tracking the plan's states (with their tilt rate fed forward) on the
+    /// on-board model (6.9). Off by default: tracking keeps the on-board margin to Δ with
+    /// three and with ten drones, the loop model with three only (sim-10 0.351 m against
+    /// 0.367–0.377 m on board: its larger QP is slower and its predictions stray further in
+    /// the crowd; README, "The planning model of each mode").
     pub offboard_loop_model: bool,
 }
 
