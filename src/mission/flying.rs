@@ -492,8 +492,9 @@ impl Mission {
         // the plan did not foresee. (Before the tilt rate was fed forward the reference was
         // taken a period ahead to make up for the lag that leaves; with it that lead runs the
         // drones ahead of their plans — sim-3 off board, minimum separation estimated / true
-        // (Δ = 0.33 m, README "The planning model of each mode"): 0.320 / 0.301 m with the
-        // lead, 0.351 / 0.348 m without; no rate feed-forward 0.336 / 0.320 m.)
+        // (Δ = 0.33 m, README "The planning model of each mode"): 0.351 / 0.348 m; with the
+        // lead kept as well 0.320 / 0.301 m (measured while making this change); the lead
+        // and no rate feed-forward, as before, 0.336 / 0.320 m.)
         let f = ((now_s - slot.plan_t0_s) / t).clamp(0.0, last as f64);
         let k = (f.floor() as usize).min(last - 1);
         let a = f - k as f64;
