@@ -67,6 +67,10 @@ pub struct DroneSlot {
     /// Off-board: the LQR's reference point while the planner drives the drone by velocity
     /// references (the loop the off-board planning model describes).
     pub velocity_ref: VelocityReference,
+    /// Off-board: the rate commands [roll, pitch] (body, rad/s) passed through the loop's
+    /// lag (`model::offboard_loop::LOOP_LAG_S`) — the rate the drone turns at as the loop
+    /// model has it, known on the host as e is (the telemetry carries no gyro).
+    pub rate_lag_radps: [f64; 2],
     /// Off-board drone handed to the firmware's own controller (stale telemetry).
     pub takeover: bool,
     /// Mission time of the last setpoint sent, s.
@@ -119,6 +123,7 @@ impl DroneSlot {
             trail: VecDeque::new(),
             lqr: None,
             velocity_ref: VelocityReference::default(),
+            rate_lag_radps: [0.0; 2],
             model_check: None,
             model_seen_t_s: f64::NEG_INFINITY,
             model_logged_t_s: f64::NEG_INFINITY,

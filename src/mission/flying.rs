@@ -352,6 +352,21 @@ impl Mission {
                 let (cmd, _ok) =
                     control::send_offboard(&cf, lqr, &map, &st, &reference, CONTROL_PERIOD_S).await;
                 slot.held_mps = [st.velocity_mps[0], st.velocity_mps[1]];
+                if let SetpointCommand::Rates {
+                    roll_rate_rad_s,
+                    pitch_rate_rad_s,
+                    ..
+                } = cmd
+                {
+                    let k = (CONTROL_PERIOD_S / crate::model::offboard_loop::LOOP_LAG_S).min(1.0);
+                    for (w, c) in slot
+                        .rate_lag_radps
+                        .iter_mut()
+                        .zip([roll_rate_rad_s, pitch_rate_rad_s])
+                    {
+                        *w += (c - *w) * k;
+                    }
+                }
                 cmd
             } else {
                 // The blind moment of a new obstacle (see `update_obstacle_hold`): a drone near

@@ -55,12 +55,25 @@ impl Mission {
                 };
                 // The mode's planning state: off board the reference-point errors too.
                 let x = if offboard_model {
-                    crate::model::OffboardPlanningModel::state_from_measurement(
+                    let mut x = crate::model::OffboardPlanningModel::state_from_measurement(
                         position_m,
                         st.velocity_mps,
                         st.attitude_rad,
                         s.velocity_ref.position_m(),
-                    )
+                    );
+                    // The lag states: the rate the drone turns at, as the host's own rate
+                    // commands passed through the model's lag (`DroneSlot::rate_lag_radps`), body
+                    // → world tilt frame at the heading (the inverse of the rotation in
+                    // `offboard_reference`). Started at zero instead, a drone turning hard
+                    // in a crowd was predicted to stop turning: sim-10 off board on the loop
+                    // model kept 0.318–0.351 m (Δ = 0.33 m) against 0.381–0.394 m with it
+                    // (README "The planning model of each mode").
+                    use crate::model::offboard_loop::plan_idx;
+                    let [roll_b, pitch_b] = s.rate_lag_radps;
+                    let (sy, cy) = st.attitude_rad[2].sin_cos();
+                    x[plan_idx::W_PITCH] = sy * roll_b + cy * pitch_b;
+                    x[plan_idx::W_ROLL] = cy * roll_b - sy * pitch_b;
+                    x
                 } else {
                     let x = crate::model::PlanningModel::state_from_measurement(
                         position_m,

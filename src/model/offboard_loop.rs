@@ -225,8 +225,9 @@ impl OffboardPlanningModel {
         out.rows_mut(0, 6).copy_from(&s);
         out[plan_idx::E_X] = e[0];
         out[plan_idx::E_Y] = e[1];
-        // The tilt rates start at zero: the telemetry carries no gyro, and the lag
-        // (`LOOP_LAG_S`) lets a rate the drone still turns at fade within a planning period.
+        // The tilt rates start at zero here: the telemetry carries no gyro. The mission sets
+        // them from its own rate commands passed through the lag (`LOOP_LAG_S`), which it
+        // knows as it knows e; left at zero, a drone turning hard is predicted to stop.
         out
     }
 }

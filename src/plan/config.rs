@@ -146,10 +146,9 @@ pub struct MpcConfig {
     /// Off board, plan with the off-board LQR loop's own model and fly its velocity inputs
     /// through a host reference point (`model::offboard_loop`, `control::VelocityReference`)
     /// instead of tracking the plan's states (with their tilt rate fed forward) on the
-    /// on-board model (6.9). Off by default: tracking keeps the on-board margin to Δ with
-    /// three and with ten drones, the loop model with three only (sim-10 0.351 m against
-    /// 0.367–0.377 m on board: its larger QP is slower and its predictions stray further in
-    /// the crowd; README, "The planning model of each mode").
+    /// on-board model (6.9). Both keep the on-board margin to Δ in sim-3 and sim-10; off by
+    /// default because its 10-state QP takes twice the time, though with ten drones it keeps
+    /// more margin (README, "The planning model of each mode").
     pub offboard_loop_model: bool,
 }
 
