@@ -63,6 +63,10 @@ pub(crate) const TAIL_STEPS: usize = 3;
 const REAL_TIME_ROWS: usize = 200;
 /// See [`TAIL_STEPS`], m per step.
 pub(crate) const TAIL_STEP_M: f64 = 0.1;
+/// The tail is widened only in swarms of this many agents or more: the lazy tail re-solves it
+/// saves are the crowds' (25 and 50 agents); a few agents' QPs are cheap, and widening their
+/// tail only moves their plans (sim-10's off-board margins moved by 15–30 mm with it).
+pub(crate) const TAIL_MIN_AGENTS: usize = 20;
 /// A solution this close to its nominal is a fixed point of the linearisation, m.
 const FIXED_POINT_M: f64 = 1e-6;
 /// A separation row with more slack than this at the solution does not bind, m (interior-point

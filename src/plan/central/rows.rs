@@ -9,7 +9,8 @@ use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, SepRow, Tr
 use super::super::planner::Clock;
 use super::super::qp::QpStatus;
 use super::{
-    Built, Call, CentralSolver, RECOVERY_REACH_SHARE, TAIL_STEP_M, TAIL_STEPS, VIOLATION_M,
+    Built, Call, CentralSolver, RECOVERY_REACH_SHARE, TAIL_MIN_AGENTS, TAIL_STEP_M, TAIL_STEPS,
+    VIOLATION_M,
 };
 
 impl CentralSolver {
@@ -21,7 +22,8 @@ impl CentralSolver {
     }
 
     /// Reachable (pair, step)s whose nominal agents are within Δ + `margin_m`, widened by
-    /// [`TAIL_STEP_M`] per step over the last [`TAIL_STEPS`] steps of the horizon.
+    /// [`TAIL_STEP_M`] per step over the last [`TAIL_STEPS`] steps of the horizon in swarms of
+    /// [`TAIL_MIN_AGENTS`] or more.
     pub(super) fn near_rows(
         &self,
         call: &Call,
@@ -33,7 +35,11 @@ impl CentralSolver {
             .iter()
             .filter(|r| {
                 let (a, b) = (nominal[r.i][r.k], nominal[r.j][r.k]);
-                let tail_m = TAIL_STEP_M * (r.k + TAIL_STEPS).saturating_sub(n_h) as f64;
+                let tail_m = if self.agents >= TAIL_MIN_AGENTS {
+                    TAIL_STEP_M * (r.k + TAIL_STEPS).saturating_sub(n_h) as f64
+                } else {
+                    0.0
+                };
                 (a[0] - b[0]).hypot(a[1] - b[1]) < call.delta_m + margin_m + tail_m
             })
             .copied()
