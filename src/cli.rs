@@ -173,6 +173,12 @@ pub struct WatchArgs {
     /// Screen frame rate, Hz.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
+    /// The flight's Zenoh credentials file (`user:password` lines), if it uses one.
+    #[arg(long, value_name = "FILE")]
+    pub credentials: Option<PathBuf>,
+    /// … and the user this watcher is in it.
+    #[arg(long, default_value = "watch", requires = "credentials")]
+    pub user: String,
 }
 
 #[derive(Debug, Args)]
@@ -478,6 +484,9 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
                     listen: Vec::new(),
                     connect: a.connect,
                     multicast_scouting: false,
+                    credentials: a
+                        .credentials
+                        .map(|file| crate::net::Credentials { file, user: a.user }),
                 },
                 first_wait: std::time::Duration::from_secs_f64(a.wait_s.max(0.0)),
                 summary: a.summary,
@@ -590,6 +599,13 @@ fn fly(args: FlyArgs) -> anyhow::Result<ExitCode> {
                 listen: pick(&args.zenoh_listen, &agents.listen),
                 connect: pick(&args.zenoh_connect, &agents.connect),
                 multicast_scouting: agents.multicast_scouting,
+                credentials: agents
+                    .credentials_file
+                    .clone()
+                    .map(|file| crate::net::Credentials {
+                        file,
+                        user: crate::net::CONSOLE_USER.into(),
+                    }),
             },
             path,
             std::time::Duration::from_secs_f64(
@@ -682,10 +698,19 @@ fn agent(args: AgentArgs) -> anyhow::Result<ExitCode> {
     }
     let (mpc, model) = crate::net::setup::planning(&profile)?;
     let log_dir = crate::places::log_dir(args.log_dir.as_deref(), &profile.record.dir);
+    let name = args
+        .name
+        .unwrap_or_else(|| format!("agent-{}", std::process::id()));
+    let credentials = profile
+        .agents
+        .credentials_file
+        .clone()
+        .map(|file| crate::net::Credentials {
+            file,
+            user: name.clone(),
+        });
     let opts = crate::net::agent::AgentOptions {
-        name: args
-            .name
-            .unwrap_or_else(|| format!("agent-{}", std::process::id())),
+        name,
         drones: args.drones,
         ticket: args
             .ticket
@@ -695,6 +720,7 @@ fn agent(args: AgentArgs) -> anyhow::Result<ExitCode> {
             listen: args.listen,
             connect: pick(&args.connect, &profile.agents.connect),
             multicast_scouting: profile.agents.multicast_scouting,
+            credentials,
         },
         intent_share: 0.4,
         report_every: args.report_every,

@@ -127,9 +127,38 @@ fn profile() -> PathBuf {
     common::profile_path("profiles/sim-10.toml")
 }
 
+/// Writes a flight's credentials file (the user's only) and a copy of sim-10 that uses it.
+fn with_credentials(dir: &Path, users: &[(&str, &str)]) -> (PathBuf, PathBuf) {
+    let file = dir.join("zenoh-users.txt");
+    let lines: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
+    std::fs::write(&file, lines).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let text = std::fs::read_to_string(profile()).unwrap();
+    let copy = dir.join("sim-10.toml");
+    let section = format!(
+        "\n[agents]\ncredentials_file = {:?}\n",
+        file.to_string_lossy()
+    );
+    std::fs::write(&copy, text + &section).unwrap();
+    (file, copy)
+}
+
 /// The console and three agents, started; returns once every agent is planning.
 fn start(tag: &str) -> Flight {
-    let dir = common::temp_dir(tag);
+    start_with(tag, None)
+}
+
+/// … flying `profile_path` instead of sim-10 (a copy of it, e.g. with credentials).
+fn start_with(tag: &str, profile_path: Option<(PathBuf, PathBuf)>) -> Flight {
+    let (dir, profile_path) = match profile_path {
+        Some((dir, p)) => (dir, p),
+        None => (common::temp_dir(tag), profile()),
+    };
+    let profile = || profile_path.clone();
     let ticket = dir.join("sim-10.flight.json");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let mut cmd = bin();
@@ -239,6 +268,7 @@ fn session(endpoint: &str) -> zenoh::Session {
         listen: vec!["tcp/127.0.0.1:0".into()],
         connect: vec![endpoint.into()],
         multicast_scouting: false,
+        credentials: None,
     })
     .expect("a session to the console")
 }
@@ -499,10 +529,27 @@ fn three_agent_processes_fly_sim_10_in_real_time_while_live_topics_validate_and_
 #[test]
 fn an_agent_killed_mid_flight_its_drones_hold_and_land_and_the_others_finish() {
     let _one = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
-    let mut f = start("agents-kill");
+    // This flight authenticates every link (a credentials file: the console, each agent and
+    // the watcher are users in it).
+    let dir = common::temp_dir("agents-kill");
+    let (users, copy) = with_credentials(
+        &dir,
+        &[
+            ("console", "c-8d1f"),
+            ("a1", "a1-55e0"),
+            ("a2", "a2-0b7c"),
+            ("a3", "a3-f41a"),
+            ("watch", "w-9e2d"),
+        ],
+    );
+    let mut f = start_with("agents-kill", Some((dir, copy)));
     let mut watch = bin();
     watch.args(["watch", "sim-10", "--json", "--wait-s", "60", "--connect"]);
     watch.arg(&f.endpoint);
+    watch
+        .arg("--credentials")
+        .arg(&users)
+        .args(["--user", "watch"]);
     let mut watcher = Proc::spawn(watch);
     // In the swap (the formation starts after take-off), kill a2 (cf4, cf5, cf6).
     assert!(
@@ -667,4 +714,99 @@ fn a_second_agent_for_a_drone_is_refused_and_an_unreachable_endpoint_is_named() 
         "{text}"
     );
     drop(first);
+}
+
+/// With a credentials file every link of the flight's network is authenticated: a session
+/// whose user is in the file joins and is heard; one with a wrong password fails to open,
+/// naming the endpoint; one without credentials never reaches the others; a bad file is named
+/// with the line or user at fault.
+#[test]
+fn credentials_keep_a_process_outside_the_file_off_the_flights_network() {
+    use cfswarm::net::{Credentials, Endpoints, open};
+    let dir = common::temp_dir("agents-auth");
+    let (users, _) = with_credentials(&dir, &[("console", "c-31aa"), ("a1", "a1-7f02")]);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let as_user = |file: &Path, user: &str, listen: Vec<String>, connect: Vec<String>| Endpoints {
+        listen,
+        connect,
+        multicast_scouting: false,
+        credentials: Some(Credentials {
+            file: file.to_path_buf(),
+            user: user.into(),
+        }),
+    };
+    let console = open(&as_user(
+        &users,
+        "console",
+        vec![endpoint.clone()],
+        Vec::new(),
+    ))
+    .expect("the console's session");
+    let heard = console
+        .declare_subscriber("cfswarm/auth-test/**")
+        .wait()
+        .unwrap();
+    let hears = |from: &zenoh::Session, what: &str| {
+        // Put until heard (the link may take a moment), for at most 3 s.
+        let until = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < until {
+            from.put("cfswarm/auth-test/x", what).wait().unwrap();
+            while let Ok(Some(s)) = heard.try_recv() {
+                if s.payload().try_to_string().is_ok_and(|p| p == what) {
+                    return true;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    };
+    // In the file: joins and is heard.
+    let agent = open(&as_user(&users, "a1", Vec::new(), vec![endpoint.clone()]))
+        .expect("a user in the file joins");
+    assert!(hears(&agent, "from a1"), "the console did not hear a1");
+    // A wrong password: refused at open, the endpoint named.
+    let other = dir.join("other.txt");
+    std::fs::write(&other, "a1:guessed\n").unwrap();
+    let Err(e) = open(&as_user(&other, "a1", Vec::new(), vec![endpoint.clone()])) else {
+        panic!("a wrong password was let in");
+    };
+    assert!(e.to_string().contains(&endpoint), "{e}");
+    // No credentials: the session opens, but the console never hears it.
+    let outsider = open(&Endpoints {
+        listen: Vec::new(),
+        connect: vec![endpoint.clone()],
+        multicast_scouting: false,
+        credentials: None,
+    })
+    .expect("a plain session opens");
+    assert!(
+        !hears(&outsider, "from nobody"),
+        "an unauthenticated session was heard"
+    );
+    // Bad files: named, with the line or the user at fault.
+    let bad = dir.join("bad.txt");
+    std::fs::write(&bad, "console:c\nno-colon-here\n").unwrap();
+    let e = Credentials {
+        file: bad.clone(),
+        user: "console".into(),
+    }
+    .password()
+    .unwrap_err();
+    let e = e.to_string();
+    assert!(e.contains("bad.txt") && e.contains("line 2"), "{e}");
+    let e = Credentials {
+        file: users.clone(),
+        user: "a9".into(),
+    }
+    .password()
+    .unwrap_err();
+    assert!(e.to_string().contains("\"a9\""), "{e}");
+    let e = Credentials {
+        file: dir.join("missing.txt"),
+        user: "a1".into(),
+    }
+    .password();
+    assert!(e.unwrap_err().to_string().contains("missing.txt"));
+    drop((agent, outsider, console));
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -24,7 +24,9 @@
 //! and writes them, with the endpoints to connect to, to a ticket file readable only by the
 //! user ([`Ticket`]); agents read it. Every agent message carries the token; the console flies
 //! only plans with the token from the drone's own agent, and refuses (and logs) anything
-//! else. Where a Zenoh router is used, its own authentication and access control come on top.
+//! else. With a credentials file (`[agents] credentials_file`, [`Credentials`]) every link
+//! between the flight's processes is authenticated by Zenoh's user-password scheme; where a
+//! Zenoh router is used, its own dictionary and access control come on top.
 //!
 //! **On this host by default**: peer mode, multicast scouting off, the console listening on
 //! `tcp/127.0.0.1:7447`, agents listening on `tcp/127.0.0.1:0` (gossip lets the agents find
@@ -50,6 +52,8 @@ use serde::{Deserialize, Serialize};
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 /// The first chunk of every key.
 pub const ROOT: &str = "cfswarm";
+/// The console's user in a flight's credentials file ([`Credentials`]).
+pub const CONSOLE_USER: &str = "console";
 
 /// Bad input or an unreachable network.
 #[derive(Debug, thiserror::Error)]
@@ -63,6 +67,9 @@ pub enum NetError {
     /// The ticket file cannot be read, written or parsed.
     #[error("flight ticket {path}: {reason}")]
     Ticket { path: PathBuf, reason: String },
+    /// The credentials file cannot be read or has no entry for this process.
+    #[error("zenoh credentials {path}: {reason}")]
+    Credentials { path: PathBuf, reason: String },
     /// A name that cannot be a key chunk, a duplicate agent, an unknown drone.
     #[error("{0}")]
     Refused(String),
@@ -77,6 +84,57 @@ pub struct Endpoints {
     pub connect: Vec<String>,
     /// Multicast scouting of the local network (off unless asked for).
     pub multicast_scouting: bool,
+    /// Zenoh user-password authentication ([`Credentials`]); none: no authentication.
+    #[serde(skip)]
+    pub credentials: Option<Credentials>,
+}
+
+/// Zenoh's user-password authentication for the processes of a flight: one credentials file of
+/// `user:password` lines (Zenoh's dictionary format), shared by the console and its agents —
+/// or the lab router's — and readable only by the lab user. Every session presents its own
+/// user's password from it (the console `console`, an agent its name) and takes the file as
+/// its dictionary, so every link of the flight's network, between any two of its processes,
+/// is authenticated both ways: a process not in the file cannot join (its session fails to
+/// open, naming the endpoint, or it is refused by the others). With a router, the router's
+/// dictionary and access control (which user may put on which key expression) decide.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Credentials {
+    /// The `user:password` file.
+    pub file: PathBuf,
+    /// Which of its users this process is.
+    pub user: String,
+}
+
+impl Credentials {
+    /// This process's password from the file; a clear error naming the file (and line, or
+    /// user) if it cannot be read, a line is not `user:password`, or the user is not in it.
+    pub fn password(&self) -> Result<String, NetError> {
+        let err = |reason: String| NetError::Credentials {
+            path: self.file.clone(),
+            reason,
+        };
+        let text = std::fs::read_to_string(&self.file).map_err(|e| err(e.to_string()))?;
+        let mut found = None;
+        for (n, line) in text.lines().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            match line.split_once(':') {
+                Some((u, p)) if !u.is_empty() && !p.is_empty() => {
+                    if u == self.user {
+                        found = Some(p.to_string());
+                    }
+                }
+                _ => {
+                    return Err(err(format!(
+                        "line {}: expected user:password (both non-empty)",
+                        n + 1
+                    )));
+                }
+            }
+        }
+        found.ok_or_else(|| err(format!("no line for user {:?}", self.user)))
+    }
 }
 
 /// A flight's namespace and identity, as the console made them and the agents read them.
@@ -261,6 +319,25 @@ pub fn open(endpoints: &Endpoints) -> Result<zenoh::Session, NetError> {
         "scouting/multicast/enabled",
         endpoints.multicast_scouting.to_string(),
     )?;
+    if let Some(c) = &endpoints.credentials {
+        let password = c.password()?;
+        let string = |v: &str| serde_json::to_string(v).unwrap_or_else(|_| "\"\"".into());
+        set(&mut config, "transport/auth/usrpwd/user", string(&c.user))?;
+        set(
+            &mut config,
+            "transport/auth/usrpwd/password",
+            string(&password),
+        )?;
+        set(
+            &mut config,
+            "transport/auth/usrpwd/dictionary_file",
+            string(&c.file.to_string_lossy()),
+        )?;
+        // A connect endpoint that refuses the credentials fails the open, with Zenoh's reason,
+        // instead of being retried in the background.
+        set(&mut config, "connect/timeout_ms", "0".into())?;
+        set(&mut config, "connect/exit_on_failure", "true".into())?;
+    }
     zenoh::open(config).wait().map_err(|e| {
         let what = endpoints
             .listen

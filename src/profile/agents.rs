@@ -36,6 +36,10 @@ pub struct AgentsConfig {
     pub multicast_scouting: bool,
     /// How long the console waits for an agent per drone before take-off, s.
     pub wait_s: f64,
+    /// A `user:password` file for Zenoh's authentication ([`crate::net::Credentials`]): the
+    /// console is user `console`, an agent its `--name`. Relative paths are from the working
+    /// directory. None: no authentication (the flight token alone).
+    pub credentials_file: Option<std::path::PathBuf>,
 }
 
 impl Default for AgentsConfig {
@@ -46,6 +50,7 @@ impl Default for AgentsConfig {
             connect: Vec::new(),
             multicast_scouting: false,
             wait_s: 60.0,
+            credentials_file: None,
         }
     }
 }
