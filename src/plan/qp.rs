@@ -70,9 +70,9 @@ pub(crate) struct Qp {
     built_a: Vec<f64>,
     built_b: Vec<f64>,
     dirty: [bool; 4],
-    /// Solution of the last solve (empty before the first).
-    x: Vec<f64>,
-    z: Vec<f64>,
+    /// What [`Qp::x`] and [`Qp::z`] give before the first solve.
+    zeros_x: Vec<f64>,
+    zeros_z: Vec<f64>,
 }
 
 impl Qp {
@@ -119,6 +119,7 @@ impl Qp {
             cones.push(NonnegativeConeT(m - n_eq));
         }
         let (built_a, built_b) = (a.values().to_vec(), b.clone());
+        let zeros_x = vec![0.0; q.len()];
         Ok(Self {
             solver: None,
             settings,
@@ -130,8 +131,8 @@ impl Qp {
             built_a,
             built_b,
             dirty: [false; 4],
-            x: Vec::new(),
-            z: Vec::new(),
+            zeros_x,
+            zeros_z: vec![0.0; m],
         })
     }
 
@@ -144,25 +145,39 @@ impl Qp {
         for (&r, &v) in csc.rowval.iter().zip(&csc.nzval) {
             row_used[r] |= v != 0.0;
         }
-        let mut a_setup = csc.clone();
-        let mut b_setup = self.b.clone();
-        let mut substituted = false;
-        for (n, &r) in csc.rowval.iter().enumerate() {
-            if !row_used[r] && self.built_a[n] != 0.0 {
-                a_setup.nzval[n] = self.built_a[n];
-                b_setup[r] = self.built_b[r];
-                substituted = true;
+        let substituted = csc
+            .rowval
+            .iter()
+            .zip(&self.built_a)
+            .any(|(&r, &v)| !row_used[r] && v != 0.0);
+        let solver = if substituted {
+            let (mut a_setup, mut b_setup) = (csc.clone(), self.b.clone());
+            for (n, &r) in csc.rowval.iter().enumerate() {
+                if !row_used[r] {
+                    a_setup.nzval[n] = self.built_a[n];
+                    b_setup[r] = self.built_b[r];
+                }
             }
-        }
-        let mut solver = DefaultSolver::new(
-            self.p.csc(),
-            &self.q,
-            &a_setup,
-            &b_setup,
-            &self.cones,
-            self.settings.clone(),
-        )
-        .map_err(|e| setup(e.to_string()))?;
+            let cones = &self.cones;
+            DefaultSolver::new(
+                self.p.csc(),
+                &self.q,
+                &a_setup,
+                &b_setup,
+                cones,
+                self.settings.clone(),
+            )
+        } else {
+            DefaultSolver::new(
+                self.p.csc(),
+                &self.q,
+                csc,
+                &self.b,
+                &self.cones,
+                self.settings.clone(),
+            )
+        };
+        let mut solver = solver.map_err(|e| setup(e.to_string()))?;
         if !solver.is_data_update_allowed() {
             return Err(setup(
                 "clarabel changed the problem structure; in-place updates impossible".into(),
@@ -227,8 +242,6 @@ impl Qp {
         let solver = self.solver.insert(solver);
         solver.solve();
         let sol = &solver.solution;
-        self.x.clone_from(&sol.x);
-        self.z.clone_from(&sol.z);
         let status = match sol.status {
             SolverStatus::Solved => QpStatus::Solved,
             SolverStatus::AlmostSolved => QpStatus::Inaccurate,
@@ -243,13 +256,17 @@ impl Qp {
 
     /// The primal solution of the last solve.
     pub(crate) fn x(&self) -> &[f64] {
-        &self.x
+        self.solver
+            .as_ref()
+            .map_or(&self.zeros_x, |s| &s.solution.x)
     }
 
     /// The dual solution of the last solve, one per row (≥ 0 for inequality rows): how much
     /// the optimum would fall per unit increase of that row's b.
     pub(crate) fn z(&self) -> &[f64] {
-        &self.z
+        self.solver
+            .as_ref()
+            .map_or(&self.zeros_z, |s| &s.solution.z)
     }
 
     /// Row `row`'s multiplier from [`Self::z`], 0 before the first solve.
