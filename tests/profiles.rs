@@ -93,6 +93,28 @@ fn cross_field_rules_are_checked() {
 }
 
 #[test]
+fn a_planner_with_its_own_margin_plans_with_it_and_the_others_with_the_flights() {
+    use cfswarm::plan::SolverKind;
+    let p = profile::load_str(
+        "[flight]\nplan_margin_m = 0.08\n[flight.plan_margin_by_solver]\ncentralised = 0.12\n\
+         [[drone]]\nname='a'\nuri='sim://a'\nstart=[0,0]\n",
+        "inline.toml",
+        None,
+    )
+    .unwrap();
+    assert_eq!(p.flight.plan_margin_for(SolverKind::Centralised), 0.12);
+    assert_eq!(p.flight.plan_margin_for(SolverKind::Corridors), 0.08);
+    assert_eq!(p.flight.plan_margin_for(SolverKind::Distributed), 0.08);
+    // sim-25 flies each planner with the margin measured for it (README, "Planning at scale").
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles");
+    let sim25 = profile::load_file(&dir.join("sim-25.toml")).unwrap();
+    assert!(
+        sim25.flight.plan_margin_for(SolverKind::Centralised)
+            > sim25.flight.plan_margin_for(SolverKind::Corridors)
+    );
+}
+
+#[test]
 fn uris_parse_in_profiles() {
     let p = profile::load_str(
         "[[drone]]\nname='a'\nuri='udp://127.0.0.1:19850'\nstart=[0,0]\n",

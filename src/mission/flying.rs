@@ -85,7 +85,11 @@ impl Mission {
     /// keeps clear of it (the obstacle rows) and is flown.
     fn update_obstacle_hold(&mut self, now_s: f64) {
         let obstacles = self.obstacles(now_s);
-        let clearance_m = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let clearance_m = self.profile.flight.safety_radius_m
+            + self
+                .profile
+                .flight
+                .plan_margin_for(self.planner.config().solver);
         let period_s = self.planner.period_s();
         let fs = &self.profile.failsafe;
         let conflict = self.planner_on
@@ -156,7 +160,11 @@ impl Mission {
         } else {
             Vec::new()
         };
-        let clearance_m = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let clearance_m = self.profile.flight.safety_radius_m
+            + self
+                .profile
+                .flight
+                .plan_margin_for(self.planner.config().solver);
         let evade_mps = self.planner.config().u_max_mps;
         for i in 0..self.slots.len() {
             let phase = self.slots[i].flight;

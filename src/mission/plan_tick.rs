@@ -102,7 +102,11 @@ impl Mission {
         }
         // Plan with a buffer above Δ: the drones track their plans with a few centimetres of
         // error, and Δ is the distance they must keep, not the one they plan to.
-        let delta_plan = self.profile.flight.safety_radius_m + self.profile.flight.plan_margin_m;
+        let delta_plan = self.profile.flight.safety_radius_m
+            + self
+                .profile
+                .flight
+                .plan_margin_for(self.planner.config().solver);
         // The obstacles as they may be from the next plan's p(0) over its horizon.
         let t0_s = now_s + self.planner.plan_start_s();
         let (period_s, horizon) = (self.planner.period_s(), self.planner.horizon());

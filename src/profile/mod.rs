@@ -31,7 +31,7 @@ pub use uri::LinkUri;
 
 use crate::config::{ConfigProblem, check_range};
 use crate::control::LqrConfig;
-use crate::plan::MpcConfig;
+use crate::plan::{MpcConfig, SolverKind};
 pub use crate::record::RecordConfig;
 use crate::sim::{FaultConfig, SimConfig};
 use crate::vehicle::{FirmwareGains, VehicleParams};
@@ -239,6 +239,11 @@ pub struct FlightConfig {
     /// The planner keeps the drones Δ + this apart in its plans, m: a buffer for tracking
     /// and estimation error, so the flown separation stays at or above Δ.
     pub plan_margin_m: f64,
+    /// `[flight.plan_margin_by_solver]`: a planner's own margin in place of `plan_margin_m`,
+    /// m. The tracking error a margin must cover depends on the planner: the centralised plans
+    /// pack a crowd at exactly Δ + margin, the corridors leave slack (sim-25 in real time:
+    /// the centralised planner lost Δ at 8 cm, the corridors kept 0.38 m at every margin).
+    pub plan_margin_by_solver: SolverMargins,
     /// Flight height for take-off and formations, m.
     pub height_m: f64,
     /// Take-off duration (floor → height), s.
@@ -268,12 +273,34 @@ pub struct FlightConfig {
     pub model_check_rms_m: f64,
 }
 
+/// Per-planner planning margins, m; a planner without one uses `flight.plan_margin_m`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SolverMargins {
+    pub centralised: Option<f64>,
+    pub distributed: Option<f64>,
+    pub corridors: Option<f64>,
+}
+
+impl FlightConfig {
+    /// The margin `solver` plans with over Δ, m.
+    pub fn plan_margin_for(&self, solver: SolverKind) -> f64 {
+        let own = match solver {
+            SolverKind::Centralised => self.plan_margin_by_solver.centralised,
+            SolverKind::Distributed => self.plan_margin_by_solver.distributed,
+            SolverKind::Corridors => self.plan_margin_by_solver.corridors,
+        };
+        own.unwrap_or(self.plan_margin_m)
+    }
+}
+
 impl Default for FlightConfig {
     fn default() -> Self {
         Self {
             safety_radius_m: 0.33,
             alarm_margin_m: 0.05,
             plan_margin_m: 0.03,
+            plan_margin_by_solver: SolverMargins::default(),
             height_m: 0.5,
             takeoff_s: 2.5,
             land_s: 2.5,
@@ -454,6 +481,17 @@ impl FlightConfig {
             "m",
         );
         check_range(p, "flight.plan_margin_m", self.plan_margin_m, 0.0, 0.5, "m");
+        let own = &self.plan_margin_by_solver;
+        for (key, margin) in [
+            ("centralised", own.centralised),
+            ("distributed", own.distributed),
+            ("corridors", own.corridors),
+        ] {
+            if let Some(m) = margin {
+                let key = format!("flight.plan_margin_by_solver.{key}");
+                check_range(p, &key, m, 0.0, 0.5, "m");
+            }
+        }
         check_range(
             p,
             "flight.model_check_window_s",
