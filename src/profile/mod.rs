@@ -242,7 +242,7 @@ pub struct FlightConfig {
     /// `[flight.plan_margin_by_solver]`: a planner's own margin in place of `plan_margin_m`,
     /// m. The tracking error a margin must cover depends on the planner: the centralised plans
     /// pack a crowd at exactly Δ + margin, the corridors leave slack (sim-25 in real time:
-    /// the centralised planner lost Δ at 8 cm, the corridors kept 0.38 m at every margin).
+    /// the centralised planner lost Δ at 8 cm, the corridors kept 0.345–0.408 m at 8–12 cm).
     pub plan_margin_by_solver: SolverMargins,
     /// Flight height for take-off and formations, m.
     pub height_m: f64,
