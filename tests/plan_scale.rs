@@ -74,3 +74,25 @@ fn the_centralised_planner_flies_a_ten_agent_ring_without_recovering() {
     // Δ can always be met here: a recovery plan would be a wrong answer.
     assert!(!r.statuses.contains_key("recovering"), "{:?}", r.statuses);
 }
+
+/// sim-25's swap as its corridor planner plans it in flight: the 25-agent ring (neighbours 2 ×
+/// 0.33 m apart on the circle), planned at Δ + 8 cm = 0.41 m, u_max 0.7 m/s. The targets are
+/// closer together than 2Δ, so an agent whose target lies beyond a neighbour already parked on
+/// the ring must go round it on the inside. The right-hand detour alone sent two agents to the
+/// outside, where they stayed 1.03 m short for good, also in flight.
+#[test]
+fn corridors_bring_every_agent_home_past_neighbours_parked_closer_than_2_delta() {
+    let mut s = Scenario::generated("ring:25", None).expect("generates");
+    s.delta_m = 0.41;
+    s.mpc.u_max_mps = 0.7;
+    let r = run_offline(
+        &s,
+        &OfflineOptions {
+            solver: Some(SolverKind::Corridors),
+            horizon: None,
+            mpc_steps: Some(200),
+        },
+    )
+    .expect("runs");
+    check("ring:25 at Δ = 0.41 m", &r);
+}

@@ -30,6 +30,9 @@ const BLOCK_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_4;
 const DETOUR_M: f64 = 1.0;
 /// … with its way turned this much to the right, rad (60°).
 const DETOUR_RAD: f64 = std::f64::consts::FRAC_PI_3;
+/// A neighbour whose intent stays within this of its target over the whole horizon is
+/// parked there, m.
+const PARKED_M: f64 = 0.05;
 /// Rebuild the QP when every step needs fewer than capacity / this plane rows.
 const SHRINK_FACTOR: usize = 4;
 
@@ -298,7 +301,8 @@ impl CorridorAgent {
     /// The reference to track this period: the target, unless a neighbour's intent start lies
     /// within [`BLOCK_RANGE_M`] of Δ and within [`BLOCK_ANGLE_RAD`] of the way there; then a
     /// point [`DETOUR_M`] ahead with the way turned [`DETOUR_RAD`] to the right (every agent
-    /// turning right makes a crossing a roundabout, the same sense the planes turn).
+    /// turning right makes a crossing a roundabout, the same sense the planes turn), or to the
+    /// left round a neighbour parked on the right (see the body).
     fn detour(
         &self,
         at: [f64; 2],
@@ -311,18 +315,43 @@ impl CorridorAgent {
         if dist < delta_m {
             return self.reference.clone();
         }
-        let blocked = peers.iter().any(|m| {
-            let q = m.intent_m[0];
-            let d = [q[0] - at[0], q[1] - at[1]];
-            let r = d[0].hypot(d[1]);
-            r < delta_m + BLOCK_RANGE_M
-                && r < dist
-                && (d[0] * way[0] + d[1] * way[1]) > BLOCK_ANGLE_RAD.cos() * r * dist
-        });
-        if !blocked {
+        let blocker = peers
+            .iter()
+            .filter_map(|m| {
+                let q = m.intent_m[0];
+                let d = [q[0] - at[0], q[1] - at[1]];
+                let r = d[0].hypot(d[1]);
+                let on_way = r < delta_m + BLOCK_RANGE_M
+                    && r < dist
+                    && (d[0] * way[0] + d[1] * way[1]) > BLOCK_ANGLE_RAD.cos() * r * dist;
+                on_way.then_some((r, d, m))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((_, d, m)) = blocker else {
             return self.reference.clone();
-        }
-        let (sn, cs) = (-DETOUR_RAD).sin_cos();
+        };
+        // Turn right, unless the nearest blocker is parked (at its target, not moving) on
+        // the right of the way: it will not turn as well, so pass it on its free side. In a
+        // swap whose targets are closer together than 2Δ (sim-25 planning at Δ + 8 cm: 0.66 m
+        // apart on the ring), an agent whose target lies beyond a parked neighbour on the
+        // ring was sent to the outside of the ring by the right turn, and stayed 1 m short
+        // of its target for good (`cfswarm plan` of sim-25's swap at Δ = 0.41 m: two agents).
+        let parked = {
+            let q = m.intent_m[0];
+            let home = (q[0] - m.target_m[0]).hypot(q[1] - m.target_m[1]) < PARKED_M;
+            let still = m
+                .intent_m
+                .iter()
+                .all(|p| (p[0] - q[0]).hypot(p[1] - q[1]) < PARKED_M);
+            home && still
+        };
+        let blocker_right = way[0] * d[1] - way[1] * d[0] < 0.0;
+        let turn_rad = if parked && blocker_right {
+            DETOUR_RAD
+        } else {
+            -DETOUR_RAD
+        };
+        let (sn, cs) = turn_rad.sin_cos();
         let scale = DETOUR_M.min(dist) / dist;
         let aim = [
             at[0] + scale * (cs * way[0] - sn * way[1]),
