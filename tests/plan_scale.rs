@@ -96,3 +96,60 @@ fn corridors_bring_every_agent_home_past_neighbours_parked_closer_than_2_delta()
     .expect("runs");
     check("ring:25 at Δ = 0.41 m", &r);
 }
+
+/// Four agents in a square round the centre of sim-25's swap, each blocked by the next and
+/// each turning right into the one after: where four drones stood for 13 s of a real-time
+/// sim-25 flight (positions from its recording at 12 s, targets its swap formation's;
+/// planned at Δ + 8 cm = 0.41 m, u_max 0.7 m/s). The jam is symmetric, so only the stall
+/// yield (a fixed order: an agent that makes no progress steps off the ways of those that
+/// rank before it) breaks it; without it all four stay 2.7–2.8 m short for the whole 30 s.
+#[test]
+fn corridors_break_a_four_agent_jam_round_the_centre() {
+    let s = Scenario::from_toml_str(
+        r#"
+name = "four-agent jam"
+delta_m = 0.41
+[mpc]
+horizon = 10
+u_max_mps = 0.7
+[[agent]]
+start_m = [0.387, -0.077]
+target_m = [-1.9194, -1.8024]
+[[agent]]
+start_m = [0.209, 0.395]
+target_m = [1.6783, -2.0288]
+[[agent]]
+start_m = [-0.229, 0.136]
+target_m = [2.1301, 1.5476]
+[[agent]]
+start_m = [-0.276, -0.284]
+target_m = [-1.4108, 2.2231]
+"#,
+        "four-agent jam",
+    )
+    .expect("parses");
+    let r = run_offline(
+        &s,
+        &OfflineOptions {
+            solver: Some(SolverKind::Corridors),
+            horizon: None,
+            mpc_steps: Some(300),
+        },
+    )
+    .expect("runs");
+    check("four-agent jam", &r);
+}
+
+/// Seeded random crossings, every agent home: the ten-agent seeds 13–30 (of which 20, 21 and
+/// 28 left one or two agents 0.85–1.2 m short before the stall yield and the gap search round
+/// parked neighbours) and the 25-agent seeds that did (5, 6, 12, 20: 1.2–1.5 m short).
+#[test]
+fn corridors_bring_every_agent_home_in_seeded_random_crossings() {
+    let specs = (13..=30)
+        .map(|s| (format!("random:10,seed={s}"), 200))
+        .chain([5, 6, 12, 20].map(|s| (format!("random:25,seed={s}"), 250)));
+    for (spec, steps) in specs {
+        let r = fly(&spec, SolverKind::Corridors, steps);
+        check(&spec, &r);
+    }
+}

@@ -14,6 +14,7 @@ use super::super::planner::PlanObstacle;
 use super::super::qp::QpStatus;
 use super::messages::CorridorMessage;
 use super::qp::CorridorQp;
+use super::stall::{Neighbour, Progress, yield_direction};
 
 /// The largest turn of a passing pair's plane, rad (30°).
 const TURN_MAX_RAD: f64 = std::f64::consts::FRAC_PI_6;
@@ -33,6 +34,15 @@ const DETOUR_RAD: f64 = std::f64::consts::FRAC_PI_3;
 /// A neighbour whose intent stays within this of its target over the whole horizon is
 /// parked there, m.
 const PARKED_M: f64 = 0.05;
+/// Round parked neighbours, a heading must clear them by Δ plus this, m.
+const CLEAR_MARGIN_M: f64 = 0.02;
+/// Headings tried round parked neighbours: this step, rad (1°: a 0.75 m gap between two
+/// parked neighbours 0.5 m off is 5° wide at Δ = 0.33 m) …
+const HEADING_STEP_RAD: f64 = std::f64::consts::PI / 180.0;
+/// … up to this turn either way, rad (180°: an agent in a pocket of parked neighbours, a gap
+/// narrower than 2Δ ahead, backs out; `cfswarm plan --generate random:50,seed=3 --mpc 300
+/// --solver corridors`, agent 48).
+const HEADING_MAX_RAD: f64 = std::f64::consts::PI;
 /// Rebuild the QP when every step needs fewer than capacity / this plane rows.
 const SHRINK_FACTOR: usize = 4;
 
@@ -81,6 +91,8 @@ pub(crate) struct CorridorAgent {
     reference: DVector<f64>,
     /// The reference this period's QP tracks: the target, or a detour point.
     aim: DVector<f64>,
+    /// Progress towards the target, and whether the agent is yielding (`stall`).
+    progress: Progress,
 }
 
 impl CorridorAgent {
@@ -102,12 +114,14 @@ impl CorridorAgent {
             s0: DVector::zeros(model.nx()),
             reference: DVector::zeros(model.nx()),
             aim: DVector::zeros(model.nx()),
+            progress: Progress::default(),
         }
     }
 
     /// Forget the committed plan (a new mission).
     pub(crate) fn reset(&mut self) {
         self.committed = None;
+        self.progress.reset();
     }
 
     /// The agent's place in a new agent set (a drone left or joined): its committed plan stays,
@@ -224,8 +238,54 @@ impl CorridorAgent {
             }
         }
         // Right-hand rule: an agent whose way to its target is blocked by a neighbour aims
-        // to the right of it for this period (only the cost changes, never the planes).
-        self.aim = self.detour(own[0], target, &peers, delta_m);
+        // to the right of it for this period; an agent stalled for a while yields to the
+        // neighbours near it that rank before it (`stall`). Only the cost changes, never the
+        // planes.
+        let at = self.model.position(&self.s0);
+        let yielding = self
+            .progress
+            .update(at, target, delta_m, self.config.period_s);
+        let step_aside = yielding
+            .then(|| {
+                let before = peers
+                    .iter()
+                    .filter(|m| m.from < self.id && !parked(m))
+                    .map(|m| Neighbour {
+                        at_m: m.intent_m[0],
+                        target_m: m.target_m,
+                    });
+                yield_direction(own[0], before, delta_m + BLOCK_RANGE_M)
+            })
+            .flatten();
+        // A stalled agent with no one to make room for (its neighbours rank after it or are
+        // parked) looks for a way round all of them: the heading closest to its way that
+        // clears every neighbour near it (a gap narrower than 2Δ between two parked
+        // neighbours kept `random:50,seed=3`'s agent 48 0.8 m short: no neighbour lay within
+        // the detour's cone, and the straight aim pressed it into the gap for good).
+        let round = || {
+            let way = [target[0] - own[0][0], target[1] - own[0][1]];
+            let reach = DETOUR_M.min(way[0].hypot(way[1]));
+            let near: Vec<[f64; 2]> = peers
+                .iter()
+                .map(|p| p.intent_m[0])
+                .filter(|q| (q[0] - own[0][0]).hypot(q[1] - own[0][1]) < reach + delta_m)
+                .collect();
+            clear_heading(own[0], way, reach, &near, delta_m + CLEAR_MARGIN_M).map(|turn| {
+                let (sn, cs) = (way[1].atan2(way[0]) + turn).sin_cos();
+                [cs, sn]
+            })
+        };
+        let step_aside = if yielding {
+            step_aside.or_else(round)
+        } else {
+            None
+        };
+        self.aim = match step_aside {
+            Some(dir) => self
+                .model
+                .reference([own[0][0] + DETOUR_M * dir[0], own[0][1] + DETOUR_M * dir[1]]),
+            None => self.detour(own[0], target, &peers, delta_m),
+        };
         let mut qp_s = 0.0;
         let mut status = AgentStatus::Solved;
         let mut trajectory = None;
@@ -336,18 +396,29 @@ impl CorridorAgent {
         // apart on the ring), an agent whose target lies beyond a parked neighbour on the
         // ring was sent to the outside of the ring by the right turn, and stayed 1 m short
         // of its target for good (`cfswarm plan` of sim-25's swap at Δ = 0.41 m: two agents).
-        let parked = {
-            let q = m.intent_m[0];
-            let home = (q[0] - m.target_m[0]).hypot(q[1] - m.target_m[1]) < PARKED_M;
-            let still = m
-                .intent_m
-                .iter()
-                .all(|p| (p[0] - q[0]).hypot(p[1] - q[1]) < PARKED_M);
-            home && still
-        };
+        //
+        // Two parked neighbours either side of the way, with a gap between them, made that
+        // rule swing an agent from one to the other for good (`cfswarm plan --generate
+        // random:50 --mpc 280 --solver corridors`, agent 29, once the stall yield had changed
+        // its path): so round parked neighbours the agent takes the heading closest to its
+        // way whose next `DETOUR_M` clears every parked neighbour near it by Δ
+        // (`clear_heading`), and the side rule only when there is none.
         let blocker_right = way[0] * d[1] - way[1] * d[0] < 0.0;
-        let turn_rad = if parked && blocker_right {
-            DETOUR_RAD
+        let turn_rad = if parked(m) {
+            let reach = DETOUR_M.min(dist);
+            let near: Vec<[f64; 2]> = peers
+                .iter()
+                .filter(|p| parked(p))
+                .map(|p| p.intent_m[0])
+                .filter(|q| (q[0] - at[0]).hypot(q[1] - at[1]) < reach + delta_m)
+                .collect();
+            clear_heading(at, way, reach, &near, delta_m + CLEAR_MARGIN_M).unwrap_or(
+                if blocker_right {
+                    DETOUR_RAD
+                } else {
+                    -DETOUR_RAD
+                },
+            )
         } else {
             -DETOUR_RAD
         };
@@ -402,6 +473,48 @@ impl CorridorAgent {
         *qp_s += thread_cpu_s() - t;
         Ok(matches!(res.status, QpStatus::Solved | QpStatus::Inaccurate).then(|| qp.trajectory()))
     }
+}
+
+/// The turn off `way` (rad, counter-clockwise positive) closest to it whose segment of
+/// `reach_m` from `at` passes every point of `around` at `clear_m` or more (or, for one
+/// already closer, no closer than it is now); at equal turns
+/// the right (clockwise) one. `None` if no turn up to [`HEADING_MAX_RAD`] clears them all.
+fn clear_heading(
+    at: [f64; 2],
+    way: [f64; 2],
+    reach_m: f64,
+    around: &[[f64; 2]],
+    clear_m: f64,
+) -> Option<f64> {
+    let base = way[1].atan2(way[0]);
+    let clears = |turn: f64| {
+        let (sn, cs) = (base + turn).sin_cos();
+        around.iter().all(|q| {
+            let r = [q[0] - at[0], q[1] - at[1]];
+            let along = (r[0] * cs + r[1] * sn).clamp(0.0, reach_m);
+            // One already closer than `clear_m` is cleared by any heading that does not
+            // bring the agent closer still.
+            let need = clear_m.min(r[0].hypot(r[1]) - 1e-9);
+            (r[0] - along * cs).hypot(r[1] - along * sn) >= need
+        })
+    };
+    let steps = (HEADING_MAX_RAD / HEADING_STEP_RAD).round() as i32;
+    (0..=steps)
+        .flat_map(|n| {
+            let t = f64::from(n) * HEADING_STEP_RAD;
+            [-t, t]
+        })
+        .find(|&t| clears(t))
+}
+
+/// Is the sender parked: its intent at its target and not moving over the whole horizon?
+fn parked(m: &CorridorMessage) -> bool {
+    let q = m.intent_m[0];
+    let home = (q[0] - m.target_m[0]).hypot(q[1] - m.target_m[1]) < PARKED_M;
+    home && m
+        .intent_m
+        .iter()
+        .all(|p| (p[0] - q[0]).hypot(p[1] - q[1]) < PARKED_M)
 }
 
 /// The smallest ηᵀp(k) − l over `planes` for the plan `t`, m (+∞ without planes).
@@ -476,6 +589,39 @@ fn plane(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn round_parked_neighbours_the_agent_takes_the_gap_closest_to_its_way() {
+        let at = [0.0, 0.0];
+        let way = [3.0, 0.0];
+        // Nothing in the way: straight on.
+        assert_eq!(clear_heading(at, way, 1.0, &[[0.5, 2.0]], 0.35), Some(0.0));
+        // One parked dead ahead: the right turn (negative) at equal angles.
+        let t = clear_heading(at, way, 1.0, &[[0.6, 0.0]], 0.35).expect("a way round");
+        assert!(t < 0.0 && t.abs() < 1.0, "{t}");
+        // A gap between two flanking neighbours 0.8 m apart: straight through it, not round.
+        let gap = [[0.7, 0.4], [0.7, -0.4]];
+        assert_eq!(clear_heading(at, way, 1.0, &gap, 0.35), Some(0.0));
+        // Blocked on the right, free on the left: a left turn, the smallest that clears.
+        let t = clear_heading(at, way, 1.0, &[[0.6, -0.1], [0.5, -0.6]], 0.35).expect("left");
+        assert!(t > 0.0, "{t}");
+        for &q in &[[0.6, -0.1], [0.5, -0.6]] {
+            let (sn, cs) = t.sin_cos();
+            let along = (q[0] * cs + q[1] * sn).clamp(0.0, 1.0);
+            assert!((q[0] - along * cs).hypot(q[1] - along * sn) >= 0.35 - 1e-12);
+        }
+        // Already closer than the clearance to one on the left: any heading away from it.
+        let t = clear_heading(at, way, 1.0, &[[0.1, 0.3], [0.7, 0.0]], 0.35).expect("away");
+        assert!(t < 0.0, "{t}");
+        // Walled in all round: none.
+        let wall: Vec<[f64; 2]> = (0..12)
+            .map(|n| {
+                let a = f64::from(n) * std::f64::consts::PI / 6.0;
+                [0.4 * a.cos(), 0.4 * a.sin()]
+            })
+            .collect();
+        assert_eq!(clear_heading(at, way, 1.0, &wall, 0.35), None);
+    }
 
     #[test]
     fn the_two_halves_of_a_plane_keep_delta_between_them() {

@@ -33,6 +33,7 @@
 mod agent;
 mod messages;
 mod qp;
+mod stall;
 
 use nalgebra::DVector;
 
