@@ -9,7 +9,7 @@
 //! of M = 3, 10, 25, 50 flown to the end by each planner, with statuses, separation, final
 //! errors, per-call and per-agent times and the flown cost against the centralised one.
 //! `cargo bench --bench planner -- scale` runs only that table (`PLANNER_SCALE=ring:50` one
-//! case).
+//! case); `-- sweep` runs only the corridors' seeded sweep (62 cases flown to the end).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -447,10 +447,73 @@ fn scale() {
     }
 }
 
+/// The corridors' seeded sweep (README, "Planning at scale", fifth pass): random crossings of
+/// 10, 25 and 50 agents over many seeds, rings at three Δ and grids, each flown to its end;
+/// prints each case and how many agents end more than 5 cm from their targets.
+fn sweep() {
+    let mut cases: Vec<(String, Option<f64>, usize)> = Vec::new();
+    cases.extend((1..=20).map(|s| (format!("random:25,seed={s}"), None, 250)));
+    cases.extend((1..=10).map(|s| (format!("random:50,seed={s}"), None, 300)));
+    for delta in [0.37, 0.41, 0.45] {
+        cases.push(("ring:25".into(), Some(delta), 250));
+        cases.push(("ring:50".into(), Some(delta), 320));
+    }
+    cases.push(("grid:25".into(), None, 250));
+    cases.push(("grid:49".into(), None, 300));
+    cases.extend((7..=30).map(|s| (format!("random:10,seed={s}"), None, 200)));
+    println!(
+        "\ncorridors sweep (receding horizon, N = 10, T = 0.1 s; short = > 5 cm from target at the end)"
+    );
+    println!(
+        "{:<20} {:>6} {:>6} {:>8} {:>8} {:>6} {:>12}",
+        "case", "Δ m", "calls", "min sep", "worst", "short", "cost"
+    );
+    let (mut cases_short, mut agents_short) = (0, 0);
+    for (spec, delta, steps) in &cases {
+        let scenario = Scenario::generated(spec, *delta).expect("generates");
+        let options = OfflineOptions {
+            solver: Some(SolverKind::Corridors),
+            horizon: None,
+            mpc_steps: Some(*steps),
+        };
+        let r = run_offline(&scenario, &options).expect("runs");
+        let short = r
+            .agents
+            .iter()
+            .filter(|a| a.final_distance_m > 0.05)
+            .count();
+        let worst = r
+            .agents
+            .iter()
+            .map(|a| a.final_distance_m)
+            .fold(0.0, f64::max);
+        cases_short += usize::from(short > 0);
+        agents_short += short;
+        println!(
+            "{:<20} {:>6.2} {:>6} {:>8.4} {:>8.3} {:>6} {:>12.0}",
+            spec,
+            r.delta_m,
+            r.calls,
+            r.min_separation.as_ref().map_or(f64::NAN, |m| m.distance_m),
+            worst,
+            short,
+            r.objective
+        );
+    }
+    println!(
+        "{} cases: {cases_short} with an agent short, {agents_short} agents short",
+        cases.len()
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "scale") {
         scale();
+        return;
+    }
+    if args.iter().any(|a| a == "sweep") {
+        sweep();
         return;
     }
     benches();
