@@ -261,16 +261,26 @@ impl CorridorAgent {
         // parked) looks for a way round all of them: the heading closest to its way that
         // clears every neighbour near it (a gap narrower than 2Δ between two parked
         // neighbours kept `random:50,seed=3`'s agent 48 0.8 m short: no neighbour lay within
-        // the detour's cone, and the straight aim pressed it into the gap for good).
+        // the detour's cone, and the straight aim pressed it into the gap for good). Fixed
+        // obstacles count with their radius at every step (a lost drone's track).
         let round = || {
             let way = [target[0] - own[0][0], target[1] - own[0][1]];
             let reach = DETOUR_M.min(way[0].hypot(way[1]));
-            let near: Vec<[f64; 2]> = peers
+            let clear = delta_m + CLEAR_MARGIN_M;
+            let near: Vec<([f64; 2], f64)> = peers
                 .iter()
-                .map(|p| p.intent_m[0])
-                .filter(|q| (q[0] - own[0][0]).hypot(q[1] - own[0][1]) < reach + delta_m)
+                .map(|p| (p.intent_m[0], clear))
+                .chain(obstacles.iter().flat_map(|o| {
+                    (0..=n_h).map(|k| {
+                        (
+                            o.centre_at(k),
+                            clear + o.radius_m.get(k).copied().unwrap_or(0.0),
+                        )
+                    })
+                }))
+                .filter(|(q, c)| (q[0] - own[0][0]).hypot(q[1] - own[0][1]) < reach + c)
                 .collect();
-            clear_heading(own[0], way, reach, &near, delta_m + CLEAR_MARGIN_M).map(|turn| {
+            clear_heading(own[0], way, reach, &near).map(|turn| {
                 let (sn, cs) = (way[1].atan2(way[0]) + turn).sin_cos();
                 [cs, sn]
             })
@@ -406,19 +416,18 @@ impl CorridorAgent {
         let blocker_right = way[0] * d[1] - way[1] * d[0] < 0.0;
         let turn_rad = if parked(m) {
             let reach = DETOUR_M.min(dist);
-            let near: Vec<[f64; 2]> = peers
+            let clear = delta_m + CLEAR_MARGIN_M;
+            let near: Vec<([f64; 2], f64)> = peers
                 .iter()
                 .filter(|p| parked(p))
-                .map(|p| p.intent_m[0])
-                .filter(|q| (q[0] - at[0]).hypot(q[1] - at[1]) < reach + delta_m)
+                .map(|p| (p.intent_m[0], clear))
+                .filter(|(q, _)| (q[0] - at[0]).hypot(q[1] - at[1]) < reach + delta_m)
                 .collect();
-            clear_heading(at, way, reach, &near, delta_m + CLEAR_MARGIN_M).unwrap_or(
-                if blocker_right {
-                    DETOUR_RAD
-                } else {
-                    -DETOUR_RAD
-                },
-            )
+            clear_heading(at, way, reach, &near).unwrap_or(if blocker_right {
+                DETOUR_RAD
+            } else {
+                -DETOUR_RAD
+            })
         } else {
             -DETOUR_RAD
         };
@@ -476,20 +485,20 @@ impl CorridorAgent {
 }
 
 /// The turn off `way` (rad, counter-clockwise positive) closest to it whose segment of
-/// `reach_m` from `at` passes every point of `around` at `clear_m` or more (or, for one
-/// already closer, no closer than it is now); at equal turns
-/// the right (clockwise) one. `None` if no turn up to [`HEADING_MAX_RAD`] clears them all.
+/// `reach_m` from `at` passes every point of `around` at its clearance or more (or, for one
+/// already closer, no closer than it is now); at equal turns the right (clockwise) one.
+/// `around`: (point, clearance), m. `None` if no turn up to [`HEADING_MAX_RAD`] clears them
+/// all.
 fn clear_heading(
     at: [f64; 2],
     way: [f64; 2],
     reach_m: f64,
-    around: &[[f64; 2]],
-    clear_m: f64,
+    around: &[([f64; 2], f64)],
 ) -> Option<f64> {
     let base = way[1].atan2(way[0]);
     let clears = |turn: f64| {
         let (sn, cs) = (base + turn).sin_cos();
-        around.iter().all(|q| {
+        around.iter().all(|&(q, clear_m)| {
             let r = [q[0] - at[0], q[1] - at[1]];
             let along = (r[0] * cs + r[1] * sn).clamp(0.0, reach_m);
             // One already closer than `clear_m` is cleared by any heading that does not
@@ -594,16 +603,17 @@ mod tests {
     fn round_parked_neighbours_the_agent_takes_the_gap_closest_to_its_way() {
         let at = [0.0, 0.0];
         let way = [3.0, 0.0];
+        let c = |pts: &[[f64; 2]]| pts.iter().map(|&q| (q, 0.35)).collect::<Vec<_>>();
         // Nothing in the way: straight on.
-        assert_eq!(clear_heading(at, way, 1.0, &[[0.5, 2.0]], 0.35), Some(0.0));
+        assert_eq!(clear_heading(at, way, 1.0, &c(&[[0.5, 2.0]])), Some(0.0));
         // One parked dead ahead: the right turn (negative) at equal angles.
-        let t = clear_heading(at, way, 1.0, &[[0.6, 0.0]], 0.35).expect("a way round");
+        let t = clear_heading(at, way, 1.0, &c(&[[0.6, 0.0]])).expect("a way round");
         assert!(t < 0.0 && t.abs() < 1.0, "{t}");
         // A gap between two flanking neighbours 0.8 m apart: straight through it, not round.
         let gap = [[0.7, 0.4], [0.7, -0.4]];
-        assert_eq!(clear_heading(at, way, 1.0, &gap, 0.35), Some(0.0));
+        assert_eq!(clear_heading(at, way, 1.0, &c(&gap)), Some(0.0));
         // Blocked on the right, free on the left: a left turn, the smallest that clears.
-        let t = clear_heading(at, way, 1.0, &[[0.6, -0.1], [0.5, -0.6]], 0.35).expect("left");
+        let t = clear_heading(at, way, 1.0, &c(&[[0.6, -0.1], [0.5, -0.6]])).expect("left");
         assert!(t > 0.0, "{t}");
         for &q in &[[0.6, -0.1], [0.5, -0.6]] {
             let (sn, cs) = t.sin_cos();
@@ -611,7 +621,7 @@ mod tests {
             assert!((q[0] - along * cs).hypot(q[1] - along * sn) >= 0.35 - 1e-12);
         }
         // Already closer than the clearance to one on the left: any heading away from it.
-        let t = clear_heading(at, way, 1.0, &[[0.1, 0.3], [0.7, 0.0]], 0.35).expect("away");
+        let t = clear_heading(at, way, 1.0, &c(&[[0.1, 0.3], [0.7, 0.0]])).expect("away");
         assert!(t < 0.0, "{t}");
         // Walled in all round: none.
         let wall: Vec<[f64; 2]> = (0..12)
@@ -620,7 +630,12 @@ mod tests {
                 [0.4 * a.cos(), 0.4 * a.sin()]
             })
             .collect();
-        assert_eq!(clear_heading(at, way, 1.0, &wall, 0.35), None);
+        assert_eq!(clear_heading(at, way, 1.0, &c(&wall)), None);
+        // A point's own clearance: a wide obstacle ahead (0.35 + 0.4 m) needs a wider turn
+        // than a neighbour at the same place.
+        let narrow = clear_heading(at, way, 1.0, &[([0.8, 0.0], 0.35)]).expect("round");
+        let wide = clear_heading(at, way, 1.0, &[([0.8, 0.0], 0.75)]).expect("round");
+        assert!(wide.abs() > narrow.abs() + 0.1, "{wide} vs {narrow}");
     }
 
     #[test]
