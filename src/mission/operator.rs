@@ -169,6 +169,7 @@ impl Mission {
                     None,
                     format!("solver: {s}"),
                 );
+                self.warn_of_solver();
             }
             Action::RetryFailed => {
                 for i in actions::retry(&self.facts()) {
@@ -417,6 +418,15 @@ impl Mission {
                 self.planner.period_s()
             ),
         );
+        self.warn_of_solver();
+    }
+
+    /// Warns when the solver is not meant for this many drones (`actions::solver_warning`).
+    fn warn_of_solver(&mut self) {
+        let drones = self.slots.iter().filter(|s| s.active()).count();
+        if let Some(w) = actions::solver_warning(self.planner.solver(), drones) {
+            self.event(EventLevel::Warning, EventKind::Mode, None, w);
+        }
     }
 
     pub(super) fn stop_planner(&mut self, now_s: f64, why: &str) {

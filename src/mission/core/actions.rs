@@ -181,6 +181,22 @@ pub fn toggle_solver(s: crate::plan::SolverKind) -> crate::plan::SolverKind {
     s.next()
 }
 
+/// The most drones the seed's ADMM is flown with (its own setting, configuration 1).
+pub const ADMM_SEED_DRONES: usize = 3;
+
+/// A warning for flying `solver` with `drones` drones, if there is one: the ADMM beyond the
+/// seed's three drones rarely reaches a collision-free consensus, and a sim-10 flight with it
+/// lost Δ (README, Known limits).
+pub fn solver_warning(solver: crate::plan::SolverKind, drones: usize) -> Option<String> {
+    (solver == crate::plan::SolverKind::Distributed && drones > ADMM_SEED_DRONES).then(|| {
+        format!(
+            "the ADMM (`distributed`) is the seed's {ADMM_SEED_DRONES}-drone reproduction: with \
+             {drones} drones it rarely reaches a collision-free consensus, its drones hold \
+             and its fallbacks can lose Δ; fly `corridors` or `centralised` at this size"
+        )
+    })
+}
+
 /// Retry: the drones whose link failed or was lost, on the floor and not left out.
 pub fn retry(drones: &[DroneFacts]) -> Vec<usize> {
     (0..drones.len())
@@ -443,6 +459,16 @@ mod tests {
             toggle_solver(SolverKind::Corridors),
             SolverKind::Centralised
         );
+    }
+
+    #[test]
+    fn the_admm_beyond_the_seeds_three_drones_is_warned_of() {
+        assert!(solver_warning(SolverKind::Distributed, 3).is_none());
+        let w = solver_warning(SolverKind::Distributed, 4).expect("a warning");
+        assert!(w.contains("4 drones") && w.contains("corridors"), "{w}");
+        for s in [SolverKind::Centralised, SolverKind::Corridors] {
+            assert!(solver_warning(s, 25).is_none());
+        }
     }
 
     #[test]
