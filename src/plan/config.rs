@@ -57,6 +57,24 @@ impl std::str::FromStr for SolverKind {
     }
 }
 
+/// What keeps the ADMM's plans apart when its consensus is not reached (`plan::admm`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AdmmGuard {
+    /// Each agent's prediction QP (7.6) also keeps its half of the separating plane against
+    /// every neighbour's intent, sent once per call before the first iteration (the corridor
+    /// planner's planes, recovery, detour and stall yield): every prediction is
+    /// collision-free whatever consensus was reached, so a call cut short by the budget or
+    /// the iteration cap is still flown. The default: it is what makes the ADMM work beyond
+    /// the seed's three agents.
+    #[default]
+    Corridors,
+    /// The seed's Algorithm 1 as written: the separation lives only in the copies, and a
+    /// call that ends without a collision-free consensus is `separation_violated` (the
+    /// agents hold). The seed's scenarios use it to reproduce Table 2.
+    None,
+}
+
 /// How the horizon QPs are written down. Both give the same optimum; they differ in speed.
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -122,6 +140,9 @@ pub struct MpcConfig {
     pub admm_primal_tol_m: f64,
     /// … and the dual residual ρ·max |w − w_prev| is below this (0.2 = 5 mm at ρ = 40).
     pub admm_dual_tol: f64,
+    /// `corridors` (default): every ADMM prediction keeps its corridor; `none`: the seed's
+    /// Algorithm 1 as written ([`AdmmGuard`]).
+    pub admm_guard: AdmmGuard,
     /// Agents closer than this exchange plans (neighbour set (5.4)), m. With the Crazyflie
     /// model two agents close at most ~1.6 m in N = 10 steps of 0.1 s, so 3 m covers every
     /// pair that can meet within the default horizon (not within N = 20: pairs then start
@@ -169,6 +190,7 @@ impl Default for MpcConfig {
             admm_max_iterations: 15,
             admm_primal_tol_m: 0.005,
             admm_dual_tol: 0.2,
+            admm_guard: AdmmGuard::Corridors,
             neighbour_range_m: 3.0,
             delay_compensation: true,
             latency_compensation: false,

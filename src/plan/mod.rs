@@ -52,7 +52,7 @@ pub mod remote;
 pub mod scenario;
 mod sparse;
 
-pub use config::{ArenaBounds, Formulation, MpcConfig, SolverKind};
+pub use config::{AdmmGuard, ArenaBounds, Formulation, MpcConfig, SolverKind};
 pub use cputime::ThreadCpuClock;
 pub use model::{PlanCost, PlanModel};
 pub use offline::{OfflineOptions, OfflineReport, run_offline};

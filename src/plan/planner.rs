@@ -510,6 +510,7 @@ impl Planner {
                 )?;
                 outcome.status = run.status;
                 outcome.reason = run.reason;
+                outcome.relaxation_m = run.relaxation_m;
                 outcome.objective = run.objective;
                 outcome.iterations = run.iterations;
                 outcome.residuals = run.residuals;

@@ -17,9 +17,10 @@ use std::sync::mpsc::{Receiver, Sender};
 use std::time::Instant;
 
 use super::super::collision::{PairGeometry, linearise_pair, obstacle_rows};
-use super::super::config::MpcConfig;
+use super::super::config::{AdmmGuard, MpcConfig};
+use super::super::corridor::{AgentStatus, Consensus, CorridorAgent, CorridorMessage};
 use super::super::cputime::thread_cpu_s;
-use super::super::horizon::{self, HorizonQp, HorizonShape, ObstacleRow};
+use super::super::horizon::{self, HorizonQp, HorizonShape, ObstacleRow, Trajectory};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
 use super::mailbox::{Control, Mailbox, Phase};
@@ -27,6 +28,10 @@ use super::messages::{
     AgentReport, CallSetup, Envelope, LocalResidual, Path, PeerBody, StopReason,
 };
 use crate::plan::PlanError;
+
+/// Guarded, a pair coordinates (takes part in each other's ADMM iterations) when its intents
+/// come within Δ + this at some step, m; farther pairs are kept apart by their planes alone.
+const COORDINATION_MARGIN_M: f64 = 0.2;
 
 /// What agent i keeps about neighbour j.
 struct PeerState {
@@ -61,6 +66,11 @@ pub(crate) struct Agent {
     peers: BTreeMap<usize, PeerState>,
     warm: bool,
     mail: Mailbox,
+    /// The corridor guard ([`AdmmGuard::Corridors`]): the agent's corridor planner, whose QP
+    /// is the prediction QP (7.6) with the corridor's planes; `None` for the seed's ADMM.
+    guard: Option<CorridorAgent>,
+    /// The guard's latest prediction in this call (plan and how it met the planes).
+    guarded: Option<(Trajectory, AgentStatus)>,
 }
 
 /// Time spent per activity in one call, s: CPU time for the work, wall time for waiting.
@@ -99,6 +109,9 @@ impl Agent {
             peers: BTreeMap::new(),
             warm: false,
             mail: Mailbox::new(id, inbox, outbox),
+            guard: (config.admm_guard == AdmmGuard::Corridors)
+                .then(|| CorridorAgent::new(id, model, cost, config)),
+            guarded: None,
         })
     }
 
@@ -177,10 +190,13 @@ impl Agent {
     }
 
     fn serve(&mut self, setup: CallSetup) -> AgentReport {
-        let t0 = Instant::now();
         let cpu0 = thread_cpu_s();
         if setup.cold {
             self.warm = false;
+            // A new mission: the guard forgets its committed plan too.
+            if let Some(guard) = self.guard.as_mut() {
+                guard.reset();
+            }
         }
         let mut clocks = Clocks::default();
         let mut report = AgentReport {
@@ -196,8 +212,12 @@ impl Agent {
             coordination_s: 0.0,
             compute_s: 0.0,
             waiting_s: 0.0,
+            guard: None,
         };
-        report.stop = match self.iterate(&setup, &mut clocks, &mut report, t0) {
+        self.guarded = None;
+        // The budget runs from when the network started the call, not from when this
+        // thread got the processor (25 agents on two cores start tens of ms apart).
+        report.stop = match self.iterate(&setup, &mut clocks, &mut report, setup.started) {
             Ok(stop) => stop,
             Err(stop) => stop,
         };
@@ -206,8 +226,18 @@ impl Agent {
         for &j in &setup.neighbours {
             self.mail.send(j, report.iterations, PeerBody::Final);
         }
-        if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
-            let traj = self.prediction.trajectory(0);
+        let planned = if let Some(guard) = self.guard.as_mut() {
+            // The agent's own check of its last prediction against its corridor (the planes
+            // against every neighbour's intent); the intent when it fails or none was found.
+            let result = guard.conclude(self.guarded.take(), 0.0, cpu0);
+            report.guard = Some(result.status);
+            result.trajectory
+        } else if !matches!(report.stop, StopReason::PredictionFailed { .. }) {
+            Some(self.prediction.trajectory(0))
+        } else {
+            None
+        };
+        if let Some(traj) = planned {
             // The agent judges its own plan against what its neighbours sent last.
             for (&j, peer) in &self.peers {
                 for (k, (s, q)) in traj.states[1..].iter().zip(&peer.p).enumerate() {
@@ -240,18 +270,34 @@ impl Agent {
     ) -> Result<StopReason, StopReason> {
         let n_h = self.config.horizon;
         let rho = self.config.rho;
-        self.set_obstacles(setup)?;
-        self.prediction.set_initial(0, &setup.s0);
-        self.prediction.set_reference(0, &setup.reference);
+        let (intents, coordinate) = if self.guard.is_some() {
+            let (own, intents) = self.exchange_intents(setup, clocks)?;
+            // Guarded, the planes keep every pair that can meet apart; only pairs whose
+            // intents come within Δ + COORDINATION_MARGIN_M coordinate their plans (the same
+            // test on the same two intents: the sets are symmetric).
+            let close = |m: &CorridorMessage| {
+                own.intent_m.iter().zip(&m.intent_m).any(|(p, q)| {
+                    (p[0] - q[0]).hypot(p[1] - q[1]) < setup.delta_m + COORDINATION_MARGIN_M
+                })
+            };
+            let coordinate: Vec<usize> = intents
+                .iter()
+                .filter(|(_, m)| close(m))
+                .map(|(&j, _)| j)
+                .collect();
+            (intents, coordinate)
+        } else {
+            self.set_obstacles(setup)?;
+            self.prediction.set_initial(0, &setup.s0);
+            self.prediction.set_reference(0, &setup.reference);
+            (BTreeMap::new(), setup.neighbours.clone())
+        };
 
-        if setup.neighbours.is_empty() || !self.warm {
+        if coordinate.is_empty() || !self.warm {
             // Alone, or a cold start: the agent's own problem without ADMM terms.
-            self.prediction.set_position_weight(0, 0.0);
-            for k in 1..=n_h {
-                self.prediction.set_position_linear(0, k, [0.0; 2]);
-            }
+            self.set_consensus(0.0, &vec![[0.0; 2]; n_h]);
             let p = self.predict(clocks)?;
-            if setup.neighbours.is_empty() {
+            if coordinate.is_empty() {
                 self.peers.clear();
                 self.warm = false;
                 return Ok(StopReason::Alone);
@@ -265,7 +311,7 @@ impl Agent {
         }
         self.warm = true;
         // Neighbour bookkeeping: drop those out of range, shift the rest, add newcomers.
-        self.peers.retain(|j, _| setup.neighbours.contains(j));
+        self.peers.retain(|j, _| coordinate.contains(j));
         for peer in self.peers.values_mut() {
             for path in [
                 &mut peer.lambda_out,
@@ -279,8 +325,8 @@ impl Agent {
             peer.frozen = false;
             peer.converged = false;
         }
-        for &j in &setup.neighbours {
-            self.peers.entry(j).or_insert_with(|| PeerState {
+        for &j in &coordinate {
+            let peer = self.peers.entry(j).or_insert_with(|| PeerState {
                 lambda_out: vec![[0.0; 2]; n_h],
                 w_out: vec![[0.0; 2]; n_h],
                 lambda_in: vec![[0.0; 2]; n_h],
@@ -291,6 +337,13 @@ impl Agent {
                 frozen: false,
                 converged: false,
             });
+            // With the guard, what j sent before iteration 1 is what it will fly if nothing
+            // changes: the first linearisation is around it.
+            if let Some(m) = intents.get(&j) {
+                peer.p = m.intent_m[1..].to_vec();
+                peer.start_m = m.intent_m[0];
+                peer.target_m = m.target_m;
+            }
         }
         let n_peers = self.peers.len();
         // Tightened Δ for the copies: once max |p − w| ≤ tol per axis for both agents of a
@@ -301,26 +354,28 @@ impl Agent {
         for t in 1..=self.config.admm_max_iterations {
             let t_iter = Instant::now();
             if t > 1 && t0.elapsed().as_secs_f64() + last_iteration_s > setup.budget_s {
+                // `last_iteration_s` is the longest iteration so far: on a loaded machine
+                // one iteration's wall time varies with the scheduling of the others.
                 return Err(StopReason::Budget);
             }
             report.iterations = t;
 
             // 1. prediction (7.6): c = ρ(1 + |N_i|)/2 on ‖p‖², linear term
             //    λ_i − ρw_i + Σ_j (λ_{j→i} − ρw_{j→i}).
-            self.prediction
-                .set_position_weight(0, rho * (1 + n_peers) as f64 / 2.0);
-            for k in 0..n_h {
-                let l: [f64; 2] = std::array::from_fn(|axis| {
-                    let own = self.lambda_self[k][axis] - rho * self.w_self[k][axis];
-                    let proposed: f64 = self
-                        .peers
-                        .values()
-                        .map(|peer| peer.lambda_in[k][axis] - rho * peer.w_in[k][axis])
-                        .sum();
-                    own + proposed
-                });
-                self.prediction.set_position_linear(0, k + 1, l);
-            }
+            let linear: Path = (0..n_h)
+                .map(|k| {
+                    std::array::from_fn(|axis| {
+                        let own = self.lambda_self[k][axis] - rho * self.w_self[k][axis];
+                        let proposed: f64 = self
+                            .peers
+                            .values()
+                            .map(|peer| peer.lambda_in[k][axis] - rho * peer.w_in[k][axis])
+                            .sum();
+                        own + proposed
+                    })
+                })
+                .collect();
+            self.set_consensus(rho * (1 + n_peers) as f64 / 2.0, &linear);
             let p_i = self.predict(clocks)?;
 
             // 2. communication I.
@@ -440,7 +495,7 @@ impl Agent {
                     peer.converged = converged;
                 }
             }
-            last_iteration_s = t_iter.elapsed().as_secs_f64();
+            last_iteration_s = last_iteration_s.max(t_iter.elapsed().as_secs_f64());
             if converged && self.peers.values().all(|p| p.frozen || p.converged) {
                 return Ok(StopReason::Converged);
             }
@@ -448,8 +503,76 @@ impl Agent {
         Ok(StopReason::Cap)
     }
 
-    /// Solves the prediction QP and returns p_i(1..N).
+    /// Guarded: sends this call's intent (the committed plan shifted one period) to every
+    /// neighbour, collects theirs, and builds the corridor the predictions keep. Its own
+    /// intent and the neighbours', by sender.
+    fn exchange_intents(
+        &mut self,
+        setup: &CallSetup,
+        clocks: &mut Clocks,
+    ) -> Result<(CorridorMessage, BTreeMap<usize, CorridorMessage>), StopReason> {
+        let failed = StopReason::PredictionFailed { infeasible: false };
+        let guard = self.guard.as_mut().ok_or(failed)?;
+        let own = guard.intent(setup.call, &setup.s0, &setup.reference);
+        for &j in &setup.neighbours {
+            self.mail.send(j, 0, PeerBody::Intent(own.clone()));
+        }
+        let t_wait = Instant::now();
+        let got = self.mail.gather(&setup.neighbours, 0, Phase::Intents);
+        clocks.waiting += t_wait.elapsed().as_secs_f64();
+        let intents: BTreeMap<usize, CorridorMessage> = got
+            .messages
+            .into_iter()
+            .filter_map(|(j, body)| match body {
+                PeerBody::Intent(m) if m.from == j => Some((j, m)),
+                _ => None,
+            })
+            .collect();
+        let inbox: Vec<CorridorMessage> = intents.values().cloned().collect();
+        let t = thread_cpu_s();
+        let guard = self.guard.as_mut().ok_or(failed)?;
+        guard
+            .prepare(setup.call, &inbox, setup.delta_m, &setup.obstacles)
+            .map_err(|_| failed)?;
+        clocks.prediction += thread_cpu_s() - t;
+        Ok((own, intents))
+    }
+
+    /// The ADMM terms of the prediction (7.6): c‖p‖² and ℓ(k)ᵀp(k), k = 1..N.
+    fn set_consensus(&mut self, weight: f64, linear: &[[f64; 2]]) {
+        if let Some(guard) = self.guard.as_mut() {
+            guard.set_consensus(Consensus {
+                weight,
+                linear: linear.to_vec(),
+            });
+        } else {
+            self.prediction.set_position_weight(0, weight);
+            for (k, l) in linear.iter().enumerate() {
+                self.prediction.set_position_linear(0, k + 1, *l);
+            }
+        }
+    }
+
+    /// Solves the prediction QP and returns p_i(1..N). Guarded, a failed solve leaves the
+    /// last prediction of the call (or the intent) to fly: [`StopReason::Fallback`].
     fn predict(&mut self, clocks: &mut Clocks) -> Result<Path, StopReason> {
+        if let Some(guard) = self.guard.as_mut() {
+            let t = thread_cpu_s();
+            let mut qp_s = 0.0;
+            let found = guard.predict(&mut qp_s);
+            clocks.prediction += thread_cpu_s() - t;
+            return match found {
+                Ok(Some((traj, status))) => {
+                    let p = traj.states[1..]
+                        .iter()
+                        .map(|s| self.model.position(s))
+                        .collect();
+                    self.guarded = Some((traj, status));
+                    Ok(p)
+                }
+                Ok(None) | Err(_) => Err(StopReason::Fallback),
+            };
+        }
         let t = thread_cpu_s();
         let res = self.prediction.solve();
         clocks.prediction += thread_cpu_s() - t;

@@ -19,6 +19,8 @@ pub(crate) enum Control {
 /// Which exchange of an iteration a message belongs to.
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Phase {
+    /// Before iteration 1 (guarded): intents.
+    Intents,
     /// Communication I: positions.
     Positions,
     /// Communication II: proposals and multipliers.
@@ -99,6 +101,7 @@ impl Mailbox {
                 && waiting.contains(&m.from)
                 && match m.body {
                     PeerBody::Final => true,
+                    PeerBody::Intent(_) => phase == Phase::Intents && m.iteration == t,
                     PeerBody::Positions { .. } => phase == Phase::Positions && m.iteration == t,
                     PeerBody::Proposal { .. } => phase == Phase::Proposals && m.iteration == t,
                 }

@@ -5,6 +5,7 @@
 
 use nalgebra::DVector;
 
+use super::super::corridor::{AgentStatus, CorridorMessage};
 use super::super::horizon::Trajectory;
 
 /// Positions or multipliers for steps k = 1..N, m.
@@ -33,7 +34,9 @@ pub(crate) struct CallSetup {
     pub delta_m: f64,
     /// Fixed obstacles every agent keeps Δ + their radius from.
     pub obstacles: Vec<crate::plan::PlanObstacle>,
+    /// How long the agents may iterate, s, from `started` (when the network sent the call).
     pub budget_s: f64,
+    pub started: std::time::Instant,
     /// Forget the previous call (no warm start).
     pub cold: bool,
 }
@@ -48,6 +51,9 @@ pub(crate) struct PeerMsg {
 }
 
 pub(crate) enum PeerBody {
+    /// Before iteration 1, with the corridor guard: the sender's intent (its committed plan
+    /// shifted one period, positions k = 0..N) and target, for the planes of its neighbours.
+    Intent(CorridorMessage),
     /// Communication I: the sender's predicted positions p_j, where it starts from and its
     /// target (for the pair's linearisation).
     Positions {
@@ -88,6 +94,9 @@ pub(crate) enum StopReason {
     Alone,
     /// A prediction QP had no solution.
     PredictionFailed { infeasible: bool },
+    /// Guarded: a prediction QP had no solution; the agent flies the call's last prediction
+    /// or its intent (the corridor's fallback).
+    Fallback,
 }
 
 /// What an agent returns to the front-end after a call.
@@ -109,4 +118,6 @@ pub(crate) struct AgentReport {
     pub coordination_s: f64,
     pub compute_s: f64,
     pub waiting_s: f64,
+    /// Guarded: how the flown plan met the agent's corridor.
+    pub guard: Option<AgentStatus>,
 }

@@ -31,12 +31,16 @@ use nalgebra::DVector;
 
 use super::PlanError;
 use super::collision::may_meet;
-use super::config::MpcConfig;
+use super::config::{AdmmGuard, MpcConfig};
+use super::corridor::AgentStatus;
 use super::horizon::Trajectory;
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus, Residual};
 use agent::Agent;
 use messages::{AgentReport, CallSetup, Envelope, StopReason};
+
+/// The share of the call's time budget the agents may iterate in.
+const AGENT_BUDGET_SHARE: f64 = 0.8;
 
 /// How far below Δ an ADMM plan's predicted separation may fall and still be flown, m.
 pub const SEPARATION_SLACK_M: f64 = 0.01;
@@ -53,6 +57,8 @@ pub(crate) struct DistributedRun {
     pub iterations: u32,
     pub residuals: Vec<Residual>,
     pub per_agent: Vec<AgentTimings>,
+    /// Guarded: the most an agent's plane asked less than its half of Δ, m.
+    pub relaxation_m: Option<f64>,
 }
 
 /// Agent threads plus the channels to reach them.
@@ -123,7 +129,12 @@ impl AdmmNetwork {
         self.call += 1;
         let m = self.inboxes.len();
         let pos: Vec<[f64; 2]> = s0.iter().map(|s| self.model.position(s)).collect();
+        let started = std::time::Instant::now();
         let budget_s = self.config.time_budget_ms * 1e-3;
+        // The agents stop iterating within this share of the budget: the rest is for the
+        // network's own work and for agents whose last iteration ran longer than the one
+        // before (measured: sim-25 in real time took 80–93 ms of 80 ms with the whole budget).
+        let agent_budget_s = budget_s * AGENT_BUDGET_SHARE;
         // Free responses (zero input) over the horizon: two agents can only meet at step k
         // if these are within Δ + 2·u_max·L(k) (each can move u_max·L(k) off its own).
         let n_h = self.config.horizon;
@@ -141,6 +152,13 @@ impl AdmmNetwork {
                     .collect()
             })
             .collect();
+        // Guarded, the range is not needed: the planes keep apart every pair that can meet,
+        // and only those (relative reach) need to coordinate.
+        let range_m = if self.config.admm_guard == AdmmGuard::Corridors {
+            0.0
+        } else {
+            range_m
+        };
         for i in 0..m {
             // (5.4): N_i = { j : ‖p_j − p_i‖ < r }, and every agent it can meet within the
             // horizon at the speeds they fly (relative reach), whatever the range.
@@ -161,7 +179,8 @@ impl AdmmNetwork {
                 neighbours,
                 delta_m,
                 obstacles: obstacles.to_vec(),
-                budget_s,
+                budget_s: agent_budget_s,
+                started,
                 cold: self.cold_next,
             };
             self.inboxes[i]
@@ -228,7 +247,11 @@ impl AdmmNetwork {
             iterations,
             residuals,
             per_agent,
+            relaxation_m: None,
         };
+        if self.config.admm_guard == AdmmGuard::Corridors {
+            return self.aggregate_guarded(run, reports, refs);
+        }
         if let Some(failed) = reports
             .iter()
             .find(|r| matches!(r.stop, StopReason::PredictionFailed { .. }))
@@ -290,6 +313,82 @@ impl AdmmNetwork {
     }
 }
 
+impl AdmmNetwork {
+    /// The verdicts of guarded agents: every plan kept its corridor (or relaxed it to what
+    /// the agent could reach, or fell back to the intent), so a call stopped by the budget or
+    /// the cap is usable; only an agent with neither plan nor intent makes it infeasible.
+    fn aggregate_guarded(
+        &self,
+        mut run: DistributedRun,
+        reports: Vec<AgentReport>,
+        refs: &[DVector<f64>],
+    ) -> DistributedRun {
+        let iterations = run.iterations;
+        let failed: Vec<usize> = reports
+            .iter()
+            .filter(|r| matches!(r.guard, None | Some(AgentStatus::Failed)))
+            .map(|r| r.agent)
+            .collect();
+        if !failed.is_empty() {
+            run.status = PlanStatus::Infeasible;
+            run.reason = Some(format!(
+                "agents {failed:?} found no plan in their corridors and have no intent to follow"
+            ));
+            return run;
+        }
+        let mut relaxed: Option<f64> = None;
+        let mut kept = Vec::new();
+        let (mut budget, mut cap) = (false, false);
+        for r in &reports {
+            match r.guard {
+                Some(AgentStatus::Relaxed { by_m }) => {
+                    relaxed = Some(relaxed.map_or(by_m, |b: f64| b.max(by_m)));
+                }
+                Some(AgentStatus::KeptIntent) => kept.push(r.agent),
+                _ => {}
+            }
+            budget |= r.stop == StopReason::Budget;
+            cap |= r.stop == StopReason::Cap;
+        }
+        let mut why = Vec::new();
+        if let Some(by) = relaxed {
+            why.push(format!(
+                "agents relaxed their planes (by up to {by:.3} m of their Δ/2) to what they can reach"
+            ));
+        }
+        if !kept.is_empty() {
+            why.push(format!("agents {kept:?} follow their intents"));
+        }
+        if budget {
+            why.push(format!(
+                "stopped after {iterations} ADMM iterations to stay within the time budget"
+            ));
+        } else if cap {
+            let primal = run.residuals.last().map_or(0.0, |r| r.primal_m);
+            why.push(format!(
+                "ADMM iteration cap {} reached, primal residual {primal:.4} m",
+                self.config.admm_max_iterations
+            ));
+        }
+        run.status = if relaxed.is_some() || !kept.is_empty() {
+            PlanStatus::Recovering
+        } else if budget || cap {
+            PlanStatus::IterationCap
+        } else {
+            PlanStatus::Solved
+        };
+        run.relaxation_m = relaxed;
+        run.reason = (!why.is_empty()).then(|| why.join("; "));
+        run.trajectories = reports.into_iter().filter_map(|r| r.trajectory).collect();
+        run.objective = Some(super::horizon::total_cost(
+            &self.cost,
+            &run.trajectories,
+            refs,
+        ));
+        run
+    }
+}
+
 impl Drop for AdmmNetwork {
     fn drop(&mut self) {
         for tx in &self.inboxes {
@@ -298,5 +397,78 @@ impl Drop for AdmmNetwork {
         for h in self.handles.drain(..) {
             let _ = h.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::{FirmwareGains, VehicleParams};
+
+    /// Flies `m` agents on a ring of `radius_m` to the opposite points (every path through the
+    /// centre) for `calls` periods, each agent taking the first step of its plan; returns every
+    /// call's status and the closest two plans came at any predicted step, m.
+    fn swap(guard: AdmmGuard, m: usize, radius_m: f64, calls: usize) -> (Vec<PlanStatus>, f64) {
+        let model = PlanModel::crazyflie(&VehicleParams::default(), &FirmwareGains::default(), 0.1)
+            .expect("model");
+        let config = MpcConfig {
+            admm_guard: guard,
+            // Every call ends after one iteration, far from consensus.
+            admm_max_iterations: 1,
+            ..MpcConfig::default()
+        };
+        let cost = PlanCost::from_config(&config, &model).expect("cost");
+        let mut net = AdmmNetwork::new(&model, &cost, &config, m).expect("network");
+        let at = |a: f64| [radius_m * a.cos(), radius_m * a.sin()];
+        let angle = |i: usize| std::f64::consts::TAU * i as f64 / m as f64;
+        let mut s: Vec<DVector<f64>> = (0..m).map(|i| model.rest_state(at(angle(i)))).collect();
+        let refs: Vec<DVector<f64>> = (0..m)
+            .map(|i| model.reference(at(angle(i) + std::f64::consts::PI)))
+            .collect();
+        let (mut statuses, mut closest_m) = (Vec::new(), f64::INFINITY);
+        for _ in 0..calls {
+            let run = net.solve(&s, &refs, 0.33, &[], 3.0).expect("call");
+            statuses.push(run.status);
+            if run.trajectories.len() != m {
+                break;
+            }
+            for (i, a) in run.trajectories.iter().enumerate() {
+                for b in &run.trajectories[i + 1..] {
+                    for (p, q) in a.states.iter().zip(&b.states) {
+                        let (p, q) = (model.position(p), model.position(q));
+                        closest_m = closest_m.min((p[0] - q[0]).hypot(p[1] - q[1]));
+                    }
+                }
+            }
+            for (s, t) in s.iter_mut().zip(&run.trajectories) {
+                *s = t.states[1].clone();
+            }
+        }
+        (statuses, closest_m)
+    }
+
+    #[test]
+    fn guarded_calls_cut_to_one_iteration_are_usable_and_keep_delta() {
+        let (statuses, closest_m) = swap(AdmmGuard::Corridors, 8, 1.0, 40);
+        assert_eq!(statuses.len(), 40);
+        for (n, s) in statuses.iter().enumerate() {
+            assert!(
+                matches!(
+                    s,
+                    PlanStatus::Solved | PlanStatus::IterationCap | PlanStatus::Recovering
+                ),
+                "call {n}: {s:?}"
+            );
+        }
+        assert!(
+            closest_m >= 0.33 - 1e-3,
+            "plans came {closest_m:.4} m close"
+        );
+        // The seed's ADMM, cut the same way, has no collision-free consensus in the crossing.
+        let (statuses, _) = swap(AdmmGuard::None, 8, 1.0, 40);
+        assert!(
+            statuses.contains(&PlanStatus::SeparationViolated),
+            "{statuses:?}"
+        );
     }
 }

@@ -13,7 +13,7 @@ use super::super::model::{PlanCost, PlanModel};
 use super::super::planner::PlanObstacle;
 use super::super::qp::QpStatus;
 use super::messages::CorridorMessage;
-use super::qp::CorridorQp;
+use super::qp::{Consensus, CorridorQp};
 use super::stall::{Neighbour, Progress, yield_direction};
 
 /// The largest turn of a passing pair's plane, rad (30°).
@@ -43,6 +43,12 @@ const HEADING_STEP_RAD: f64 = std::f64::consts::PI / 180.0;
 /// narrower than 2Δ ahead, backs out; `cfswarm plan --generate random:50,seed=3 --mpc 300
 /// --solver corridors`, agent 48).
 const HEADING_MAX_RAD: f64 = std::f64::consts::PI;
+/// A repeated solve in the same corridor starts from the planes within this of the last
+/// plan, m …
+const TRIM_SLACK_M: f64 = 0.2;
+/// … and adds back the planes a plan breaks, at most this many times before it solves with
+/// all of them.
+const TRIM_ROUNDS: usize = 3;
 /// Rebuild the QP when every step needs fewer than capacity / this plane rows.
 const SHRINK_FACTOR: usize = 4;
 
@@ -83,6 +89,9 @@ pub(crate) struct CorridorAgent {
     /// u_max·L(k), k = 0..=N.
     reach_m: Vec<f64>,
     qp: Option<CorridorQp>,
+    /// A second QP for the trimmed repeated solves ([`Self::predict`]), sized for them so
+    /// that neither QP is rebuilt between the full first solve and the trimmed ones.
+    qp_trimmed: Option<CorridorQp>,
     /// The plan the agent is flying (last period's plan or intent), from last period's start.
     committed: Option<Trajectory>,
     /// This period's intent (trajectory and positions), set by [`Self::intent`].
@@ -93,6 +102,22 @@ pub(crate) struct CorridorAgent {
     aim: DVector<f64>,
     /// Progress towards the target, and whether the agent is yielding (`stall`).
     progress: Progress,
+    /// This period's corridor, from [`Self::prepare`].
+    corridor: Option<Corridor>,
+    /// Extra cost terms for the QP (an ADMM prediction), [`Self::set_consensus`].
+    consensus: Consensus,
+}
+
+/// One period's corridor: every plane (the check), those that can bind (the QP), the free
+/// response and the intent (positions and plan), m.
+struct Corridor {
+    all: Vec<Plane>,
+    rows: Vec<Plane>,
+    free: Vec<[f64; 2]>,
+    own: Vec<[f64; 2]>,
+    intent: Trajectory,
+    /// Indices into `rows` the next solve starts from (none: all of them).
+    active: Option<Vec<usize>>,
 }
 
 impl CorridorAgent {
@@ -109,12 +134,15 @@ impl CorridorAgent {
             config: config.clone(),
             reach_m,
             qp: None,
+            qp_trimmed: None,
             committed: None,
             intent: None,
             s0: DVector::zeros(model.nx()),
             reference: DVector::zeros(model.nx()),
             aim: DVector::zeros(model.nx()),
             progress: Progress::default(),
+            corridor: None,
+            consensus: Consensus::default(),
         }
     }
 
@@ -186,6 +214,22 @@ impl CorridorAgent {
         obstacles: &[PlanObstacle],
     ) -> Result<AgentResult, PlanError> {
         let cpu0 = thread_cpu_s();
+        self.prepare(period, inbox, delta_m, obstacles)?;
+        let mut qp_s = 0.0;
+        let found = self.predict(&mut qp_s)?;
+        Ok(self.conclude(found, qp_s, cpu0))
+    }
+
+    /// The first half of [`Self::plan`]: this period's planes against the intents in `inbox`
+    /// and the aim (target, detour or yield), kept for [`Self::predict`] and
+    /// [`Self::conclude`].
+    pub(crate) fn prepare(
+        &mut self,
+        period: u64,
+        inbox: &[CorridorMessage],
+        delta_m: f64,
+        obstacles: &[PlanObstacle],
+    ) -> Result<(), PlanError> {
         let n_h = self.config.horizon;
         let (intent_traj, own) = self
             .intent
@@ -296,10 +340,86 @@ impl CorridorAgent {
                 .reference([own[0][0] + DETOUR_M * dir[0], own[0][1] + DETOUR_M * dir[1]]),
             None => self.detour(own[0], target, &peers, delta_m),
         };
-        let mut qp_s = 0.0;
+        self.corridor = Some(Corridor {
+            all,
+            rows,
+            free,
+            own,
+            intent: intent_traj,
+            active: None,
+        });
+        Ok(())
+    }
+
+    /// The ADMM prediction's extra terms for the next [`Self::predict`] (default: none).
+    pub(crate) fn set_consensus(&mut self, consensus: Consensus) {
+        self.consensus = consensus;
+    }
+
+    /// Solves in this period's corridor ([`Self::prepare`]): the planes as they are, or, when
+    /// no plan meets them from this state, relaxed to what the agent can reach (recovery).
+    /// `None` if clarabel found no plan either way.
+    pub(crate) fn predict(
+        &mut self,
+        qp_s: &mut f64,
+    ) -> Result<Option<(Trajectory, AgentStatus)>, PlanError> {
+        let Some(c) = &self.corridor else {
+            return Err(PlanError::Network(format!(
+                "agent {}: solve before prepare",
+                self.id
+            )));
+        };
+        let (rows, free, own) = (c.rows.clone(), c.free.clone(), c.own.clone());
+        // Repeated solves in one corridor (the ADMM's iterations) start from the planes that
+        // were within TRIM_SLACK_M of the last plan and add back any the new plan breaks
+        // (cutting planes), so that each plan still meets every plane.
+        if let Some(mut active) = c.active.clone() {
+            for _ in 0..TRIM_ROUNDS {
+                let set: Vec<Plane> = active.iter().map(|&n| rows[n]).collect();
+                let Some(t) = self.solve_on(true, &set, qp_s)? else {
+                    break;
+                };
+                let missing: Vec<usize> = (0..rows.len())
+                    .filter(|&n| {
+                        plane_slack(&self.model, &t, &rows[n]) < -CHECK_SLACK_M
+                            && !active.contains(&n)
+                    })
+                    .collect();
+                if missing.is_empty() {
+                    self.keep_active(&rows, &t);
+                    return Ok(Some((t, AgentStatus::Solved)));
+                }
+                active.extend(missing);
+            }
+        }
+        let found = self.solve_in(&rows, &free, &own, qp_s)?;
+        if let Some((t, AgentStatus::Solved)) = &found {
+            self.keep_active(&rows, t);
+        }
+        Ok(found)
+    }
+
+    /// The planes within [`TRIM_SLACK_M`] of `t`: where the next solve in this corridor
+    /// starts.
+    fn keep_active(&mut self, rows: &[Plane], t: &Trajectory) {
+        let active = (0..rows.len())
+            .filter(|&n| plane_slack(&self.model, t, &rows[n]) <= TRIM_SLACK_M)
+            .collect();
+        if let Some(c) = &mut self.corridor {
+            c.active = Some(active);
+        }
+    }
+
+    fn solve_in(
+        &mut self,
+        rows: &[Plane],
+        free: &[[f64; 2]],
+        own: &[[f64; 2]],
+        qp_s: &mut f64,
+    ) -> Result<Option<(Trajectory, AgentStatus)>, PlanError> {
         let mut status = AgentStatus::Solved;
         let mut trajectory = None;
-        let solved = self.solve(&rows, &mut qp_s)?;
+        let solved = self.solve(rows, qp_s)?;
         if let Some(t) = solved {
             trajectory = Some(t);
         } else {
@@ -320,7 +440,7 @@ impl CorridorAgent {
                     }
                 })
                 .collect();
-            if let Some(t) = self.solve(&relaxed, &mut qp_s)? {
+            if let Some(t) = self.solve(&relaxed, qp_s)? {
                 status = AgentStatus::Relaxed { by_m };
                 trajectory = Some(t);
             } else {
@@ -338,12 +458,40 @@ impl CorridorAgent {
                         }
                     })
                     .collect();
-                if let Some(t) = self.solve(&held, &mut qp_s)? {
+                if let Some(t) = self.solve(&held, qp_s)? {
                     status = AgentStatus::Relaxed { by_m };
                     trajectory = Some(t);
                 }
             }
         }
+        Ok(trajectory.map(|t| (t, status)))
+    }
+
+    /// The second half of [`Self::plan`]: the agent's own safety check of `found` (a
+    /// [`Self::predict`] result), the fallback to the intent, and the commitment.
+    pub(crate) fn conclude(
+        &mut self,
+        found: Option<(Trajectory, AgentStatus)>,
+        qp_s: f64,
+        cpu0: f64,
+    ) -> AgentResult {
+        let Some(Corridor {
+            all,
+            intent: intent_traj,
+            ..
+        }) = self.corridor.take()
+        else {
+            return AgentResult {
+                status: AgentStatus::Failed,
+                trajectory: None,
+                qp_s,
+                compute_s: thread_cpu_s() - cpu0,
+            };
+        };
+        let (mut trajectory, mut status) = match found {
+            Some((t, s)) => (Some(t), s),
+            None => (None, AgentStatus::Solved),
+        };
         // The agent's own safety check: the plan against every neighbour's intent (slack ≥ 0
         // means the pair keeps Δ as long as the neighbour keeps its half).
         let min_slack_m = trajectory
@@ -360,12 +508,12 @@ impl CorridorAgent {
             trajectory = (status == AgentStatus::KeptIntent).then(|| intent_traj.clone());
         }
         self.committed = trajectory.clone();
-        Ok(AgentResult {
+        AgentResult {
             status,
             trajectory,
             qp_s,
             compute_s: thread_cpu_s() - cpu0,
-        })
+        }
     }
 
     /// The reference to track this period: the target, unless a neighbour's intent start lies
@@ -442,18 +590,33 @@ impl CorridorAgent {
 
     /// Solves with `planes`; the plan if clarabel found one.
     fn solve(&mut self, planes: &[Plane], qp_s: &mut f64) -> Result<Option<Trajectory>, PlanError> {
+        self.solve_on(false, planes, qp_s)
+    }
+
+    /// [`Self::solve`] on the full QP or on the one for trimmed solves.
+    fn solve_on(
+        &mut self,
+        trimmed: bool,
+        planes: &[Plane],
+        qp_s: &mut f64,
+    ) -> Result<Option<Trajectory>, PlanError> {
         let n_h = self.config.horizon;
         let mut per_step = vec![0usize; n_h + 1];
         for p in planes {
             per_step[p.k] += 1;
         }
         let need = per_step.iter().copied().max().unwrap_or(0);
-        let fits = self.qp.as_ref().is_some_and(|q| {
+        let slot = if trimmed {
+            &mut self.qp_trimmed
+        } else {
+            &mut self.qp
+        };
+        let fits = slot.as_ref().is_some_and(|q| {
             q.per_step() >= need && (q.per_step() <= 2 || need * SHRINK_FACTOR >= q.per_step())
         });
         if !fits {
             let cap = need.next_power_of_two().max(2);
-            self.qp = Some(CorridorQp::new(
+            *slot = Some(CorridorQp::new(
                 &self.model,
                 &self.cost,
                 n_h,
@@ -463,10 +626,11 @@ impl CorridorAgent {
                 self.config.time_budget_ms * 1e-3,
             )?);
         }
-        let Some(qp) = self.qp.as_mut() else {
+        let Some(qp) = slot.as_mut() else {
             return Ok(None);
         };
         qp.set_problem(&self.s0, &self.aim);
+        qp.set_consensus(&self.consensus);
         let mut used = vec![0usize; n_h + 1];
         for p in planes {
             qp.set_plane(p.k, used[p.k], Some(p.h));
@@ -530,11 +694,14 @@ fn parked(m: &CorridorMessage) -> bool {
 fn slack(model: &PlanModel, t: &Trajectory, planes: &[Plane]) -> f64 {
     planes
         .iter()
-        .map(|p| {
-            let q = model.position(&t.states[p.k]);
-            p.h.eta[0] * q[0] + p.h.eta[1] * q[1] - p.h.l
-        })
+        .map(|p| plane_slack(model, t, p))
         .fold(f64::INFINITY, f64::min)
+}
+
+/// ηᵀp(k) − l of one plane for the plan `t`, m.
+fn plane_slack(model: &PlanModel, t: &Trajectory, p: &Plane) -> f64 {
+    let q = model.position(&t.states[p.k]);
+    p.h.eta[0] * q[0] + p.h.eta[1] * q[1] - p.h.l
 }
 
 /// A plan one period on: states s(1..N) and one more step with zero input (plans end at

@@ -43,9 +43,10 @@ use super::horizon::{Trajectory, total_cost};
 use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus};
 use super::planner::PlanObstacle;
-use agent::{AgentResult, AgentStatus};
+pub(crate) use agent::{AgentResult, AgentStatus};
 pub(crate) use agent::{CorridorAgent, shift as shift_plan};
 pub use messages::CorridorMessage;
+pub(crate) use qp::Consensus;
 
 /// How one agent's period ended, for agents that run in another process
 /// ([`super::remote::CorridorPeer`]).

@@ -27,6 +27,21 @@ pub(crate) struct CorridorQp {
     first_plane_row: usize,
     per_step: usize,
     cost: PlanCost,
+    /// P slots of the position diagonal, per step k = 1..N and axis (the consensus weight).
+    consensus_slots: Vec<[Slot; 2]>,
+    /// The ADMM prediction's extra terms (7.6) on the positions: c‖p(k)‖² + l(k)ᵀp(k).
+    consensus: Consensus,
+    /// −2Q·r per step (the tracking term), kept to add the consensus linear term to.
+    tracking_q: Vec<f64>,
+}
+
+/// Extra cost on the agent's own positions, c·Σ_k ‖p(k)‖² + l(k)ᵀp(k), k = 1..N: what the
+/// ADMM prediction (7.6) adds to the agent's own objective. Zero for a plain corridor agent.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct Consensus {
+    pub weight: f64,
+    /// l(k) for k = 1..N (empty: zero), m⁻¹ in cost units.
+    pub linear: Vec<[f64; 2]>,
 }
 
 impl CorridorQp {
@@ -60,6 +75,16 @@ impl CorridorQp {
                 }
             }
         }
+        // The position diagonal once more, at zero: the consensus weight's own slots
+        // (repeated entries are summed).
+        let consensus_slots: Vec<[Slot; 2]> = (1..=n_h)
+            .map(|k| {
+                [
+                    pb.push(s_col(k, pos[0]), s_col(k, pos[0]), 0.0),
+                    pb.push(s_col(k, pos[1]), s_col(k, pos[1]), 0.0),
+                ]
+            })
+            .collect();
         for k in 0..n_h {
             for c in 0..nu {
                 for r in 0..=c {
@@ -144,6 +169,9 @@ impl CorridorQp {
             first_plane_row,
             per_step,
             cost: cost.clone(),
+            consensus_slots,
+            consensus: Consensus::default(),
+            tracking_q: vec![0.0; n],
         })
     }
 
@@ -161,10 +189,39 @@ impl CorridorQp {
         b[..nx].copy_from_slice(a_s0.as_slice());
         let wq = -2.0 * &self.cost.q * reference;
         let wn = -2.0 * &self.cost.q_terminal * reference;
-        let q = self.qp.q_mut();
         for k in 1..=n_h {
             let g = if k == n_h { &wn } else { &wq };
-            q[(k - 1) * nx..k * nx].copy_from_slice(g.as_slice());
+            self.tracking_q[(k - 1) * nx..k * nx].copy_from_slice(g.as_slice());
+        }
+        self.write_q();
+    }
+
+    /// The ADMM prediction's terms on the positions ([`Consensus`]); the default removes them.
+    pub(crate) fn set_consensus(&mut self, consensus: &Consensus) {
+        if *consensus == self.consensus {
+            return;
+        }
+        if consensus.weight != self.consensus.weight {
+            let p = self.qp.p_mut();
+            for slots in &self.consensus_slots {
+                for &slot in slots {
+                    p.set(slot, 2.0 * consensus.weight);
+                }
+            }
+        }
+        self.consensus = consensus.clone();
+        self.write_q();
+    }
+
+    /// q = tracking term + consensus linear term on the positions.
+    fn write_q(&mut self) {
+        let nx = self.model.nx();
+        let pos = self.model.position_index();
+        let q = self.qp.q_mut();
+        q[..self.tracking_q.len()].copy_from_slice(&self.tracking_q);
+        for (k, l) in self.consensus.linear.iter().enumerate().take(self.horizon) {
+            q[k * nx + pos[0]] += l[0];
+            q[k * nx + pos[1]] += l[1];
         }
     }
 
