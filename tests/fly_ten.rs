@@ -67,3 +67,43 @@ fn ten_drones_swap_across_the_circle_at_10_hz_without_missed_deadlines() {
         assert!(t.on_ground && t.motor_cmd == [0; 4], "{} not down", t.name);
     }
 }
+
+/// The same swap flown by the ADMM (`distributed`, with its default corridor guard), on
+/// virtual time: before the guard its agents either held for want of a collision-free
+/// consensus or, flying the last plan's continuation, lost Δ (0.223 m in a sim-10 flight).
+/// Every drone reaches its target and lands; the estimates keep Δ and the true positions
+/// 0.95 Δ.
+#[test]
+fn ten_drones_swap_across_the_circle_with_the_guarded_admm() {
+    let mut profile = common::load("profiles/sim-10.toml");
+    profile.formations.truncate(1);
+    profile.formations[0].hold_s = 14.0;
+    let delta = profile.flight.safety_radius_m;
+    let mut opts = MissionOptions::from_profile(&profile);
+    opts.solver = SolverKind::Distributed;
+    opts.record = false;
+    let (out, truth) = common::fly_virtual(profile, opts);
+    let r = &out.report;
+    eprintln!(
+        "ADMM: {} calls, min separation {:?}, true {:.3} m",
+        r.planner_calls, r.min_separation, truth.min_separation_m
+    );
+    assert!(r.failed.is_empty(), "{:?}", r.failed);
+    let (_, a, b, d) = r.min_separation.clone().expect("pairs");
+    assert!(d >= delta, "{a}–{b} came {d:.3} m close, Δ = {delta} m");
+    assert!(
+        truth.min_separation_m >= 0.95 * delta,
+        "true separation {:.3} m < 0.95 Δ",
+        truth.min_separation_m
+    );
+    for d in &r.summary.drones {
+        let goal = d
+            .segments
+            .iter()
+            .find(|s| s.source == "formation")
+            .expect("a formation segment");
+        let e = goal.final_error_m.expect("states in the segment");
+        assert!(e <= 0.05, "{} ends {e:.3} m from its target", d.name);
+    }
+    assert!(r.all_down);
+}

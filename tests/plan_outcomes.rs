@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use cfswarm::plan::{
-    AgentRequest, ArenaBounds, Clock, FallbackKind, MpcConfig, PlanModel, PlanObstacle,
+    AdmmGuard, AgentRequest, ArenaBounds, Clock, FallbackKind, MpcConfig, PlanModel, PlanObstacle,
     PlanRequest, PlanStatus, Planner, SolverKind,
 };
 use nalgebra::DVector;
@@ -45,12 +45,17 @@ fn request(m: &PlanModel, starts: &[[f64; 2]], targets: &[[f64; 2]], delta_m: f6
 #[test]
 fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
     let m = model();
-    for solver in [
-        SolverKind::Centralised,
-        SolverKind::Distributed,
-        SolverKind::Corridors,
+    for (solver, guard) in [
+        (SolverKind::Centralised, AdmmGuard::Corridors),
+        (SolverKind::Distributed, AdmmGuard::Corridors),
+        (SolverKind::Distributed, AdmmGuard::None),
+        (SolverKind::Corridors, AdmmGuard::Corridors),
     ] {
-        let mut planner = Planner::new(&config(solver), m.clone(), 3).expect("planner");
+        let config = MpcConfig {
+            admm_guard: guard,
+            ..config(solver)
+        };
+        let mut planner = Planner::new(&config, m.clone(), 3).expect("planner");
         // Agents 0 and 1 start 0.1 m apart (Δ = 0.35 m) and agent 2 on top of agent 1.
         let req = request(
             &m,
@@ -59,16 +64,32 @@ fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
             0.35,
         );
         let out = planner.plan(&req).expect("well-formed request");
-        println!("{solver}: {:?} — {:?}", out.status, out.reason);
+        println!("{solver} ({guard:?}): {:?} — {:?}", out.status, out.reason);
         assert!(out.reason.is_some());
         // Whatever the status, a command for every agent, and the fallback is to hold.
         assert_eq!(out.fallback.kind, FallbackKind::HoldPosition);
         assert_eq!(out.fallback.commands, vec![[0.0; 2]; 3]);
         assert_eq!(out.commands().len(), 3);
-        match solver {
-            // The centralised planner and the corridors fly a recovery plan: every short
-            // pair opens, and the outcome says by how much the rows ask less than Δ.
-            SolverKind::Centralised | SolverKind::Corridors => {
+        match (solver, guard) {
+            // The seed's ADMM has no recovery: the agents hold.
+            (SolverKind::Distributed, AdmmGuard::None) => {
+                assert!(!out.is_usable(), "{:?}", out.status);
+                assert!(
+                    matches!(
+                        out.status,
+                        PlanStatus::Infeasible
+                            | PlanStatus::SeparationViolated
+                            | PlanStatus::SolverFailed
+                    ),
+                    "{:?}",
+                    out.status
+                );
+                assert_eq!(out.commands(), vec![[0.0; 2]; 3]);
+            }
+            // The centralised planner, the corridors and the guarded ADMM (its agents'
+            // corridors) fly a recovery plan: every short pair opens, and the outcome says by
+            // how much the rows ask less than Δ.
+            _ => {
                 assert_eq!(out.status, PlanStatus::Recovering, "{:?}", out.reason);
                 assert!(out.is_usable());
                 let relaxed = out.relaxation_m.expect("relaxation stated");
@@ -84,21 +105,6 @@ fn an_infeasible_start_gives_a_status_and_a_hold_fallback() {
                 for a in &out.agents {
                     assert!(a.inputs.iter().flatten().all(|u| u.abs() <= 1.0 + 1e-6));
                 }
-            }
-            // ADMM has no recovery: the agents hold.
-            SolverKind::Distributed => {
-                assert!(!out.is_usable(), "{:?}", out.status);
-                assert!(
-                    matches!(
-                        out.status,
-                        PlanStatus::Infeasible
-                            | PlanStatus::SeparationViolated
-                            | PlanStatus::SolverFailed
-                    ),
-                    "{:?}",
-                    out.status
-                );
-                assert_eq!(out.commands(), vec![[0.0; 2]; 3]);
             }
         }
         // The planner keeps working once the agents are apart.

@@ -153,3 +153,14 @@ fn corridors_bring_every_agent_home_in_seeded_random_crossings() {
         check(&spec, &r);
     }
 }
+
+/// The ADMM with its corridor guard (the default): a ten-agent ring and a 25-agent random
+/// crossing, every call usable (before the guard: 79 of 80 calls `separation_violated` at ten
+/// agents, the agents held), Δ kept, every agent home.
+#[test]
+fn the_guarded_admm_flies_a_ten_agent_ring_and_a_25_agent_crossing() {
+    for (spec, steps) in [("ring:10", 200), ("random:25,seed=2", 280)] {
+        let r = fly(spec, SolverKind::Distributed, steps);
+        check(spec, &r);
+    }
+}

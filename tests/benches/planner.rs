@@ -9,7 +9,8 @@
 //! of M = 3, 10, 25, 50 flown to the end by each planner, with statuses, separation, final
 //! errors, per-call and per-agent times and the flown cost against the centralised one.
 //! `cargo bench --bench planner -- scale` runs only that table (`PLANNER_SCALE=ring:50` one
-//! case); `-- sweep` runs only the corridors' seeded sweep (62 cases flown to the end).
+//! case); `-- sweep` runs only the seeded sweep (62 cases flown to the end) of the corridors
+//! (`PLANNER_SWEEP_SOLVER=distributed` for the ADMM's).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -387,18 +388,12 @@ fn scale() {
         }
         let scenario = Scenario::generated(spec, None).expect("generates");
         let steps = steps_for(&scenario);
-        let m = scenario.agents.len();
         let mut central_cost = None;
         for solver in [
             SolverKind::Centralised,
             SolverKind::Corridors,
             SolverKind::Distributed,
         ] {
-            // Fifty ADMM agent threads on two cores take minutes per flight; the table
-            // states ADMM up to 25.
-            if solver == SolverKind::Distributed && m > 25 {
-                continue;
-            }
             let options = OfflineOptions {
                 solver: Some(solver),
                 horizon: None,
@@ -451,6 +446,10 @@ fn scale() {
 /// 10, 25 and 50 agents over many seeds, rings at three Δ and grids, each flown to its end;
 /// prints each case and how many agents end more than 5 cm from their targets.
 fn sweep() {
+    let solver: SolverKind = std::env::var("PLANNER_SWEEP_SOLVER")
+        .ok()
+        .map(|s| s.parse().expect("PLANNER_SWEEP_SOLVER names a solver"))
+        .unwrap_or(SolverKind::Corridors);
     let mut cases: Vec<(String, Option<f64>, usize)> = Vec::new();
     cases.extend((1..=20).map(|s| (format!("random:25,seed={s}"), None, 250)));
     cases.extend((1..=10).map(|s| (format!("random:50,seed={s}"), None, 300)));
@@ -462,17 +461,17 @@ fn sweep() {
     cases.push(("grid:49".into(), None, 300));
     cases.extend((7..=30).map(|s| (format!("random:10,seed={s}"), None, 200)));
     println!(
-        "\ncorridors sweep (receding horizon, N = 10, T = 0.1 s; short = > 5 cm from target at the end)"
+        "\n{solver} sweep (receding horizon, N = 10, T = 0.1 s; short = > 5 cm from target at the end)"
     );
     println!(
-        "{:<20} {:>6} {:>6} {:>8} {:>8} {:>6} {:>12}",
-        "case", "Δ m", "calls", "min sep", "worst", "short", "cost"
+        "{:<20} {:>6} {:>6} {:>7} {:>8} {:>8} {:>6} {:>12}",
+        "case", "Δ m", "calls", "usable", "min sep", "worst", "short", "cost"
     );
-    let (mut cases_short, mut agents_short) = (0, 0);
+    let (mut cases_short, mut agents_short, mut unusable, mut below) = (0, 0, 0, 0);
     for (spec, delta, steps) in &cases {
         let scenario = Scenario::generated(spec, *delta).expect("generates");
         let options = OfflineOptions {
-            solver: Some(SolverKind::Corridors),
+            solver: Some(solver),
             horizon: None,
             mpc_steps: Some(*steps),
         };
@@ -489,19 +488,17 @@ fn sweep() {
             .fold(0.0, f64::max);
         cases_short += usize::from(short > 0);
         agents_short += short;
+        unusable += r.calls - r.usable_calls;
+        let min_sep = r.min_separation.as_ref().map_or(f64::NAN, |m| m.distance_m);
+        below += usize::from(min_sep < r.delta_m - 1e-3);
         println!(
-            "{:<20} {:>6.2} {:>6} {:>8.4} {:>8.3} {:>6} {:>12.0}",
-            spec,
-            r.delta_m,
-            r.calls,
-            r.min_separation.as_ref().map_or(f64::NAN, |m| m.distance_m),
-            worst,
-            short,
-            r.objective
+            "{:<20} {:>6.2} {:>6} {:>7} {:>8.4} {:>8.3} {:>6} {:>12.0}",
+            spec, r.delta_m, r.calls, r.usable_calls, min_sep, worst, short, r.objective
         );
     }
     println!(
-        "{} cases: {cases_short} with an agent short, {agents_short} agents short",
+        "{} cases: {cases_short} with an agent short, {agents_short} agents short, {unusable} \
+         calls not usable, {below} cases closer than Δ − 1 mm",
         cases.len()
     );
 }
