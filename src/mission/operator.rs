@@ -424,7 +424,7 @@ impl Mission {
     /// Warns when the solver is not meant for this many drones (`actions::solver_warning`).
     fn warn_of_solver(&mut self) {
         let drones = self.slots.iter().filter(|s| s.active()).count();
-        if let Some(w) = actions::solver_warning(self.planner.solver(), drones) {
+        if let Some(w) = actions::solver_warning(self.planner.config(), drones) {
             self.event(EventLevel::Warning, EventKind::Mode, None, w);
         }
     }

@@ -184,17 +184,23 @@ pub fn toggle_solver(s: crate::plan::SolverKind) -> crate::plan::SolverKind {
 /// The most drones the seed's ADMM is flown with (its own setting, configuration 1).
 pub const ADMM_SEED_DRONES: usize = 3;
 
-/// A warning for flying `solver` with `drones` drones, if there is one: the ADMM beyond the
-/// seed's three drones rarely reaches a collision-free consensus, and a sim-10 flight with it
-/// lost Δ (README, Known limits).
-pub fn solver_warning(solver: crate::plan::SolverKind, drones: usize) -> Option<String> {
-    (solver == crate::plan::SolverKind::Distributed && drones > ADMM_SEED_DRONES).then(|| {
-        format!(
-            "the ADMM (`distributed`) is the seed's {ADMM_SEED_DRONES}-drone reproduction: with \
-             {drones} drones it rarely reaches a collision-free consensus, its drones hold \
-             and its fallbacks can lose Δ; fly `corridors` or `centralised` at this size"
-        )
-    })
+/// A warning for flying `config`'s solver with `drones` drones, if there is one: the seed's
+/// ADMM as written (`admm_guard = "none"`) beyond its three drones rarely reaches a
+/// collision-free consensus, and a sim-10 flight with it lost Δ (README, Known limits). The
+/// guarded ADMM (the default) is not warned of.
+pub fn solver_warning(config: &crate::plan::MpcConfig, drones: usize) -> Option<String> {
+    (config.solver == crate::plan::SolverKind::Distributed
+        && config.admm_guard == crate::plan::AdmmGuard::None
+        && drones > ADMM_SEED_DRONES)
+        .then(|| {
+            format!(
+                "the seed's ADMM as written (`admm_guard = \"none\"`) is its \
+                 {ADMM_SEED_DRONES}-drone reproduction: with {drones} drones it rarely reaches a \
+                 collision-free consensus, its drones hold and its fallbacks can lose Δ; fly it \
+                 with `admm_guard = \"corridors\"` (the default), or `corridors` or \
+                 `centralised`"
+            )
+        })
 }
 
 /// Retry: the drones whose link failed or was lost, on the floor and not left out.
@@ -462,12 +468,23 @@ mod tests {
     }
 
     #[test]
-    fn the_admm_beyond_the_seeds_three_drones_is_warned_of() {
-        assert!(solver_warning(SolverKind::Distributed, 3).is_none());
-        let w = solver_warning(SolverKind::Distributed, 4).expect("a warning");
+    fn the_seeds_admm_beyond_its_three_drones_is_warned_of() {
+        use crate::plan::{AdmmGuard, MpcConfig};
+        let config = |solver, admm_guard| MpcConfig {
+            solver,
+            admm_guard,
+            ..MpcConfig::default()
+        };
+        let seed = config(SolverKind::Distributed, AdmmGuard::None);
+        assert!(solver_warning(&seed, 3).is_none());
+        let w = solver_warning(&seed, 4).expect("a warning");
         assert!(w.contains("4 drones") && w.contains("corridors"), "{w}");
-        for s in [SolverKind::Centralised, SolverKind::Corridors] {
-            assert!(solver_warning(s, 25).is_none());
+        for s in [
+            SolverKind::Centralised,
+            SolverKind::Corridors,
+            SolverKind::Distributed,
+        ] {
+            assert!(solver_warning(&config(s, AdmmGuard::Corridors), 25).is_none());
         }
     }
 

@@ -18,9 +18,11 @@ use std::time::Instant;
 
 use super::super::collision::{PairGeometry, linearise_pair, obstacle_rows};
 use super::super::config::{AdmmGuard, MpcConfig};
-use super::super::corridor::{AgentStatus, Consensus, CorridorAgent, CorridorMessage};
+use super::super::corridor::{
+    AgentStatus, Consensus, CorridorAgent, CorridorMessage, pair_normals,
+};
 use super::super::cputime::thread_cpu_s;
-use super::super::horizon::{self, HorizonQp, HorizonShape, ObstacleRow, Trajectory};
+use super::super::horizon::{self, HalfPlane, HorizonQp, HorizonShape, ObstacleRow, Trajectory};
 use super::super::model::{PlanCost, PlanModel};
 use super::coordination::CoordinationQp;
 use super::mailbox::{Control, Mailbox, Phase};
@@ -48,6 +50,9 @@ struct PeerState {
     target_m: [f64; 2],
     frozen: bool,
     converged: bool,
+    /// Guarded: the normals of the pair's corridor planes this call (k = 1..N), along which
+    /// the copies are kept apart.
+    normals: Option<Vec<[f64; 2]>>,
 }
 
 pub(crate) struct Agent {
@@ -270,7 +275,7 @@ impl Agent {
     ) -> Result<StopReason, StopReason> {
         let n_h = self.config.horizon;
         let rho = self.config.rho;
-        let (intents, coordinate) = if self.guard.is_some() {
+        let (intents, coordinate, own_intent) = if self.guard.is_some() {
             let (own, intents) = self.exchange_intents(setup, clocks)?;
             // Guarded, the planes keep every pair that can meet apart; only pairs whose
             // intents come within Δ + COORDINATION_MARGIN_M coordinate their plans (the same
@@ -285,12 +290,12 @@ impl Agent {
                 .filter(|(_, m)| close(m))
                 .map(|(&j, _)| j)
                 .collect();
-            (intents, coordinate)
+            (intents, coordinate, Some(own))
         } else {
             self.set_obstacles(setup)?;
             self.prediction.set_initial(0, &setup.s0);
             self.prediction.set_reference(0, &setup.reference);
-            (BTreeMap::new(), setup.neighbours.clone())
+            (BTreeMap::new(), setup.neighbours.clone(), None)
         };
 
         if coordinate.is_empty() || !self.warm {
@@ -336,13 +341,26 @@ impl Agent {
                 target_m: [0.0; 2],
                 frozen: false,
                 converged: false,
+                normals: None,
             });
             // With the guard, what j sent before iteration 1 is what it will fly if nothing
             // changes: the first linearisation is around it.
+            peer.normals = None;
             if let Some(m) = intents.get(&j) {
                 peer.p = m.intent_m[1..].to_vec();
                 peer.start_m = m.intent_m[0];
                 peer.target_m = m.target_m;
+                if let Some(own) = &own_intent {
+                    peer.normals = Some(pair_normals(
+                        &own.intent_m,
+                        &m.intent_m,
+                        own.target_m,
+                        m.target_m,
+                        setup.delta_m,
+                        self.id,
+                        j,
+                    ));
+                }
             }
         }
         let n_peers = self.peers.len();
@@ -429,9 +447,17 @@ impl Agent {
                     turn_blocked: true,
                     reach_m: &self.reach_m,
                 };
-                let rows = linearise_pair(&p_i, &peer.p, &geometry, self.id, j);
-                for (k, row) in rows.into_iter().enumerate() {
-                    qp.set_separation(s, k + 1, row);
+                if let Some(normals) = &peer.normals {
+                    // Guarded: along the corridor planes' normals, so that the copies pass on
+                    // the side the predictions' corridors allow.
+                    for (k, &eta) in normals.iter().enumerate() {
+                        qp.set_separation(s, k + 1, HalfPlane { eta, l: delta_c });
+                    }
+                } else {
+                    let rows = linearise_pair(&p_i, &peer.p, &geometry, self.id, j);
+                    for (k, row) in rows.into_iter().enumerate() {
+                        qp.set_separation(s, k + 1, row);
+                    }
                 }
             }
             let solved = qp.solve().map(|r| r.status.has_solution()).unwrap_or(false);

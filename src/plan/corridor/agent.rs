@@ -717,6 +717,27 @@ pub(crate) fn shift(model: &PlanModel, t: &Trajectory) -> Trajectory {
     Trajectory { states, inputs }
 }
 
+/// The normals of the pair's separating planes at k = 1..N, from the two intents (k = 0..N)
+/// and targets, as agent `i` sees them (agent `j` gets them negated): what the guarded ADMM's
+/// copies are kept apart along, so that copies and corridors agree on the side each pair
+/// passes on.
+pub(crate) fn pair_normals(
+    own: &[[f64; 2]],
+    other: &[[f64; 2]],
+    own_target: [f64; 2],
+    other_target: [f64; 2],
+    delta_m: f64,
+    i: usize,
+    j: usize,
+) -> Vec<[f64; 2]> {
+    let passing = must_pass(own[0], other[0], own_target, other_target);
+    own.iter()
+        .zip(other)
+        .skip(1)
+        .map(|(&p, &q)| plane(p, q, delta_m, passing, i, j).eta)
+        .collect()
+}
+
 /// Does the pair have to pass each other to reach its targets: is the relative motion it
 /// needs, (r_i − r_j) − (p_i − p_j), pointed towards the other agent? Antisymmetric inputs give
 /// the same answer for (i, j) and (j, i).

@@ -44,7 +44,7 @@ use super::model::{PlanCost, PlanModel};
 use super::outcome::{AgentTimings, PlanStatus};
 use super::planner::PlanObstacle;
 pub(crate) use agent::{AgentResult, AgentStatus};
-pub(crate) use agent::{CorridorAgent, shift as shift_plan};
+pub(crate) use agent::{CorridorAgent, pair_normals, shift as shift_plan};
 pub use messages::CorridorMessage;
 pub(crate) use qp::Consensus;
 
