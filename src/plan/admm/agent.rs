@@ -10,7 +10,9 @@
 //! stopping agent sends `Final` so that neighbours stop waiting for it and keep its last
 //! messages. Between calls everything is shifted one step (warm start). The copies are
 //! separated by Δ + 2√2·tol (tol = `admm_primal_tol_m`), so that predictions within the primal
-//! tolerance of their copies keep Δ. Positions in m.
+//! tolerance of their copies keep Δ. With the corridor guard (`super`) the prediction QP is
+//! the agent's corridor QP with the ADMM terms, and a call starts with an exchange of
+//! intents. Positions in m.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::mpsc::{Receiver, Sender};

@@ -9,14 +9,29 @@
 //! the speeds), starts the call, and collects each agent's plan, residuals and timings. It
 //! never takes part in the iterations.
 //!
-//! **What each agent knows**: its own state, target and settings. **What it sends, per
+//! **What each agent knows**: its own state, target and settings (and, guarded, its own
+//! committed plan from the last call). **What it sends, per call** (guarded only, before
+//! iteration 1): its intent — the committed plan shifted one period — and its target, the
+//! corridor planner's [`CorridorMessage`](super::corridor::CorridorMessage). **Per
 //! iteration**: its prediction p_i (communication I) and, per neighbour, its proposal
 //! w_{i→j} with multiplier λ_{i→j} (communication II).
 //!
-//! The ADMM plan is each agent's last prediction p_i; the separation is enforced on the
-//! copies w, so p keeps it only up to the primal residual. Each agent checks its own plan
-//! against its neighbours' last predictions; a plan that comes closer than Δ by more than
-//! [`SEPARATION_SLACK_M`] to one is reported (status `separation_violated`, not usable).
+//! **The corridor guard** (`admm_guard = "corridors"`, the default): each agent's prediction
+//! QP (7.6) is its corridor agent's QP (`plan::corridor`) — its own cost and the ADMM terms,
+//! subject to its halves of the separating planes against every neighbour's intent, with the
+//! corridors' recovery, detour and stall yield — so every prediction is collision-free
+//! whatever consensus was reached, and a call stopped by the budget or the iteration cap is
+//! still flown. Only pairs whose intents come within Δ + 0.2 m take part in each other's
+//! iterations (the planes keep the others apart), and their copies are kept apart along the
+//! planes' normals, so copies and predictions agree on the side each pair passes on. Each
+//! agent's own check is that of the corridors: its plan against its planes; a plan that
+//! fails it is replaced by the intent.
+//!
+//! **Unguarded** (`admm_guard = "none"`, the seed's Algorithm 1 as written): the ADMM plan is
+//! each agent's last prediction p_i; the separation is enforced on the copies w, so p keeps
+//! it only up to the primal residual. Each agent checks its own plan against its neighbours'
+//! last predictions; a plan that comes closer than Δ by more than [`SEPARATION_SLACK_M`] to
+//! one is reported (status `separation_violated`, not usable).
 
 mod agent;
 mod coordination;
