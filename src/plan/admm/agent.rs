@@ -367,9 +367,16 @@ impl Agent {
         }
         let n_peers = self.peers.len();
         // Tightened Δ for the copies: once max |p − w| ≤ tol per axis for both agents of a
-        // pair, ‖p_i − p_j‖ ≥ ‖w_i − w_{i→j}‖ − 2√2·tol ≥ Δ.
-        let delta_c =
-            setup.delta_m + 2.0 * std::f64::consts::SQRT_2 * self.config.admm_primal_tol_m;
+        // pair, ‖p_i − p_j‖ ≥ ‖w_i − w_{i→j}‖ − 2√2·tol ≥ Δ. Guarded, the planes keep Δ and
+        // the copies need no tightening: with it the copies of an agent between two parked
+        // neighbours 0.676 m apart (2Δ = 0.66 m) could not pass the gap its corridor allows,
+        // and the consensus held it 1.2 m short for good (`cfswarm plan --generate
+        // random:50,seed=7 --mpc 450 --solver distributed`, agent 14).
+        let delta_c = if self.guard.is_some() {
+            setup.delta_m
+        } else {
+            setup.delta_m + 2.0 * std::f64::consts::SQRT_2 * self.config.admm_primal_tol_m
+        };
         let mut last_iteration_s = 0.0;
         for t in 1..=self.config.admm_max_iterations {
             let t_iter = Instant::now();
