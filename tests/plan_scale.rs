@@ -164,3 +164,13 @@ fn the_guarded_admm_flies_a_ten_agent_ring_and_a_25_agent_crossing() {
         check(spec, &r);
     }
 }
+
+/// random:50 seed 7: agent 14 must pass between two parked neighbours 0.676 m apart (2Δ =
+/// 0.66 m). With the ADMM's copies kept Δ + 2√2·tol apart (the plain ADMM's tightening) the
+/// copies could not pass the gap its corridor allowed, and the consensus held it 1.2 m short
+/// for good; with copies at Δ every agent is home.
+#[test]
+fn the_guarded_admm_passes_a_gap_just_wider_than_2_delta() {
+    let r = fly("random:50,seed=7", SolverKind::Distributed, 300);
+    check("random:50,seed=7", &r);
+}
